@@ -4,26 +4,23 @@
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed
 RUST_SOURCES := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml
 SHARED := ../shared/data
 
 .PHONY: demo test lint test-rust test-python bench build clean
 
-$(VENV)/bin/python:
+$(VENV)/bin/maturin:
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet --upgrade pip 'maturin>=1.7,<2'
 
-# Installs the package (building the Rust extension in release mode) and the dev tools.
-$(STAMP): $(VENV)/bin/python pyproject.toml
-	$(PY) -m pip install --quiet -e '.[dev]'
+# Builds the Rust extension (release) and installs the package in editable mode with
+# its dependencies and the dev tools; again whenever a Rust source or pyproject changes.
+EXT_STAMP := $(VENV)/.extension
+$(EXT_STAMP): $(VENV)/bin/maturin pyproject.toml $(RUST_SOURCES)
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --quiet --extras dev
 	touch $@
 
-# Rebuilds the extension when the Rust sources change.
-build: $(STAMP) $(RUST_SOURCES)
-	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e . 2>/dev/null || \
-	  $(PY) -m pip install --quiet --no-deps -e .
-	@touch build
+build: $(EXT_STAMP)
 
 demo: build
 	$(VENV)/bin/robomem ingest examples/data/pr2-grasp --task GRASP \
@@ -50,4 +47,4 @@ bench: build
 	$(PY) benches/run.py
 
 clean:
-	rm -rf $(VENV) target build demo-output
+	rm -rf $(VENV) target demo-output

@@ -1,0 +1,17 @@
+//! robomem-core: the pure-Rust kernels of robomem, with no Python in sight.
+//!
+//! - [`se3`]: rigid transforms with quaternions;
+//! - [`records`]: transforms as read, validated, in stream order;
+//! - [`tf`]: the time-indexed transform tree and lookups through it;
+//! - [`tfjson`]: the reader of mongoexport `tf.json` logs.
+
+pub mod error;
+pub mod records;
+pub mod se3;
+pub mod tf;
+pub mod tfjson;
+
+pub use error::{Error, OnError, Origin, Result, SkipReport};
+pub use records::TfRecords;
+pub use se3::Transform;
+pub use tf::{Chain, TransformBuffer};
