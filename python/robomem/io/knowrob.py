@@ -1,0 +1,659 @@
+"""Read KnowRob / CRAM OWL task logs (``cram_log.owl``) into :class:`~robomem.model.Task` values.
+
+A CRAM log is an RDF/XML document: a flat list of ``owl:namedIndividual`` (or
+``owl:NamedIndividual``, or ``rdf:Description``) elements directly under ``rdf:RDF``;
+typed-node elements and nested descriptions are not read. Properties are matched by their
+local name whatever their namespace, so the ``knowrob.org`` and the older
+``ias.cs.tum.edu`` namespaces both work. Individual ids are the local names of
+``rdf:about`` (the part after ``#``, or after the last ``/`` when there is no ``#``).
+
+Which individuals are tasks
+    An individual is a task when it has a ``knowrob:taskContext`` or a
+    ``knowrob:endTime``, and it is not a failure, i.e. no individual names it as a
+    ``caughtFailure`` or ``eventFailure``. A task must have exactly one ``startTime``
+    and one ``endTime``; a missing one is a record error. Individuals with only a
+    ``startTime`` are point events (failures in real logs) and are not tasks, and
+    neither are designators, timepoints, images, objects or experiment metadata
+    (those have no ``taskContext`` and no ``endTime``). In the pick-and-place log
+    this rule gives exactly the 1427 individuals that carry a ``taskContext``.
+
+Time format
+    ``startTime`` / ``endTime`` name a timepoint individual
+    ``timepoint_<seconds>``, where ``<seconds>`` is digits with an optional fraction:
+    ``timepoint_1396512489`` → 1396512489.0 (unix seconds), ``timepoint_11.604`` →
+    11.604 (relative seconds, simulation logs), ``timepoint_1396512489.123``.
+    Anything else is a record error, and so is a task that ends before it starts
+    (``end == start`` is allowed: CRAM logs whole seconds).
+
+The task tree
+    The parent of a task is the first task, in document order, that lists it as a
+    ``subAction``; individuals that are not tasks (``ExperimentMetaData``,
+    ``RobotExperiment``) are never parents. ``subtasks`` are the ``subAction``
+    entries that are tasks of the log, in log order, without repeats. A
+    ``subAction`` chain that loops back to an ancestor is a record error of the
+    task that closes the loop.
+
+Outcome rule
+    CRAM writes ``eventFailure`` on the task that raised a failure and
+    ``caughtFailure`` on the ``WithFailureHandling`` tasks that caught it. For a task
+    ``T``, the failures that escape it are defined bottom-up::
+
+        escaped(T) = (eventFailure(T) ∪ ⋃ escaped(child)) − caughtFailure(T)
+
+    so a failure escapes ``T`` when it was raised in ``T`` or below and was caught
+    neither by ``T`` nor by a task between ``T`` and the raising task. ``T`` failed
+    when ``escaped(T)`` is not empty, and succeeded otherwise. Where the log has a
+    ``knowrob:taskSuccess`` boolean (simulation logs), it alone decides the task's
+    own ``succeeded``. ``Outcome.failures`` lists the classes (the failures'
+    ``rdf:type`` local names) of every failure referenced, raised or caught, by
+    ``T`` or any task below it, ordered by the position of the failure individual
+    in the file, without repeats. A task that recovered from a failure lower down
+    therefore succeeded yet still names the failure class.
+
+Errors
+    A missing file raises :class:`~robomem.errors.SourceNotFoundError`. Malformed
+    XML (or a document that is not ``rdf:RDF``) raises
+    :class:`~robomem.errors.FormatError` with the line, whatever ``on_error`` says:
+    the parser cannot resume after it. Record-level problems (bad or missing
+    times, end before start, a failure without a class, a bad ``taskSuccess``,
+    repeated single-valued properties, a ``subAction`` cycle) raise
+    :class:`~robomem.errors.RecordError` naming the line and the individual; with
+    ``on_error="skip"`` the task is dropped and counted in :attr:`TaskLog.skipped`
+    (references to it from other tasks then no longer resolve).
+
+Safety and memory
+    The file is streamed with :func:`lxml.etree.iterparse`; each individual is
+    cleared, and its finished siblings deleted, once read. Only tasks and the
+    classes of non-bulk individuals (not designators, timepoints or images) are
+    kept, so failure references can be resolved after streaming (failures come
+    after the tasks that name them). Entities declared in the document's internal
+    DTD subset (``&log;``, ``&knowrob;``) are expanded; external entities and the
+    network are never used.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, cast
+
+from lxml import etree
+
+from robomem._skips import SkipCounter, check_on_error
+from robomem.errors import FormatError, RecordError, SourceNotFoundError, UsageError
+from robomem.model import Outcome, Task
+
+__all__ = ["TaskLog", "parse_timepoint", "read_tasks"]
+
+_RDF = "{http://www.w3.org/1999/02/22-rdf-syntax-ns#}"
+_RDF_ABOUT = _RDF + "about"
+_RDF_ID = _RDF + "ID"
+_RDF_RESOURCE = _RDF + "resource"
+
+# Top-level elements that describe one individual, in any namespace.
+_INDIVIDUAL_TAGS = ("{*}namedIndividual", "{*}NamedIndividual", "{*}Description")
+
+_SINGLE = (
+    "taskContext",
+    "goalContext",
+    "startTime",
+    "endTime",
+    "previousAction",
+    "nextAction",
+    "taskSuccess",
+)
+_MULTI = (
+    "subAction",
+    "objectActedOn",
+    "perceptionRequest",
+    "perceptionResult",
+    "caughtFailure",
+    "eventFailure",
+)
+_PROPERTIES = frozenset(("type", *_SINGLE, *_MULTI))
+
+# Individuals of these classes are numerous and never failures: their class is not kept.
+_BULK_TYPES = frozenset(("CRAMDesignator", "TimePoint", "CameraImage"))
+
+_TIMEPOINT = re.compile(r"timepoint_([0-9]+(?:\.[0-9]+)?)")
+_OUTCOMES = ("succeeded", "failed")
+
+
+@dataclass(frozen=True)
+class TaskLog:
+    """The tasks of one task log.
+
+    Attributes
+    ----------
+    source : str
+        The file the tasks were read from.
+    tasks : tuple of Task, of length n_tasks
+        In document order.
+    skipped : dict of str to (int, str)
+        Reason → (count, first location such as ``"line 1146 (CRAMAction_x)"``) of
+        the tasks dropped with ``on_error="skip"``; empty otherwise.
+    """
+
+    source: str
+    tasks: tuple[Task, ...]
+    skipped: dict[str, tuple[int, str]] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.tasks)
+
+    def by_id(self) -> dict[str, Task]:
+        """Return the tasks keyed by id.
+
+        Returns
+        -------
+        dict of str to Task
+            One entry per task, in document order.
+        """
+        return {task.id: task for task in self.tasks}
+
+    def select(
+        self,
+        *,
+        type: str | None = None,
+        context: str | None = None,
+        outcome: str | None = None,
+    ) -> list[Task]:
+        """Return the tasks that match every given criterion, in document order.
+
+        Matching is exact and case-sensitive on the local names as the log spells
+        them (``type="CRAMAction"``, ``context="GRASP"``).
+
+        Parameters
+        ----------
+        type : str, optional
+            The ``rdf:type`` local name.
+        context : str, optional
+            The ``taskContext``.
+        outcome : {"succeeded", "failed"}, optional
+            :attr:`Outcome.label`.
+
+        Returns
+        -------
+        list of Task
+            Possibly empty.
+
+        Raises
+        ------
+        UsageError
+            If ``outcome`` is not ``"succeeded"`` or ``"failed"``.
+        """
+        if outcome is not None and outcome not in _OUTCOMES:
+            raise UsageError(f"outcome must be 'succeeded' or 'failed', got {outcome!r}")
+        return [
+            task
+            for task in self.tasks
+            if (type is None or task.type == type)
+            and (context is None or task.context == context)
+            and (outcome is None or task.outcome.label == outcome)
+        ]
+
+
+def parse_timepoint(name: str) -> float:
+    """Return the seconds a timepoint individual names.
+
+    Parameters
+    ----------
+    name : str
+        The local name, ``timepoint_<digits>[.<digits>]``.
+
+    Returns
+    -------
+    float
+        Seconds: ``"timepoint_1396512489"`` → ``1396512489.0``,
+        ``"timepoint_11.604"`` → ``11.604``.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` does not have that form.
+    """
+    match = _TIMEPOINT.fullmatch(name)
+    if match is None:
+        raise ValueError(f"expected a timepoint like 'timepoint_1396512489', got {name!r}")
+    return float(match.group(1))
+
+
+def read_tasks(path: str | Path, *, on_error: str = "raise") -> TaskLog:
+    """Read the tasks of a KnowRob / CRAM OWL task log.
+
+    The rules (which individuals are tasks, the time format, the outcome) are in
+    the module docstring.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``cram_log.owl`` file (RDF/XML).
+    on_error : {"raise", "skip"}
+        What to do with a task whose record is invalid: raise
+        :class:`~robomem.errors.RecordError`, or drop it and count it in
+        :attr:`TaskLog.skipped`. Malformed XML always raises.
+
+    Returns
+    -------
+    TaskLog
+        The tasks in document order.
+
+    Raises
+    ------
+    SourceNotFoundError
+        If ``path`` does not exist.
+    FormatError
+        If the file is not well-formed XML or not an ``rdf:RDF`` document.
+    RecordError
+        With ``on_error="raise"``, for the first invalid task.
+    UsageError
+        If ``on_error`` is neither ``"raise"`` nor ``"skip"``.
+    """
+    check_on_error(on_error)
+    file = Path(path)
+    source = str(path)
+    if not file.exists():
+        raise SourceNotFoundError("no such file", source=source)
+    if file.is_dir():
+        raise FormatError("expected an OWL file, got a directory", source=source)
+    raws, kinds = _stream(file, source)
+    return _resolve(raws, kinds, source, on_error)
+
+
+@dataclass(slots=True)
+class _Raw:
+    """The properties of one candidate task, as read (values are local names or text)."""
+
+    id: str
+    line: int
+    props: dict[str, list[str]]
+
+    @property
+    def location(self) -> str:
+        return f"line {self.line} ({self.id})"
+
+
+class _ProblemError(Exception):
+    """A record-level problem, before it is raised as RecordError or counted as a skip."""
+
+    def __init__(self, reason: str, message: str) -> None:
+        super().__init__(message)
+        self.reason = reason
+        self.message = message
+
+
+def _local(uri: str) -> str:
+    cut = uri.rfind("#")
+    if cut < 0:
+        cut = uri.rfind("/")
+    return uri[cut + 1 :]
+
+
+def _iterparse(file: Path) -> Iterator[tuple[str, etree._Element]]:
+    # lxml-stubs do not describe iterparse; this wrapper gives the loop its types.
+    # resolve_entities="internal": expand the internal DTD subset only (&log; …).
+    events: Any = etree.iterparse(
+        str(file),
+        events=("end",),
+        tag=_INDIVIDUAL_TAGS,
+        resolve_entities="internal",
+        no_network=True,
+        load_dtd=False,
+        huge_tree=False,
+        remove_comments=True,
+        remove_pis=True,
+    )
+    for event, element in events:
+        yield cast(str, event), cast(etree._Element, element)
+    root = cast("etree._Element | None", getattr(events, "root", None))
+    if root is not None and _local_tag(root) != "RDF":
+        raise _NotRdfError(_local_tag(root), _line(root))
+
+
+class _NotRdfError(Exception):
+    def __init__(self, tag: str, line: int | None) -> None:
+        super().__init__(tag)
+        self.tag = tag
+        self.line = line
+
+
+def _line(element: etree._Element) -> int | None:
+    # lxml-stubs leave sourceline untyped.
+    return cast("int | None", element.sourceline)
+
+
+def _local_tag(element: etree._Element) -> str:
+    tag = element.tag
+    return tag[tag.rfind("}") + 1 :] if isinstance(tag, str) else ""
+
+
+def _stream(file: Path, source: str) -> tuple[dict[str, _Raw], dict[str, tuple[str, int]]]:
+    """Stream the individuals: candidate tasks in full, others by class only.
+
+    Returns
+    -------
+    raws : dict of str to _Raw
+        Candidate tasks (individuals with a taskContext or an endTime), in document
+        order, keyed by id.
+    kinds : dict of str to (str, int)
+        Id → (class, line) of the other individuals, except bulk classes.
+    """
+    raws: dict[str, _Raw] = {}
+    kinds: dict[str, tuple[str, int]] = {}
+    try:
+        for _event, element in _iterparse(file):
+            parent = element.getparent()
+            if parent is None or parent.getparent() is not None:
+                continue  # only direct children of rdf:RDF are individuals
+            about = element.get(_RDF_ABOUT) or element.get(_RDF_ID)
+            if about:
+                _collect(element, _local(about), raws, kinds)
+            # Free what has been read: this element's content and its finished siblings.
+            element.clear()
+            while element.getprevious() is not None:
+                del parent[0]
+    except etree.XMLSyntaxError as err:
+        line = err.lineno if err.lineno else None
+        message = err.msg if getattr(err, "msg", None) else str(err)
+        raise FormatError(
+            f"malformed XML: {message}",
+            source=source,
+            location=f"line {line}" if line else None,
+        ) from None
+    except _NotRdfError as err:
+        raise FormatError(
+            f"expected an rdf:RDF document, found root element <{err.tag}>",
+            source=source,
+            location=f"line {err.line}" if err.line else None,
+        ) from None
+    return raws, kinds
+
+
+def _collect(
+    element: etree._Element,
+    ident: str,
+    raws: dict[str, _Raw],
+    kinds: dict[str, tuple[str, int]],
+) -> None:
+    props: dict[str, list[str]] = {}
+    for child in element:
+        tag = child.tag
+        if not isinstance(tag, str):
+            continue
+        name = tag[tag.rfind("}") + 1 :]
+        if name not in _PROPERTIES:
+            continue
+        resource = child.get(_RDF_RESOURCE)
+        value = _local(resource) if resource is not None else (child.text or "").strip()
+        props.setdefault(name, []).append(value)
+    line = _line(element) or 0
+    known = raws.get(ident)
+    if known is not None:  # RDF merges repeated descriptions of one individual
+        for name, values in props.items():
+            known.props.setdefault(name, []).extend(values)
+    elif "taskContext" in props or "endTime" in props:
+        if ident in kinds:
+            props.setdefault("type", []).insert(0, kinds.pop(ident)[0])
+        raws[ident] = _Raw(ident, line, props)
+    else:
+        types = [t for t in props.get("type", ()) if t]
+        if types and types[0] not in _BULK_TYPES and ident not in kinds:
+            kinds[ident] = (types[0], line)
+
+
+@dataclass(slots=True)
+class _Fields:
+    """A validated candidate task, before the tree and outcome are known."""
+
+    raw: _Raw
+    type: str
+    context: str | None
+    goal_context: str | None
+    start: float
+    end: float
+    previous: str | None
+    next: str | None
+    success: bool | None
+    children: list[str]
+    objects: tuple[str, ...]
+    requests: tuple[str, ...]
+    results: tuple[str, ...]
+    raised: list[str]
+    caught: list[str]
+
+
+def _values(raw: _Raw, name: str) -> list[str]:
+    return [v for v in raw.props.get(name, ()) if v]
+
+
+def _single(raw: _Raw, name: str) -> str | None:
+    values = _values(raw, name)
+    if len(values) > 1:
+        raise _ProblemError(f"repeated {name}", f"expected one {name}, found {len(values)}")
+    return values[0] if values else None
+
+
+def _unique(values: list[str]) -> list[str]:
+    return list(dict.fromkeys(values))
+
+
+def _time(raw: _Raw, name: str) -> float:
+    value = _single(raw, name)
+    if value is None:
+        raise _ProblemError(f"missing {name}", f"expected a {name} on this task, found none")
+    try:
+        return parse_timepoint(value)
+    except ValueError:
+        raise _ProblemError(
+            "bad timepoint",
+            f"{name} {value!r}: expected 'timepoint_<seconds>' such as "
+            "'timepoint_1396512489' or 'timepoint_11.604'",
+        ) from None
+
+
+def _check(raw: _Raw, failure_classes: dict[str, str | None]) -> _Fields:
+    types = _values(raw, "type")
+    if not types:
+        raise _ProblemError("missing rdf:type", "expected an rdf:type on this task, found none")
+    start = _time(raw, "startTime")
+    end = _time(raw, "endTime")
+    if end < start:
+        raise _ProblemError(
+            "end before start", f"task ends before it starts: endTime {end!r} < startTime {start!r}"
+        )
+    success_text = _single(raw, "taskSuccess")
+    success: bool | None = None
+    if success_text is not None:
+        lowered = success_text.lower()
+        if lowered in ("true", "1"):
+            success = True
+        elif lowered in ("false", "0"):
+            success = False
+        else:
+            raise _ProblemError(
+                "bad taskSuccess", f"taskSuccess {success_text!r}: expected 'true' or 'false'"
+            )
+    raised = _unique(_values(raw, "eventFailure"))
+    caught = _unique(_values(raw, "caughtFailure"))
+    for failure in (*raised, *caught):
+        if failure_classes.get(failure) is None:
+            raise _ProblemError(
+                "undefined failure",
+                f"failure {failure!r} is not defined with an rdf:type in this file",
+            )
+    return _Fields(
+        raw=raw,
+        type=types[0],
+        context=_single(raw, "taskContext"),
+        goal_context=_single(raw, "goalContext"),
+        start=start,
+        end=end,
+        previous=_single(raw, "previousAction"),
+        next=_single(raw, "nextAction"),
+        success=success,
+        children=_unique(_values(raw, "subAction")),
+        objects=tuple(_unique(_values(raw, "objectActedOn"))),
+        requests=tuple(_unique(_values(raw, "perceptionRequest"))),
+        results=tuple(_unique(_values(raw, "perceptionResult"))),
+        raised=raised,
+        caught=caught,
+    )
+
+
+def _resolve(
+    raws: dict[str, _Raw], kinds: dict[str, tuple[str, int]], source: str, on_error: str
+) -> TaskLog:
+    skips = SkipCounter()
+
+    def problem(raw: _Raw, issue: _ProblemError) -> None:
+        if on_error == "raise":
+            raise RecordError(issue.message, source=source, location=raw.location) from None
+        skips.add(issue.reason, raw.location)
+
+    failure_ids: set[str] = set()
+    for raw in raws.values():
+        failure_ids.update(_values(raw, "eventFailure"))
+        failure_ids.update(_values(raw, "caughtFailure"))
+
+    failure_classes: dict[str, str | None] = {}
+    failure_rank: dict[str, int] = {}
+    for fid in failure_ids:
+        if fid in raws:
+            types = _values(raws[fid], "type")
+            failure_classes[fid] = types[0] if types else None
+            failure_rank[fid] = raws[fid].line
+        elif fid in kinds:
+            failure_classes[fid], failure_rank[fid] = kinds[fid]
+        else:
+            failure_classes[fid] = None
+
+    fields: dict[str, _Fields] = {}
+    for raw in raws.values():
+        if raw.id in failure_ids:
+            continue
+        try:
+            fields[raw.id] = _check(raw, failure_classes)
+        except _ProblemError as issue:
+            problem(raw, issue)
+
+    order = _post_order(fields, problem)
+
+    parents: dict[str, str] = {}
+    for ident, task in fields.items():  # document order: the first lister wins
+        for child in task.children:
+            parents.setdefault(child, ident)
+
+    escaped: dict[str, set[str]] = {}
+    seen: dict[str, set[str]] = {}
+    for ident in order:
+        task = fields[ident]
+        up = set(task.raised)
+        met = set(task.raised) | set(task.caught)
+        for child in task.children:
+            up |= escaped[child]
+            met |= seen[child]
+        up.difference_update(task.caught)
+        escaped[ident] = up
+        seen[ident] = met
+
+    tasks = []
+    for ident, task in fields.items():
+        classes = [
+            failure_classes[fid] or ""
+            for fid in sorted(seen[ident], key=lambda fid: (failure_rank.get(fid, 0), fid))
+        ]
+        succeeded = task.success if task.success is not None else not escaped[ident]
+        tasks.append(
+            Task(
+                id=ident,
+                type=task.type,
+                context=task.context,
+                start=task.start,
+                end=task.end,
+                outcome=Outcome(succeeded=succeeded, failures=tuple(dict.fromkeys(classes))),
+                source=source,
+                goal_context=task.goal_context,
+                parent=parents.get(ident),
+                subtasks=tuple(task.children),
+                previous=task.previous,
+                next=task.next,
+                objects=task.objects,
+                perception_requests=task.requests,
+                perception_results=task.results,
+            )
+        )
+    return TaskLog(source=source, tasks=tuple(tasks), skipped=skips.as_dict())
+
+
+def _post_order(
+    fields: dict[str, _Fields], problem: Callable[[_Raw, _ProblemError], None]
+) -> list[str]:
+    """Children before parents; drops subAction entries that are not tasks.
+
+    A task that lists one of its ancestors as a subAction is reported through
+    ``problem`` (which raises, or counts the skip); it is then removed and the walk
+    starts again, so the result is always acyclic.
+    """
+    for task in fields.values():
+        task.children = [child for child in task.children if child in fields]
+    while True:
+        cyclic = _find_cycle(fields)
+        if cyclic is None:
+            break
+        ident, ancestor = cyclic
+        problem(
+            fields[ident].raw,
+            _ProblemError(
+                "subAction cycle",
+                f"subAction {ancestor!r} is also an ancestor of this task (a cycle)",
+            ),
+        )
+        del fields[ident]
+        for task in fields.values():
+            task.children = [child for child in task.children if child != ident]
+    order: list[str] = []
+    done: set[str] = set()
+    for top in fields:
+        if top in done:
+            continue
+        stack: list[tuple[str, int]] = [(top, 0)]
+        while stack:
+            ident, index = stack.pop()
+            children = fields[ident].children
+            if index < len(children):
+                stack.append((ident, index + 1))
+                child = children[index]
+                if child not in done:
+                    stack.append((child, 0))
+            elif ident not in done:
+                done.add(ident)
+                order.append(ident)
+    return order
+
+
+def _find_cycle(fields: dict[str, _Fields]) -> tuple[str, str] | None:
+    """Return (task, its subAction that is also its ancestor), or None."""
+    state: dict[str, int] = {}  # 1 on the current path, 2 finished
+    for top in fields:
+        if top in state:
+            continue
+        state[top] = 1
+        stack: list[tuple[str, int]] = [(top, 0)]
+        while stack:
+            ident, index = stack[-1]
+            children = fields[ident].children
+            if index == len(children):
+                state[ident] = 2
+                stack.pop()
+                continue
+            stack[-1] = (ident, index + 1)
+            child = children[index]
+            mark = state.get(child)
+            if mark == 1:
+                return ident, child
+            if mark is None:
+                state[child] = 1
+                stack.append((child, 0))
+    return None

@@ -1,0 +1,663 @@
+"""Tests of the KnowRob / CRAM OWL task-log reader.
+
+Values asserted on the real logs were read by hand from the files (grep), not taken
+from the reader's output.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+from lxml import etree
+
+from robomem.errors import FormatError, RecordError, SourceNotFoundError, UsageError
+from robomem.io import knowrob
+from robomem.io.knowrob import TaskLog, parse_timepoint, read_tasks
+from robomem.model import Outcome
+
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "knowrob"
+PICK_AND_PLACE = DATA / "pick-and-place" / "cram_log.owl"
+TABLESETTING = DATA / "tablesetting" / "sim_exp1.owl"
+PANCAKE = DATA / "pancakemaking" / "pf_1.owl"
+
+KNOWROB = "http://knowrob.org/kb/knowrob.owl#"
+LOG = "http://knowrob.org/kb/cram_log.owl#"
+IAS_KNOWROB = "http://ias.cs.tum.edu/kb/knowrob.owl#"
+IAS_LOG = "http://ias.cs.tum.edu/kb/cram_log.owl#"
+
+
+def _needs(path: Path) -> Path:
+    if not path.is_file():
+        pytest.skip(f"shared KnowRob data not found at {path.resolve()}")
+    return path
+
+
+@pytest.fixture(scope="module")
+def pick_and_place() -> TaskLog:
+    return read_tasks(_needs(PICK_AND_PLACE))
+
+
+# ---------------------------------------------------------------- inline documents
+
+
+def owl(body: str, *, knowrob_ns: str = KNOWROB, log_ns: str = LOG, extra_dtd: str = "") -> str:
+    """A CRAM-style document: internal DTD entities, then the individuals in ``body``."""
+    return f"""<?xml version="1.0" encoding="utf-8"?>
+<!DOCTYPE rdf:RDF [
+    <!ENTITY xsd "http://www.w3.org/2001/XMLSchema#" >
+    <!ENTITY knowrob "{knowrob_ns}" >
+    <!ENTITY log "{log_ns}" >{extra_dtd}
+]>
+<rdf:RDF xmlns="{log_ns}"
+     xmlns:owl="http://www.w3.org/2002/07/owl#"
+     xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#"
+     xmlns:rdfs="http://www.w3.org/2000/01/rdf-schema#"
+     xmlns:knowrob="{knowrob_ns}"
+     xmlns:log="{log_ns}">
+    <owl:Class rdf:about="&knowrob;CRAMAction"/>
+{body}
+</rdf:RDF>
+"""
+
+
+def task(
+    ident: str,
+    *,
+    type: str = "CRAMAction",
+    context: str | None = "GRASP",
+    start: str | None = "timepoint_10",
+    end: str | None = "timepoint_20",
+    extra: str = "",
+    element: str = "namedIndividual",
+) -> str:
+    lines = [f'    <owl:{element} rdf:about="&log;{ident}">']
+    lines.append(f'        <rdf:type rdf:resource="&knowrob;{type}"/>')
+    if context is not None:
+        lines.append(
+            '        <knowrob:taskContext rdf:datatype="&xsd;string">'
+            f"{context}</knowrob:taskContext>"
+        )
+    if start is not None:
+        lines.append(f'        <knowrob:startTime rdf:resource="&log;{start}"/>')
+    if end is not None:
+        lines.append(f'        <knowrob:endTime rdf:resource="&log;{end}"/>')
+    if extra:
+        lines.append(extra)
+    lines.append(f"    </owl:{element}>")
+    return "\n".join(lines)
+
+
+def sub(*children: str) -> str:
+    return "\n".join(f'        <knowrob:subAction rdf:resource="&log;{c}"/>' for c in children)
+
+
+def raises(failure: str) -> str:
+    return f'        <knowrob:eventFailure rdf:resource="&log;{failure}"/>'
+
+
+def catches(failure: str) -> str:
+    return f'        <knowrob:caughtFailure rdf:resource="&log;{failure}"/>'
+
+
+def failure(ident: str, cls: str, at: str = "timepoint_15") -> str:
+    return f"""    <owl:namedIndividual rdf:about="&log;{ident}">
+        <rdf:type rdf:resource="&knowrob;{cls}"/>
+        <knowrob:startTime rdf:resource="&log;{at}"/>
+    </owl:namedIndividual>"""
+
+
+def write(tmp_path: Path, text: str, name: str = "cram_log.owl") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def line_of(text: str, needle: str) -> int:
+    return text[: text.index(needle)].count("\n") + 1
+
+
+# ---------------------------------------------------------------- timepoints
+
+
+@pytest.mark.parametrize(
+    ("name", "seconds"),
+    [
+        ("timepoint_1396512489", 1396512489.0),
+        ("timepoint_11.604", 11.604),
+        ("timepoint_1396512489.123", 1396512489.123),
+        ("timepoint_0", 0.0),
+    ],
+)
+def test_parse_timepoint(name: str, seconds: float) -> None:
+    assert parse_timepoint(name) == seconds
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["timepoint_", "timepoint_abc", "timepoint_-1", "timepoint_1e9", "timepoint_1.", "tp_12", ""],
+)
+def test_parse_timepoint_rejects(name: str) -> None:
+    with pytest.raises(ValueError, match="timepoint"):
+        parse_timepoint(name)
+
+
+# ---------------------------------------------------------------- the pick-and-place log
+
+
+def test_pick_and_place_cram_actions(pick_and_place: TaskLog) -> None:
+    actions = pick_and_place.select(type="CRAMAction")
+    assert len(actions) == 12
+    grasps = pick_and_place.select(type="CRAMAction", context="GRASP")
+    assert [(t.id, t.start, t.end) for t in grasps] == [
+        ("CRAMAction_487HDNIf", 1396512489.0, 1396512505.0),
+        ("CRAMAction_b4J5EATJ", 1396512783.0, 1396512809.0),
+        ("CRAMAction_Q3WbLQFi", 1396512859.0, 1396512877.0),
+    ]
+    putdowns = pick_and_place.select(context="PUTDOWN")
+    assert [(t.id, t.start, t.end) for t in putdowns] == [
+        ("CRAMAction_RSBNbTVb", 1396512584.0, 1396512603.0),
+        ("CRAMAction_AsmN7uyN", 1396512913.0, 1396512926.0),
+        ("CRAMAction_c379i19Q", 1396512941.0, 1396512966.0),
+        ("CRAMAction_DCyoz5pF", 1396512998.0, 1396513022.0),
+    ]
+
+
+def test_pick_and_place_task_rule(pick_and_place: TaskLog) -> None:
+    # 1427 individuals carry a knowrob:taskContext (grep -c); failures, designators,
+    # timepoints, images and objects are not tasks.
+    assert len(pick_and_place.tasks) == 1427
+    assert pick_and_place.skipped == {}
+    ids = pick_and_place.by_id()
+    assert len(ids) == 1427
+    for prefix in ("designator_", "timepoint_"):
+        assert not [i for i in ids if i.startswith(prefix)]
+    assert not [i for i in ids if "_failure_" in i or "_image_" in i or "_object_" in i]
+    assert pick_and_place.tasks[0].id == "WithFailureHandling_skMw3nCq"  # the first, line 95
+    assert all(t.source == str(PICK_AND_PLACE) for t in pick_and_place.tasks)
+
+
+def test_pick_and_place_grasp_details(pick_and_place: TaskLog) -> None:
+    grasp = pick_and_place.by_id()["CRAMAction_487HDNIf"]
+    assert grasp.type == "CRAMAction"
+    assert grasp.context == "GRASP"
+    assert grasp.duration == 16.0
+    assert grasp.objects == ("designator_8je1OA756UX3FK",)
+    assert grasp.subtasks == ("WithFailureHandling_xk8usIUS",)
+    assert grasp.previous == "WithFailureHandling_6RgklxVB"
+    assert grasp.next is None
+    # line 1165: WithFailureHandling_QbFKK5HC lists it as its third subAction
+    assert grasp.parent == "WithFailureHandling_QbFKK5HC"
+    parent = pick_and_place.by_id()["WithFailureHandling_QbFKK5HC"]
+    assert parent.subtasks == (
+        "WithFailureHandling_4PBk8Yr2",
+        "WithFailureHandling_6RgklxVB",
+        "CRAMAction_487HDNIf",
+    )
+    assert parent.previous == "WithFailureHandling_eA3YVPOC"
+
+
+def test_pick_and_place_perception(pick_and_place: TaskLog) -> None:
+    tasks = pick_and_place.by_id()
+    # lines 1768-1779 and 2070
+    assert tasks["UIMAPerception_xMr0Zuh7"].perception_requests == ("designator_9oyLgvGbW0j4qr",)
+    with_result = [
+        t for t in pick_and_place.tasks if "designator_8je1OA756UX3FK" in t.perception_results
+    ]
+    assert [t.id for t in with_result] == ["UIMAPerception_teoJMqBc"]  # line 773
+
+
+def test_pick_and_place_top_level(pick_and_place: TaskLog) -> None:
+    top = pick_and_place.by_id()["CRAMAction_KG1OHPHw"]
+    assert (top.context, top.start, top.end) == ("DEMO", 1396512425.0, 1396513242.0)
+    assert top.parent is None
+    assert top.subtasks == ("CRAMAction_xPY9fAsI",)
+    assert pick_and_place.by_id()["CRAMAction_xPY9fAsI"].parent == "CRAMAction_KG1OHPHw"
+
+
+def test_pick_and_place_failure_raised_and_caught(pick_and_place: TaskLog) -> None:
+    tasks = pick_and_place.by_id()
+    # line 1788: eventFailure PerformOnProcessModule_LFp2Qznv_failure_0, whose class
+    # (line 18293) is ObjectNotFound; line 1797: its parent catches it.
+    raiser = tasks["PerformOnProcessModule_LFp2Qznv"]
+    assert not raiser.outcome.succeeded
+    assert raiser.outcome.label == "failed"
+    assert raiser.outcome.failures == ("ObjectNotFound",)
+    assert raiser.parent == "WithFailureHandling_uYo8Exui"
+    catcher = tasks["WithFailureHandling_uYo8Exui"]
+    assert catcher.outcome.succeeded
+    assert catcher.outcome.failures == ("ObjectNotFound",)
+    assert catcher.subtasks == ("PerformOnProcessModule_LFp2Qznv",)
+    # line 5298-5299: a task that raises and catches its own failure recovered
+    own = tasks["WithFailureHandling_0gM7hliD"]
+    assert own.outcome == Outcome(succeeded=True, failures=("TFCacheError",))
+
+
+def test_pick_and_place_failure_classes(pick_and_place: TaskLog) -> None:
+    # The failure individuals (from line 18290) are of three classes; the first is
+    # ObjectNotFound, the first ManipulationPoseUnreachable follows, TFCacheError later.
+    seen = {name for t in pick_and_place.tasks for name in t.outcome.failures}
+    assert seen == {"ManipulationPoseUnreachable", "ObjectNotFound", "TFCacheError"}
+    top = pick_and_place.by_id()["CRAMAction_KG1OHPHw"]
+    assert top.outcome.failures == ("ObjectNotFound", "ManipulationPoseUnreachable", "TFCacheError")
+    # every failure is caught on its way up: the top-level actions all succeeded
+    assert all(t.outcome.succeeded for t in pick_and_place.select(type="CRAMAction"))
+    assert pick_and_place.select(type="CRAMAction", outcome="failed") == []
+
+
+def test_select_validates_outcome(pick_and_place: TaskLog) -> None:
+    with pytest.raises(UsageError, match="outcome"):
+        pick_and_place.select(outcome="Succeeded")
+
+
+# ---------------------------------------------------------------- simulation logs
+
+
+def test_tablesetting_relative_times_and_task_success() -> None:
+    log = read_tasks(_needs(TABLESETTING))
+    assert len(log.tasks) == 14
+    tasks = log.by_id()
+    touching = tasks["TouchingSituation_EvO7fYw7"]
+    assert (touching.type, touching.context) == ("TouchingSituation", "ContactKitchenTableCup")
+    assert (touching.start, touching.end) == (11.414, 14.437)
+    assert touching.next == "TouchingSituation_CktkKhx0"
+    # ExperimentMetaData lists the tasks as subActions but is not a task itself
+    assert touching.parent is None
+    grasp = tasks["GraspingSomething_0La8obMa"]
+    assert (grasp.context, grasp.start, grasp.end) == ("GraspCup", 13.887, 21.734)
+    assert grasp.objects == ("Cup_object_yYXWRWQpelZIFK",)
+    episode = tasks["PancakeEpisode_4EpcGCy5"]
+    assert (episode.start, episode.end) == (11.413, 35.487)
+    # every task says taskSuccess true
+    assert all(t.outcome.succeeded for t in log.tasks)
+
+
+def test_pancake_upper_case_named_individual() -> None:
+    log = read_tasks(_needs(PANCAKE))
+    assert len(log.tasks) == 14
+    first = log.tasks[0]
+    assert first.id == "TouchingSituation_t2lPtJjeoC36ORIq"
+    assert (first.start, first.end) == (11.604, 14.391)
+    assert log.by_id()["PancakeEpisode_ik6DwbP8fjcAU0mi"].end == 33.549
+    assert len(log.select(type="GraspingSomething", outcome="succeeded")) == 2
+
+
+# ---------------------------------------------------------------- inline: dialects
+
+
+def test_ias_namespace(tmp_path: Path) -> None:
+    text = owl(
+        task("CRAMAction_a", extra=sub("ArmMovement_b"))
+        + "\n"
+        + task("ArmMovement_b", type="ArmMovement", context="VOLUNTARY-BODY-MOVEMENT-ARMS"),
+        knowrob_ns=IAS_KNOWROB,
+        log_ns=IAS_LOG,
+    )
+    log = read_tasks(write(tmp_path, text))
+    assert [(t.id, t.type, t.context) for t in log.tasks] == [
+        ("CRAMAction_a", "CRAMAction", "GRASP"),
+        ("ArmMovement_b", "ArmMovement", "VOLUNTARY-BODY-MOVEMENT-ARMS"),
+    ]
+    assert log.by_id()["ArmMovement_b"].parent == "CRAMAction_a"
+
+
+def test_lower_and_upper_case_named_individual(tmp_path: Path) -> None:
+    text = owl(
+        task("CRAMAction_lower", element="namedIndividual")
+        + "\n"
+        + task("CRAMAction_upper", element="NamedIndividual", start="timepoint_11.5")
+    )
+    log = read_tasks(write(tmp_path, text))
+    assert [(t.id, t.start) for t in log.tasks] == [
+        ("CRAMAction_lower", 10.0),
+        ("CRAMAction_upper", 11.5),
+    ]
+
+
+def test_empty_designators(tmp_path: Path) -> None:
+    extra = "\n".join(
+        [
+            '        <knowrob:objectActedOn rdf:resource="&log;designator_empty"/>',
+            "        <knowrob:objectActedOn/>",
+            '        <knowrob:perceptionResult rdf:resource=""/>',
+            '        <knowrob:perceptionRequest rdf:resource="&log;designator_req"/>',
+        ]
+    )
+    body = "\n".join(
+        [
+            task("UIMAPerception_x", type="UIMAPerception", extra=extra),
+            '    <owl:namedIndividual rdf:about="&log;designator_empty"/>',
+            '    <owl:namedIndividual rdf:about="&log;designator_req">',
+            '        <rdf:type rdf:resource="&knowrob;CRAMDesignator"/>',
+            "    </owl:namedIndividual>",
+        ]
+    )
+    (only,) = read_tasks(write(tmp_path, owl(body))).tasks
+    assert only.objects == ("designator_empty",)
+    assert only.perception_results == ()
+    assert only.perception_requests == ("designator_req",)
+
+
+def test_point_events_and_metadata_are_not_tasks(tmp_path: Path) -> None:
+    body = "\n".join(
+        [
+            task("CRAMAction_a"),
+            # a start time alone (like a failure) does not make a task
+            '    <owl:namedIndividual rdf:about="&log;Event_point">',
+            '        <rdf:type rdf:resource="&knowrob;Event"/>',
+            '        <knowrob:startTime rdf:resource="&log;timepoint_12"/>',
+            "    </owl:namedIndividual>",
+            '    <owl:namedIndividual rdf:about="&log;ExperimentMetaData_m">',
+            '        <rdf:type rdf:resource="&knowrob;ExperimentMetaData"/>',
+            sub("CRAMAction_a"),
+            "    </owl:namedIndividual>",
+            '    <owl:namedIndividual rdf:about="&log;timepoint_10">',
+            '        <rdf:type rdf:resource="&knowrob;TimePoint"/>',
+            "    </owl:namedIndividual>",
+            # an end time without a context does make one
+            task("Event_span", type="Event", context=None),
+        ]
+    )
+    log = read_tasks(write(tmp_path, owl(body)))
+    assert [t.id for t in log.tasks] == ["CRAMAction_a", "Event_span"]
+    assert log.tasks[0].parent is None
+    assert log.tasks[1].context is None
+
+
+# ---------------------------------------------------------------- inline: outcomes
+
+
+def test_failure_caught_lower_down_recovers(tmp_path: Path) -> None:
+    body = "\n".join(
+        [
+            task("CRAMAction_top", extra=sub("WithFailureHandling_mid")),
+            task(
+                "WithFailureHandling_mid",
+                type="WithFailureHandling",
+                extra=sub("PerformOnProcessModule_leaf") + "\n" + catches("F_1"),
+            ),
+            task("PerformOnProcessModule_leaf", type="PerformOnProcessModule", extra=raises("F_1")),
+            failure("F_1", "ObjectNotFound"),
+        ]
+    )
+    tasks = read_tasks(write(tmp_path, owl(body))).by_id()
+    assert tasks["PerformOnProcessModule_leaf"].outcome.label == "failed"
+    assert tasks["WithFailureHandling_mid"].outcome.label == "succeeded"
+    assert tasks["CRAMAction_top"].outcome.label == "succeeded"
+    for ident in tasks:
+        assert tasks[ident].outcome.failures == ("ObjectNotFound",)
+    assert tasks["PerformOnProcessModule_leaf"].parent == "WithFailureHandling_mid"
+
+
+def test_failure_not_caught_fails_every_ancestor(tmp_path: Path) -> None:
+    body = "\n".join(
+        [
+            task("CRAMAction_top", extra=sub("CRAMPerform_mid", "CRAMPerform_sibling")),
+            task("CRAMPerform_mid", type="CRAMPerform", extra=sub("PerformOnProcessModule_leaf")),
+            task("CRAMPerform_sibling", type="CRAMPerform"),
+            task("PerformOnProcessModule_leaf", type="PerformOnProcessModule", extra=raises("F_1")),
+            failure("F_1", "ManipulationPoseUnreachable"),
+        ]
+    )
+    log = read_tasks(write(tmp_path, owl(body)))
+    tasks = log.by_id()
+    for ident in ("PerformOnProcessModule_leaf", "CRAMPerform_mid", "CRAMAction_top"):
+        assert not tasks[ident].outcome.succeeded, ident
+        assert tasks[ident].outcome.failures == ("ManipulationPoseUnreachable",)
+    assert tasks["CRAMPerform_sibling"].outcome == Outcome(succeeded=True)
+    assert [t.id for t in log.select(outcome="succeeded")] == ["CRAMPerform_sibling"]
+
+
+def test_failure_caught_at_the_top_only(tmp_path: Path) -> None:
+    body = "\n".join(
+        [
+            task(
+                "WithFailureHandling_top",
+                type="WithFailureHandling",
+                extra=sub("CRAMPerform_mid", "CRAMPerform_other") + "\n" + catches("F_1"),
+            ),
+            task("CRAMPerform_mid", type="CRAMPerform", extra=raises("F_1")),
+            task("CRAMPerform_other", type="CRAMPerform", extra=raises("F_2")),
+            failure("F_2", "TFCacheError"),
+            failure("F_1", "ObjectNotFound"),
+        ]
+    )
+    tasks = read_tasks(write(tmp_path, owl(body))).by_id()
+    assert not tasks["CRAMPerform_mid"].outcome.succeeded
+    # F_2 is not caught by the top, so the top failed; classes in failure-individual order
+    top = tasks["WithFailureHandling_top"]
+    assert top.outcome == Outcome(succeeded=False, failures=("TFCacheError", "ObjectNotFound"))
+
+
+def test_repeated_failure_classes_listed_once(tmp_path: Path) -> None:
+    body = "\n".join(
+        [
+            task(
+                "WithFailureHandling_top",
+                type="WithFailureHandling",
+                extra=sub("CRAMPerform_a", "CRAMPerform_b")
+                + "\n"
+                + catches("F_1")
+                + "\n"
+                + catches("F_2"),
+            ),
+            task("CRAMPerform_a", type="CRAMPerform", extra=raises("F_1")),
+            task("CRAMPerform_b", type="CRAMPerform", extra=raises("F_2")),
+            failure("F_1", "ObjectNotFound"),
+            failure("F_2", "ObjectNotFound"),
+        ]
+    )
+    top = read_tasks(write(tmp_path, owl(body))).by_id()["WithFailureHandling_top"]
+    assert top.outcome == Outcome(succeeded=True, failures=("ObjectNotFound",))
+
+
+def test_task_success_decides(tmp_path: Path) -> None:
+    false = '        <knowrob:taskSuccess rdf:datatype="&xsd;boolean">false</knowrob:taskSuccess>'
+    true = '        <knowrob:taskSuccess rdf:datatype="&xsd;boolean">true</knowrob:taskSuccess>'
+    body = "\n".join(
+        [
+            task("GraspingSomething_no", type="GraspingSomething", extra=false),
+            task(
+                "GraspingSomething_yes", type="GraspingSomething", extra=true + "\n" + raises("F")
+            ),
+            failure("F", "ObjectNotFound"),
+        ]
+    )
+    tasks = read_tasks(write(tmp_path, owl(body))).by_id()
+    assert tasks["GraspingSomething_no"].outcome == Outcome(succeeded=False)
+    assert tasks["GraspingSomething_yes"].outcome == Outcome(
+        succeeded=True, failures=("ObjectNotFound",)
+    )
+
+
+def test_bad_task_success(tmp_path: Path) -> None:
+    maybe = '        <knowrob:taskSuccess rdf:datatype="&xsd;boolean">maybe</knowrob:taskSuccess>'
+    text = owl(task("GraspingSomething_x", extra=maybe))
+    path = write(tmp_path, text)
+    with pytest.raises(RecordError, match="taskSuccess 'maybe'"):
+        read_tasks(path)
+    line = line_of(text, 'rdf:about="&log;GraspingSomething_x"')
+    assert read_tasks(path, on_error="skip").skipped == {
+        "bad taskSuccess": (1, f"line {line} (GraspingSomething_x)")
+    }
+
+
+def test_undefined_failure(tmp_path: Path) -> None:
+    path = write(tmp_path, owl(task("CRAMPerform_x", extra=raises("F_nowhere"))))
+    with pytest.raises(RecordError, match="F_nowhere"):
+        read_tasks(path)
+
+
+# ---------------------------------------------------------------- inline: bad input
+
+
+def test_end_before_start(tmp_path: Path) -> None:
+    text = owl(
+        "\n".join(
+            [
+                task("CRAMAction_good"),
+                task("CRAMAction_bad", start="timepoint_30", end="timepoint_20"),
+                task("CRAMAction_worse", start="timepoint_40.5", end="timepoint_40.25"),
+            ]
+        )
+    )
+    path = write(tmp_path, text, "backwards.owl")
+    line = line_of(text, 'rdf:about="&log;CRAMAction_bad"')
+    with pytest.raises(RecordError) as info:
+        read_tasks(path)
+    message = str(info.value)
+    assert "backwards.owl" in message
+    assert f"line {line}" in message
+    assert "CRAMAction_bad" in message
+    assert "ends before it starts" in message
+    assert info.value.source == str(path)
+    assert info.value.location == f"line {line} (CRAMAction_bad)"
+
+    log = read_tasks(path, on_error="skip")
+    assert [t.id for t in log.tasks] == ["CRAMAction_good"]
+    assert log.skipped == {"end before start": (2, f"line {line} (CRAMAction_bad)")}
+
+
+def test_equal_start_and_end_is_allowed(tmp_path: Path) -> None:
+    path = write(tmp_path, owl(task("CRAMAction_a", start="timepoint_5", end="timepoint_5")))
+    assert read_tasks(path).tasks[0].duration == 0.0
+
+
+@pytest.mark.parametrize("bad", ["timepoint_abc", "timepoint_12:30", "time_12"])
+def test_bad_timepoint(tmp_path: Path, bad: str) -> None:
+    text = owl(task("CRAMAction_a", end=bad))
+    path = write(tmp_path, text)
+    with pytest.raises(RecordError, match=f"endTime '{bad}'.*expected 'timepoint_<seconds>'"):
+        read_tasks(path)
+    log = read_tasks(path, on_error="skip")
+    assert log.tasks == ()
+    line = line_of(text, 'rdf:about="&log;CRAMAction_a"')
+    assert log.skipped == {"bad timepoint": (1, f"line {line} (CRAMAction_a)")}
+
+
+@pytest.mark.parametrize(
+    ("missing", "start", "end"),
+    [("startTime", None, "timepoint_20"), ("endTime", "timepoint_10", None)],
+)
+def test_missing_time(tmp_path: Path, missing: str, start: str | None, end: str | None) -> None:
+    text = owl(task("CRAMAction_a", start=start, end=end) + "\n" + task("CRAMAction_b"))
+    path = write(tmp_path, text)
+    with pytest.raises(RecordError, match=f"CRAMAction_a.*expected a {missing}"):
+        read_tasks(path)
+    log = read_tasks(path, on_error="skip")
+    assert [t.id for t in log.tasks] == ["CRAMAction_b"]
+    assert list(log.skipped) == [f"missing {missing}"]
+
+
+def test_repeated_start_time(tmp_path: Path) -> None:
+    extra = '        <knowrob:startTime rdf:resource="&log;timepoint_11"/>'
+    path = write(tmp_path, owl(task("CRAMAction_a", extra=extra)))
+    with pytest.raises(RecordError, match="expected one startTime, found 2"):
+        read_tasks(path)
+
+
+def test_subaction_cycle(tmp_path: Path) -> None:
+    body = "\n".join(
+        [
+            task("CRAMAction_a", extra=sub("CRAMAction_b")),
+            task("CRAMAction_b", extra=sub("CRAMAction_a")),
+            task("CRAMAction_c"),
+        ]
+    )
+    path = write(tmp_path, owl(body))
+    with pytest.raises(RecordError, match="cycle"):
+        read_tasks(path)
+    log = read_tasks(path, on_error="skip")
+    assert log.skipped["subAction cycle"][0] == 1
+    assert len(log.tasks) == 2
+    assert "CRAMAction_c" in log.by_id()
+
+
+def test_malformed_xml(tmp_path: Path) -> None:
+    text = owl(task("CRAMAction_a")).replace("</owl:namedIndividual>", "</owl:namedIndividul>")
+    path = write(tmp_path, text, "broken_log.owl")
+    line = line_of(text, "</owl:namedIndividul>")
+    for on_error in ("raise", "skip"):
+        with pytest.raises(FormatError) as info:
+            read_tasks(path, on_error=on_error)
+        message = str(info.value)
+        assert "broken_log.owl" in message
+        assert f"line {line}" in message
+        assert "malformed XML" in message
+
+
+def test_truncated_file(tmp_path: Path) -> None:
+    text = owl(task("CRAMAction_a"))
+    path = write(tmp_path, text[: text.index("<knowrob:endTime")], "cut.owl")
+    with pytest.raises(FormatError, match=r"cut\.owl, line \d+: malformed XML"):
+        read_tasks(path)
+
+
+def test_not_rdf(tmp_path: Path) -> None:
+    path = write(tmp_path, '<?xml version="1.0"?>\n<tasks><task/></tasks>\n', "plain.xml")
+    with pytest.raises(FormatError, match="expected an rdf:RDF document"):
+        read_tasks(path)
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    path = tmp_path / "nowhere" / "cram_log.owl"
+    with pytest.raises(SourceNotFoundError, match=r"cram_log\.owl") as info:
+        read_tasks(path)
+    assert isinstance(info.value, FileNotFoundError)
+
+
+def test_directory_is_not_a_log(tmp_path: Path) -> None:
+    with pytest.raises(FormatError, match="directory"):
+        read_tasks(tmp_path)
+
+
+def test_on_error_is_checked(tmp_path: Path) -> None:
+    with pytest.raises(UsageError, match="on_error"):
+        read_tasks(tmp_path / "x.owl", on_error="ignore")
+
+
+def test_external_entities_are_not_read(tmp_path: Path) -> None:
+    secret = tmp_path / "secret.txt"
+    secret.write_text("SECRET-CONTEXT", encoding="utf-8")
+    dtd = f'\n    <!ENTITY secret SYSTEM "{secret.as_uri()}" >'
+    text = owl(task("CRAMAction_a", context="&secret;"), extra_dtd=dtd)
+    path = write(tmp_path, text)
+    try:
+        log = read_tasks(path)
+    except FormatError:
+        return  # refusing the document is fine
+    assert all("SECRET" not in (t.context or "") for t in log.tasks)
+
+
+# ---------------------------------------------------------------- streaming
+
+
+def test_streaming_drops_what_it_has_read(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    n_designators = 20_000
+    designators = "\n".join(
+        f'    <owl:namedIndividual rdf:about="&log;designator_{i:08d}">\n'
+        '        <rdf:type rdf:resource="&knowrob;CRAMDesignator"/>\n'
+        f'        <knowrob:equationTime rdf:resource="&log;timepoint_{i}"/>\n'
+        "    </owl:namedIndividual>"
+        for i in range(n_designators)
+    )
+    body = task("CRAMAction_first") + "\n" + designators + "\n" + task("CRAMAction_last")
+    path = write(tmp_path, owl(body), "big.owl")
+
+    widest = 0
+    collect = knowrob._collect
+
+    def spy(element: etree._Element, *args: Any, **kwargs: Any) -> None:
+        nonlocal widest
+        parent = element.getparent()
+        assert parent is not None
+        widest = max(widest, len(parent))
+        return collect(element, *args, **kwargs)
+
+    monkeypatch.setattr(knowrob, "_collect", spy)
+    log = read_tasks(path)
+    assert [t.id for t in log.tasks] == ["CRAMAction_first", "CRAMAction_last"]
+    # rdf:RDF holds the current individual and the siblings the parser has read ahead
+    # (one input block), never the 20 000 already streamed past
+    assert widest < n_designators // 20
