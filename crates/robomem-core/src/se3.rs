@@ -126,20 +126,23 @@ pub fn rotate(q: &Quat, v: &[f64; 3]) -> [f64; 3] {
 
 /// Spherical linear interpolation along the shorter arc; `alpha` in `[0, 1]`.
 pub fn slerp(a: &Quat, b: &Quat, alpha: f64) -> Quat {
-    let mut dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
+    let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3];
     let mut b = *b;
     if dot < 0.0 {
         // q and −q are the same rotation; take the shorter way round.
         b = [-b[0], -b[1], -b[2], -b[3]];
-        dot = -dot;
     }
-    let (wa, wb) = if dot > 0.9995 {
-        // Nearly parallel: sin θ → 0, linear interpolation is exact to rounding.
+    // The angle Ω between a and b on the unit 4-sphere, from the chord lengths
+    // |a − b| and |a + b|: accurate for tiny angles, where acos(dot) is not.
+    let diff = norm(&[a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3]]);
+    let sum = norm(&[a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]]);
+    let omega = 2.0 * diff.atan2(sum);
+    let (wa, wb) = if omega < 1e-12 {
+        // sin(kΩ)/sin Ω = k to within Ω²: linear weights are exact in f64.
         (1.0 - alpha, alpha)
     } else {
-        let theta = dot.clamp(-1.0, 1.0).acos();
-        let s = theta.sin();
-        (((1.0 - alpha) * theta).sin() / s, (alpha * theta).sin() / s)
+        let s = omega.sin();
+        (((1.0 - alpha) * omega).sin() / s, (alpha * omega).sin() / s)
     };
     normalize(&[
         wa * a[0] + wb * b[0],
@@ -196,6 +199,16 @@ mod tests {
         let i = a.compose(&a.inverse());
         assert!(close(&i.t, &[0.0; 3], 1e-15));
         assert!(close(&i.q, &[0.0, 0.0, 0.0, 1.0], 1e-15));
+    }
+
+    #[test]
+    fn slerp_is_exact_for_small_angles() {
+        // Interpolated angles must be proportional even for steps of a millidegree.
+        for &angle in &[1e-3, 1e-5, 1e-8] {
+            let q = slerp(&about_z(0.0), &about_z(angle), 0.3);
+            let got = 2.0 * q[2].atan2(q[3]);
+            assert!((got - 0.3 * angle).abs() <= 1e-18 + 1e-13 * angle, "{angle}: {got}");
+        }
     }
 
     #[test]
