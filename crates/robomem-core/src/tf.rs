@@ -384,7 +384,7 @@ impl TransformBuffer {
                     secs(first),
                     secs(last),
                     secs(by),
-                    if hold > 0 {
+                    if hold > 0 && t > last {
                         format!(", more than the {:.6} s hold allowed", secs(hold))
                     } else {
                         String::new()

@@ -1,0 +1,427 @@
+"""The ``robomem`` command.
+
+Every command is a thin layer over the Python API: what it prints, the API returns.
+Errors a user can cause end the command with a one-line message and exit status 1,
+never a traceback; progress bars go to stderr, results to stdout.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from robomem._core import TransformBuffer
+from robomem._skips import SkipCounter, describe_skips
+from robomem.errors import RobomemError, SourceNotFoundError, UsageError
+from robomem.extract import extract_trajectories, sample_stamps, sample_stamps_ns
+from robomem.io.knowrob import read_tasks
+from robomem.io.motion import detect_motion_kind, load_buffer
+from robomem.io.store import write_episodes
+from robomem.model import Outcome, Task
+
+__all__ = ["Experiment", "app", "find_experiments", "main"]
+
+app = typer.Typer(
+    name="robomem",
+    help="Robots learning from their own episodic memories.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+_err = Console(stderr=True)
+_out = Console(soft_wrap=True, highlight=False)
+
+
+class OnErrorChoice(str, Enum):
+    """What to do with a bad record."""
+
+    raise_ = "raise"
+    skip = "skip"
+
+
+class OutcomeChoice(str, Enum):
+    """A task outcome."""
+
+    succeeded = "succeeded"
+    failed = "failed"
+
+
+class ModeChoice(str, Enum):
+    """How to write into an existing episode store."""
+
+    append = "append"
+    overwrite = "overwrite"
+    error = "error"
+
+
+T = TypeVar("T")
+
+
+def _run(action: Callable[[], T]) -> T:
+    """Runs a command body, turning robomem's errors into a message and exit code 1."""
+    try:
+        return action()
+    except RobomemError as err:
+        _err.print(f"[bold red]error:[/] {err}", markup=True, highlight=False)
+        raise typer.Exit(1) from None
+
+
+@contextmanager
+def _progress() -> Iterator[Progress]:
+    bar = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=_err,
+        transient=True,
+        disable=not _err.is_terminal,
+    )
+    with bar:
+        yield bar
+
+
+# --- tasks -------------------------------------------------------------------------------
+
+
+def _fmt_time(t: float) -> str:
+    return f"{t:.3f}"
+
+
+def _task_record(task: Task) -> dict[str, Any]:
+    return {
+        "id": task.id,
+        "type": task.type,
+        "context": task.context,
+        "start": task.start,
+        "end": task.end,
+        "outcome": task.outcome.label,
+        "failures": list(task.outcome.failures),
+        "parent": task.parent,
+    }
+
+
+@app.command()
+def tasks(
+    log: Annotated[Path, typer.Argument(help="A KnowRob/CRAM task log (cram_log.owl).")],
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object a line.")] = False,
+    type_: Annotated[str | None, typer.Option("--type", help="Only this rdf:type.")] = None,
+    context: Annotated[str | None, typer.Option(help="Only this taskContext, e.g. GRASP.")] = None,
+    outcome: Annotated[OutcomeChoice | None, typer.Option(help="Only this outcome.")] = None,
+    on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad tasks.")] = (
+        OnErrorChoice.raise_
+    ),
+) -> None:
+    """List the tasks of a task log, one a line.
+
+    Columns: id, type, context, start, end (seconds), outcome, failure classes, parent.
+    """
+
+    def body() -> None:
+        result = read_tasks(log, on_error=on_error.value)
+        chosen = result.select(
+            type=type_, context=context, outcome=outcome.value if outcome else None
+        )
+        if as_json:
+            for task in chosen:
+                print(json.dumps(_task_record(task)))
+        else:
+            rows = [
+                [
+                    t.id,
+                    t.type,
+                    t.context or "-",
+                    _fmt_time(t.start),
+                    _fmt_time(t.end),
+                    t.outcome.label,
+                    ",".join(t.outcome.failures) or "-",
+                    t.parent or "-",
+                ]
+                for t in chosen
+            ]
+            header = ["id", "type", "context", "start", "end", "outcome", "failures", "parent"]
+            _print_columns(header, rows)
+        if result.skipped:
+            _err.print(describe_skips(result.skipped), highlight=False)
+
+    _run(body)
+
+
+def _print_columns(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    widths = [max([len(h), *(len(r[i]) for r in rows)]) for i, h in enumerate(header)]
+    for row in [list(header), *rows]:
+        print("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
+
+
+# --- trajectory --------------------------------------------------------------------------
+
+
+def _chain_window(buffer: TransformBuffer, frame: str, reference: str) -> tuple[int, int]:
+    """The stamps (ns) between which every moving edge of the chain has data."""
+    lo, hi = -(2**62), 2**62
+    first, last = lo, hi
+    moving = False
+    for parent, child in buffer.chain(frame, reference):
+        if buffer.is_static(child):
+            continue
+        stamps = buffer.chain_stamps(child, parent, lo, hi)
+        first, last = max(first, int(stamps[0])), min(last, int(stamps[-1]))
+        moving = True
+    if not moving:
+        raise UsageError(
+            f"every edge between '{frame}' and '{reference}' is static: give --from and --to"
+        )
+    if first > last:
+        raise UsageError(
+            f"the edges between '{frame}' and '{reference}' have no time in common"
+        )
+    return first, last
+
+
+@app.command()
+def trajectory(
+    sources: Annotated[
+        list[Path], typer.Argument(help="Motion logs: tf.json (plain or gzip), .bag, ROS 2 bag.")
+    ],
+    frame: Annotated[str, typer.Option(help="The moving frame, e.g. r_wrist_roll_link.")],
+    reference: Annotated[str, typer.Option(help="The frame to express it in, e.g. base_link.")],
+    start: Annotated[float | None, typer.Option("--from", help="Start, seconds.")] = None,
+    end: Annotated[float | None, typer.Option("--to", help="End, seconds.")] = None,
+    rate: Annotated[float | None, typer.Option(help="Resample at this many Hz.")] = None,
+    csv: Annotated[bool, typer.Option("--csv", help="Comma-separated, full precision.")] = False,
+    on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad records.")] = (
+        OnErrorChoice.raise_
+    ),
+) -> None:
+    """Print the trajectory of FRAME in REFERENCE: one row a stamp, t,x,y,z,qx,qy,qz,qw.
+
+    Rows are at the stamps at which the chain between the frames changed (or at RATE
+    Hz), from --from to --to (default: the time the whole chain has data).
+    """
+
+    def body() -> None:
+        buffer, skipped = load_buffer(sources, on_error=on_error.value)
+        if start is None or end is None:
+            first, last = _chain_window(buffer, frame, reference)
+            t0 = first if start is None else round(start * 1e6) * 1000
+            t1 = last if end is None else round(end * 1e6) * 1000
+            stamps = sample_stamps_ns(buffer, frame, reference, t0, t1, rate=rate)
+        else:
+            stamps = sample_stamps(buffer, frame, reference, start, end, rate=rate)
+        poses = buffer.lookup_many_ns(frame, reference, stamps)
+        times = stamps / 1e9
+        header = "t,x,y,z,qx,qy,qz,qw"
+        lines = [header if csv else header.replace(",", " ")]
+        for t, pose in zip(times, poses, strict=True):
+            if csv:
+                lines.append(",".join([repr(float(t)), *(repr(float(v)) for v in pose)]))
+            else:
+                lines.append(" ".join([f"{t:.6f}", *(f"{v:.6f}" for v in pose)]))
+        sys.stdout.write("\n".join(lines) + "\n")
+        if skipped:
+            _err.print(describe_skips(skipped.as_dict()), highlight=False)
+
+    _run(body)
+
+
+# --- ingest ------------------------------------------------------------------------------
+
+_BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+_TFJSON_SUFFIXES = (".json", ".json.gz", ".jsonl", ".jsonl.gz")
+
+
+def _is_motion_name(name: str) -> bool:
+    return name.endswith(_BAG_SUFFIXES) or (
+        name.startswith("tf") and name.endswith(_TFJSON_SUFFIXES)
+    )
+
+
+@dataclass
+class Experiment:
+    """One run: its task logs and its motion logs."""
+
+    name: str
+    task_logs: list[Path] = field(default_factory=list)
+    motion_logs: list[Path] = field(default_factory=list)
+
+
+def _is_xml(path: Path) -> bool:
+    with path.open("rb") as f:
+        return f.read(256).lstrip().startswith(b"<")
+
+
+def find_experiments(paths: Sequence[Path]) -> list[Experiment]:
+    """Group the paths a user named into experiments.
+
+    A folder is one experiment: its ``*.owl`` task logs, and its motion logs
+    (``tf*.json`` and ``tf*.json.gz`` as CRAM wrote them, ``*.bag``, ``*.mcap``,
+    ``*.db3``, and ROS 2 bag folders, i.e. those holding ``metadata.yaml``); other files
+    are not read. A folder that is itself a ROS 2 bag is a motion log.
+    Files named directly together form one more experiment, each told apart by its
+    content (XML is a task log, anything else must be a motion log).
+    """
+    experiments: list[Experiment] = []
+    loose = Experiment(name="(files)")
+    for path in paths:
+        if not path.exists():
+            raise SourceNotFoundError("no such file or folder", source=str(path))
+        if path.is_dir() and not (path / "metadata.yaml").exists():
+            exp = Experiment(name=str(path))
+            for child in sorted(path.iterdir()):
+                if child.is_dir():
+                    if (child / "metadata.yaml").exists():
+                        exp.motion_logs.append(child)
+                elif child.suffix == ".owl":
+                    exp.task_logs.append(child)
+                elif _is_motion_name(child.name) and not _inside_bag_folder(child):
+                    exp.motion_logs.append(child)
+            if not exp.motion_logs:
+                raise UsageError(f"{path}: no motion log (tf.json, .bag, .mcap, ROS 2 bag) in it")
+            experiments.append(exp)
+        elif path.is_file() and _is_xml(path):
+            loose.task_logs.append(path)
+        else:
+            detect_motion_kind(path)
+            loose.motion_logs.append(path)
+    if loose.task_logs or loose.motion_logs:
+        if not loose.motion_logs:
+            raise UsageError("task logs were given without a motion log to go with them")
+        experiments.append(loose)
+    return experiments
+
+
+def _inside_bag_folder(path: Path) -> bool:
+    return (path.parent / "metadata.yaml").exists()
+
+
+def _parse_window(text: str) -> tuple[float, float]:
+    try:
+        a, b = (float(part) for part in text.split(":"))
+    except ValueError:
+        raise UsageError(f"--window takes START:END in seconds, got {text!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b) and b >= a):
+        raise UsageError(f"--window {text!r}: expected finite START <= END")
+    return a, b
+
+
+def _window_tasks(windows: Sequence[tuple[float, float]], context: str | None) -> list[Task]:
+    return [
+        Task(
+            id=f"window_{k}",
+            type="TimeWindow",
+            context=context,
+            start=a,
+            end=b,
+            outcome=Outcome(succeeded=True),
+        )
+        for k, (a, b) in enumerate(windows)
+    ]
+
+
+@app.command()
+def ingest(
+    sources: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Experiment folders (task log + motion logs), or a bag plus an OWL log, "
+            "or a bag alone with --window."
+        ),
+    ],
+    frame: Annotated[str, typer.Option(help="The moving frame, e.g. r_wrist_roll_link.")],
+    reference: Annotated[str, typer.Option(help="The frame to express it in, e.g. base_link.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The episode store folder.")],
+    task: Annotated[
+        str | None, typer.Option(help="Only tasks of this taskContext, e.g. GRASP.")
+    ] = None,
+    type_: Annotated[str | None, typer.Option("--type", help="Only this rdf:type.")] = None,
+    outcome: Annotated[OutcomeChoice | None, typer.Option(help="Only this outcome.")] = None,
+    window: Annotated[
+        list[str] | None,
+        typer.Option(help="START:END seconds; for motion logs without a task log. Repeatable."),
+    ] = None,
+    lookback: Annotated[
+        float, typer.Option(help="Seconds an edge's latest transform stays in force.")
+    ] = 1.0,
+    rate: Annotated[float | None, typer.Option(help="Resample at this many Hz.")] = None,
+    mode: Annotated[ModeChoice, typer.Option(help="How to write into an existing store.")] = (
+        ModeChoice.append
+    ),
+    on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad records.")] = (
+        OnErrorChoice.raise_
+    ),
+) -> None:
+    """Extract per-task trajectories of FRAME in REFERENCE into an episode store."""
+
+    def body() -> None:
+        windows = [_parse_window(w) for w in window or []]
+        experiments = find_experiments(sources)
+        trajectories = []
+        skipped = SkipCounter()
+        table = Table("experiment", "tasks", "extracted", "skipped", title="ingested")
+        with _progress() as bar:
+            job = bar.add_task("ingesting", total=len(experiments))
+            for exp in experiments:
+                bar.update(job, description=f"reading {exp.name}")
+                if exp.task_logs and windows:
+                    raise UsageError(
+                        f"{exp.name}: has a task log; --window is for motion logs without one"
+                    )
+                if not exp.task_logs and not windows:
+                    raise UsageError(
+                        f"{exp.name}: no task log (*.owl); give --window START:END to cut "
+                        "the motion log into episodes"
+                    )
+                chosen: list[Task] = []
+                for log_path in exp.task_logs:
+                    log = read_tasks(log_path, on_error=on_error.value)
+                    skipped.merge(log.skipped)
+                    chosen += log.select(
+                        type=type_, context=task, outcome=outcome.value if outcome else None
+                    )
+                if windows:
+                    chosen = _window_tasks(windows, task)
+                buffer, motion_skips = load_buffer(exp.motion_logs, on_error=on_error.value)
+                skipped.merge(motion_skips.as_dict())
+                result = extract_trajectories(
+                    chosen,
+                    buffer,
+                    frame=frame,
+                    reference=reference,
+                    lookback=lookback,
+                    rate=rate,
+                    sources=[str(p) for p in exp.motion_logs],
+                    on_error=on_error.value,
+                )
+                skipped.merge(result.skipped)
+                trajectories += result.trajectories
+                n_skip = len(chosen) - len(result.trajectories)
+                table.add_row(exp.name, str(len(chosen)), str(len(result.trajectories)), str(n_skip))
+                bar.advance(job)
+        written = write_episodes(output, trajectories, mode=mode.value)
+        _out.print(table)
+        points = sum(len(t) for t in trajectories)
+        where = written[0] if written else output
+        _out.print(f"wrote {len(trajectories)} trajectories ({points} points) to {where}")
+        if skipped:
+            _err.print(describe_skips(skipped.as_dict()), highlight=False)
+
+    _run(body)
+
+
+def main() -> None:
+    """Entry point of the ``robomem`` script."""
+    np.set_printoptions(precision=6, suppress=True)
+    app()
