@@ -1,0 +1,720 @@
+"""The episode store: trajectories and their metadata in a folder of Parquet files.
+
+A store is a folder holding a manifest ``_robomem_store.json`` (format name and
+version) and part files ``part-<utc timestamp>-<uuid8>.parquet``. Every call of
+:func:`write_episodes` adds exactly one part file, written to a hidden temporary file
+in the same folder, flushed to disk and then renamed into place with
+:func:`os.replace`. A reader therefore sees each write completely or not at all, and
+two processes appending at the same time never touch the same file. Readers list the
+part files whose names match the pattern above, sorted by name; the timestamp in the
+name makes that the order in which they were written. Temporary files (hidden, ending
+in ``.tmp``) and anything else in the folder are ignored.
+
+Schema of a part file, one row per trajectory:
+
+============== ========================================= ==================================
+column         Arrow type                                content
+============== ========================================= ==================================
+episode_id     string                                    ``meta["task_id"]`` when it is a
+                                                         string, else a random uuid (hex)
+frame          string                                    :attr:`Trajectory.frame`
+reference      string                                    :attr:`Trajectory.reference`
+times          list<float64>                             ``times``, n values
+positions      list<fixed_size_list<float64, 3>>         ``positions``, n rows of x, y, z
+orientations   list<fixed_size_list<float64, 4>>, null   ``orientations`` (x, y, z, w), or
+                                                         null when there are none
+meta_json      string                                    ``meta`` as JSON, sorted keys
+task_id        string, null                              promoted from ``meta``
+task_type      string, null                              promoted from ``meta``
+context        string, null                              promoted from ``meta``
+outcome        string, null                              promoted from ``meta``
+start          float64, null                             promoted from ``meta``
+end            float64, null                             promoted from ``meta``
+============== ========================================= ==================================
+
+The promoted columns exist so that a store can be queried (with pyarrow, DuckDB,
+Polars, or the ``where`` argument of :func:`read_episodes`) without parsing JSON; the
+string columns hold the meta value when it is a string and are null otherwise, except
+``outcome``, which also takes ``"succeeded"``/``"failed"`` from a boolean or from a
+mapping with a boolean ``"succeeded"`` entry. ``start`` and ``end`` hold numeric meta
+values. ``meta_json`` is the only source of ``meta`` on reading.
+
+Round trip. Floats are stored as IEEE-754 doubles, so times, positions and
+orientations come back bit for bit (``-0.0`` included). ``meta`` must be
+JSON-compatible: mappings with string keys, lists, strings, integers, finite floats,
+booleans and None. It comes back equal, with two changes that JSON makes: tuples come
+back as lists and mappings as dicts. Anything else (NaN, infinity, a numpy integer, an
+object, a non-string key) raises :class:`~robomem.errors.UsageError` before anything
+is written. Nothing is ever unpickled on reading.
+"""
+
+from __future__ import annotations
+
+import calendar
+import json
+import math
+import os
+import re
+import time
+import uuid
+from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from robomem.errors import FormatError, RecordError, SourceNotFoundError, StoreError, UsageError
+from robomem.model import Trajectory
+
+__all__ = [
+    "MANIFEST_NAME",
+    "SCHEMA",
+    "STORE_FORMAT",
+    "STORE_VERSION",
+    "WHERE_COLUMNS",
+    "iter_episodes",
+    "list_parts",
+    "read_episodes",
+    "write_episodes",
+]
+
+STORE_FORMAT = "robomem-episode-store"
+"""The ``format`` entry of the manifest."""
+
+STORE_VERSION = 1
+"""The ``version`` entry of the manifest this module writes and the newest it reads."""
+
+MANIFEST_NAME = "_robomem_store.json"
+"""The manifest's file name inside a store folder."""
+
+FloatArray = npt.NDArray[np.float64]
+WriteMode = Literal["append", "overwrite", "error"]
+Where = Mapping[str, "str | Collection[str | None] | None"]
+_MODES = ("append", "overwrite", "error")
+
+# Names sort in write order: the timestamp has fixed width, nanosecond resolution.
+_PART_RE = re.compile(r"^part-(\d{8}T\d{6})\.(\d{9})Z-([0-9a-f]{8})\.parquet$")
+
+# A row group holds at most this many points, so that list offsets (int32) never
+# overflow and a reader never needs one huge buffer.
+_MAX_POINTS_PER_ROW_GROUP = 4_000_000
+_MAX_ROWS_PER_ROW_GROUP = 50_000
+
+_STRING_PROMOTED = ("task_id", "task_type", "context", "outcome")
+_FLOAT_PROMOTED = ("start", "end")
+
+WHERE_COLUMNS = ("episode_id", "frame", "reference", *_STRING_PROMOTED)
+"""Columns that the ``where`` argument of :func:`read_episodes` can match."""
+
+
+def _points_type(width: int) -> pa.DataType:
+    return pa.list_(pa.field("element", pa.list_(pa.field("element", pa.float64()), width)))
+
+
+SCHEMA: pa.Schema = pa.schema(
+    [
+        pa.field("episode_id", pa.string(), nullable=False),
+        pa.field("frame", pa.string(), nullable=False),
+        pa.field("reference", pa.string(), nullable=False),
+        pa.field("times", pa.list_(pa.field("element", pa.float64())), nullable=False),
+        pa.field("positions", _points_type(3), nullable=False),
+        pa.field("orientations", _points_type(4), nullable=True),
+        pa.field("meta_json", pa.string(), nullable=False),
+        *(pa.field(name, pa.string(), nullable=True) for name in _STRING_PROMOTED),
+        *(pa.field(name, pa.float64(), nullable=True) for name in _FLOAT_PROMOTED),
+    ],
+    metadata={b"robomem.format": STORE_FORMAT.encode(), b"robomem.version": b"1"},
+)
+
+_STRING_COLUMNS = ["episode_id", "frame", "reference", "meta_json", *_STRING_PROMOTED]
+
+
+# ---------------------------------------------------------------------------- meta
+
+
+def _plain_json(value: Any, where: str) -> Any:
+    """``value`` as plain JSON types (dict, list, str, int, float, bool, None).
+
+    Raises UsageError naming ``where`` (e.g. ``meta['objects'][2]``) for anything
+    that JSON cannot carry exactly.
+    """
+    if value is None or isinstance(value, bool):
+        return value
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise UsageError(f"{where} is {value!r}; meta values must be finite numbers")
+        return float(value)
+    if isinstance(value, Mapping):
+        out: dict[str, Any] = {}
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise UsageError(
+                    f"{where} has the key {key!r} of type {type(key).__name__}; "
+                    "meta keys must be strings"
+                )
+            out[str(key)] = _plain_json(item, f"{where}[{key!r}]")
+        return out
+    if isinstance(value, list | tuple):
+        return [_plain_json(item, f"{where}[{i}]") for i, item in enumerate(value)]
+    raise UsageError(
+        f"{where} is of type {type(value).__module__}.{type(value).__qualname__}, "
+        "which is not JSON-compatible (use dict, list, str, int, float, bool or None)"
+    )
+
+
+def _meta_to_json(meta: Mapping[str, Any], index: int) -> tuple[str, dict[str, Any]]:
+    plain = _plain_json(meta, f"trajectory {index}: meta")
+    text = json.dumps(plain, sort_keys=True, allow_nan=False, ensure_ascii=False)
+    return text, plain
+
+
+def _promoted_string(name: str, meta: Mapping[str, Any]) -> str | None:
+    value = meta.get(name)
+    if isinstance(value, str):
+        return value
+    if name == "outcome":
+        if isinstance(value, bool):
+            return "succeeded" if value else "failed"
+        if isinstance(value, Mapping) and isinstance(value.get("succeeded"), bool):
+            return "succeeded" if value["succeeded"] else "failed"
+    return None
+
+
+def _promoted_float(name: str, meta: Mapping[str, Any]) -> float | None:
+    value = meta.get(name)
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    return None
+
+
+# ------------------------------------------------------------------- arrow <-> numpy
+
+
+def _offsets_and_flat(blocks: Sequence[FloatArray]) -> tuple[pa.Array, pa.Array]:
+    counts = np.array([block.shape[0] for block in blocks], dtype=np.int64)
+    offsets = np.zeros(len(blocks) + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    flat = (
+        np.concatenate([block.reshape(-1) for block in blocks])
+        if blocks
+        else np.zeros(0, dtype=np.float64)
+    )
+    return pa.array(offsets.astype(np.int32), type=pa.int32()), pa.array(flat, type=pa.float64())
+
+
+def _list_array(blocks: Sequence[FloatArray]) -> pa.Array:
+    """list<float64> from 1-d arrays."""
+    offsets, flat = _offsets_and_flat(blocks)
+    return pa.ListArray.from_arrays(offsets, flat)
+
+
+def _points_array(blocks: Sequence[FloatArray], width: int) -> pa.Array:
+    """list<fixed_size_list<float64, width>> from arrays of shape (n_i, width)."""
+    offsets, flat = _offsets_and_flat(blocks)
+    child = pa.FixedSizeListArray.from_arrays(flat, width)
+    return pa.ListArray.from_arrays(offsets, child)
+
+
+def _batch(trajectories: Sequence[Trajectory], first_index: int) -> pa.RecordBatch:
+    columns: dict[str, list[Any]] = {
+        name: [] for name in ("episode_id", "frame", "reference", "meta_json")
+    }
+    for name in (*_STRING_PROMOTED, *_FLOAT_PROMOTED):
+        columns[name] = []
+    for offset, traj in enumerate(trajectories):
+        text, plain = _meta_to_json(traj.meta, first_index + offset)
+        task_id = plain.get("task_id")
+        columns["episode_id"].append(task_id if isinstance(task_id, str) else uuid.uuid4().hex)
+        columns["frame"].append(traj.frame)
+        columns["reference"].append(traj.reference)
+        columns["meta_json"].append(text)
+        for name in _STRING_PROMOTED:
+            columns[name].append(_promoted_string(name, plain))
+        for name in _FLOAT_PROMOTED:
+            columns[name].append(_promoted_float(name, plain))
+
+    times = _list_array([traj.times for traj in trajectories])
+    positions = _points_array([traj.positions for traj in trajectories], 3)
+    quats = [
+        traj.orientations if traj.orientations is not None else np.zeros((0, 4))
+        for traj in trajectories
+    ]
+    quat_list = _points_array(quats, 4)
+    mask = pa.array([traj.orientations is None for traj in trajectories], type=pa.bool_())
+    orientations = pa.ListArray.from_arrays(quat_list.offsets, quat_list.values, mask=mask)
+
+    arrays: dict[str, pa.Array] = {
+        "times": times,
+        "positions": positions,
+        "orientations": orientations,
+    }
+    for name, values in columns.items():
+        arrays[name] = pa.array(values, type=SCHEMA.field(name).type)
+    return pa.RecordBatch.from_arrays(
+        [arrays[field.name].cast(field.type) for field in SCHEMA], schema=SCHEMA
+    )
+
+
+def _row_groups(trajectories: Sequence[Trajectory]) -> Iterator[tuple[int, Sequence[Trajectory]]]:
+    start = 0
+    while start < len(trajectories):
+        stop, points = start, 0
+        while stop < len(trajectories) and stop - start < _MAX_ROWS_PER_ROW_GROUP:
+            n = len(trajectories[stop])
+            if stop > start and points + n > _MAX_POINTS_PER_ROW_GROUP:
+                break
+            points += n
+            stop += 1
+        yield start, trajectories[start:stop]
+        start = stop
+
+
+# ------------------------------------------------------------------------- folders
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename inside ``folder`` durable (POSIX only; Windows has no such call)."""
+    if os.name == "nt":
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    except OSError:  # some filesystems refuse fsync on a directory
+        pass
+    finally:
+        os.close(fd)
+
+
+def _atomic_write(folder: Path, name: str, write: Callable[[Any], None]) -> Path:
+    """Write ``folder/name`` through a hidden temp file, fsync and :func:`os.replace`."""
+    final = folder / name
+    temp = folder / f".{name}.{uuid.uuid4().hex[:8]}.tmp"
+    try:
+        with temp.open("xb") as handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temp, final)  # noqa: PTH105  (the one call that must be atomic)
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
+    _fsync_dir(folder)
+    return final
+
+
+def _part_paths(folder: Path) -> list[Path]:
+    return sorted(
+        (entry for entry in folder.iterdir() if _PART_RE.match(entry.name)),
+        key=lambda entry: entry.name,
+    )
+
+
+def _part_ns(name: str) -> int:
+    """The UTC nanosecond timestamp in a part file name."""
+    match = _PART_RE.match(name)
+    if match is None:  # pragma: no cover - only called on matching names
+        return 0
+    seconds = calendar.timegm(time.strptime(match.group(1), "%Y%m%dT%H%M%S"))
+    return seconds * 1_000_000_000 + int(match.group(2))
+
+
+def _part_name(existing: Sequence[Path]) -> str:
+    """A new part name that sorts after every existing part, even if the clock stepped back."""
+    ns = time.time_ns()
+    if existing:
+        ns = max(ns, _part_ns(existing[-1].name) + 1)
+    seconds, fraction = divmod(ns, 1_000_000_000)
+    stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(seconds))
+    return f"part-{stamp}.{fraction:09d}Z-{uuid.uuid4().hex[:8]}.parquet"
+
+
+def _read_manifest(folder: Path) -> dict[str, Any] | None:
+    manifest = folder / MANIFEST_NAME
+    if not manifest.is_file():
+        return None
+    try:
+        content = json.loads(manifest.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise FormatError(
+            f"the store manifest cannot be read as JSON ({exc})", source=str(manifest)
+        ) from exc
+    if not isinstance(content, dict) or content.get("format") != STORE_FORMAT:
+        raise StoreError(
+            f"{manifest} is not a robomem episode store manifest (expected format {STORE_FORMAT!r})"
+        )
+    version = content.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise FormatError(
+            f"the store version is {version!r}, expected a positive integer",
+            source=str(manifest),
+        )
+    if version > STORE_VERSION:
+        raise StoreError(
+            f"{folder} is an episode store of version {version}, newer than this "
+            f"robomem reads (version {STORE_VERSION}); upgrade robomem"
+        )
+    return content
+
+
+def _write_manifest(folder: Path) -> None:
+    content = {
+        "format": STORE_FORMAT,
+        "version": STORE_VERSION,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "columns": {field.name: str(field.type) for field in SCHEMA},
+    }
+    data = (json.dumps(content, indent=2, sort_keys=True) + "\n").encode("utf-8")
+    _atomic_write(folder, MANIFEST_NAME, lambda handle: handle.write(data))
+
+
+def _open_store_for_writing(folder: Path) -> None:
+    if folder.exists() and not folder.is_dir():
+        raise StoreError(f"{folder} is not a folder; an episode store is a folder")
+    if not folder.exists():
+        folder.mkdir(parents=True, exist_ok=True)
+    if _read_manifest(folder) is not None:
+        return
+    if any(folder.iterdir()):
+        raise StoreError(
+            f"{folder} is not empty and is not a robomem episode store (it has no "
+            f"{MANIFEST_NAME}); refusing to write into it"
+        )
+    _write_manifest(folder)
+
+
+def _open_store_for_reading(path: str | os.PathLike[str]) -> Path:
+    folder = Path(path)
+    if not folder.exists():
+        raise SourceNotFoundError("no such episode store folder", source=str(folder))
+    if not folder.is_dir():
+        raise StoreError(f"{folder} is not a folder; an episode store is a folder")
+    if _read_manifest(folder) is None:
+        raise StoreError(f"{folder} is not a robomem episode store (it has no {MANIFEST_NAME})")
+    return folder
+
+
+# ---------------------------------------------------------------------------- public
+
+
+def write_episodes(
+    path: str | os.PathLike[str],
+    trajectories: Iterable[Trajectory],
+    *,
+    mode: WriteMode = "append",
+) -> list[Path]:
+    """Write trajectories into an episode store as one new part file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The store folder. It is created when missing; an existing folder must be a
+        robomem store or empty.
+    trajectories : iterable of Trajectory
+        What to write, in order. Their ``meta`` must be JSON-compatible (see the
+        module docstring).
+    mode : {"append", "overwrite", "error"}
+        ``"append"`` adds a part; ``"error"`` raises StoreError when the store already
+        holds a part; ``"overwrite"`` adds the new part and, only once it is in place,
+        removes the parts that were there before.
+
+    Returns
+    -------
+    list of Path
+        The part file written: one path, or none when ``trajectories`` is empty (an
+        empty overwrite still removes the old parts).
+
+    Raises
+    ------
+    UsageError
+        A bad ``mode``, an item that is not a Trajectory, or meta that JSON cannot
+        carry exactly. Nothing is written.
+    StoreError
+        The folder is not a store, ``mode="error"`` and the store has episodes, or
+        the part file cannot be written (the store is left as it was).
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from robomem.model import Trajectory
+    >>> folder = tempfile.mkdtemp()
+    >>> traj = Trajectory(np.array([0.0, 1.0]), np.zeros((2, 3)), meta={"context": "GRASP"})
+    >>> parts = write_episodes(folder, [traj])
+    >>> [t.meta["context"] for t in read_episodes(folder)]
+    ['GRASP']
+    """
+    if mode not in _MODES:
+        raise UsageError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
+    items = list(trajectories)
+    for index, item in enumerate(items):
+        if not isinstance(item, Trajectory):
+            raise UsageError(
+                f"trajectory {index} is a {type(item).__name__}, expected robomem.Trajectory"
+            )
+    # Build every row group before touching the disk: bad meta leaves no trace.
+    batches = [_batch(group, first) for first, group in _row_groups(items)]
+
+    folder = Path(path)
+    try:
+        _open_store_for_writing(folder)
+        before = _part_paths(folder)
+        if mode == "error" and before:
+            raise StoreError(f"{folder} already holds {len(before)} part file(s) and mode='error'")
+        written: list[Path] = []
+        if batches:
+
+            def write(handle: Any) -> None:
+                with pq.ParquetWriter(
+                    handle,
+                    SCHEMA,
+                    compression="zstd",
+                    use_dictionary=_STRING_COLUMNS,
+                ) as writer:
+                    for batch in batches:
+                        writer.write_batch(batch)
+
+            written.append(_atomic_write(folder, _part_name(before), write))
+        if mode == "overwrite":
+            for old in before:
+                old.unlink(missing_ok=True)
+            if before:
+                _fsync_dir(folder)
+    except OSError as exc:
+        raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
+    return written
+
+
+def list_parts(path: str | os.PathLike[str]) -> list[Path]:
+    """The part files of a store, in write order.
+
+    Raises
+    ------
+    SourceNotFoundError
+        ``path`` does not exist.
+    StoreError
+        ``path`` is not a robomem episode store.
+    """
+    return _part_paths(_open_store_for_reading(path))
+
+
+def _check_where(where: Where | None) -> list[tuple[str, list[str], bool]]:
+    """``where`` as (column, wanted strings, matches null) triples, or UsageError."""
+    checked: list[tuple[str, list[str], bool]] = []
+    for column, wanted in (where or {}).items():
+        if column not in WHERE_COLUMNS:
+            raise UsageError(
+                f"where can match {', '.join(WHERE_COLUMNS)}; got the column {column!r}"
+            )
+        if wanted is None or isinstance(wanted, str):
+            values: list[Any] = [wanted]
+        elif isinstance(wanted, Collection):
+            values = list(wanted)
+        else:
+            raise UsageError(
+                f"where[{column!r}] must be a string, None or a collection of them, "
+                f"got {type(wanted).__name__}"
+            )
+        if any(v is not None and not isinstance(v, str) for v in values):
+            raise UsageError(f"where[{column!r}] must hold strings or None")
+        checked.append((column, [v for v in values if v is not None], None in values))
+    return checked
+
+
+def _where_mask(table: pa.Table, where: list[tuple[str, list[str], bool]]) -> Any:
+    mask: Any = None
+    for column, strings, with_null in where:
+        col = table.column(column)
+        hit = pc.fill_null(pc.is_in(col, value_set=pa.array(strings, type=pa.string())), False)
+        if with_null:
+            hit = pc.or_(hit, pc.is_null(col))
+        mask = hit if mask is None else pc.and_(mask, hit)
+    return mask
+
+
+def _same_type(found: pa.DataType, expected: pa.DataType) -> bool:
+    """Type equality that ignores the names of list items (writers differ there)."""
+    if pa.types.is_list(expected):
+        return pa.types.is_list(found) and _same_type(found.value_type, expected.value_type)
+    if pa.types.is_fixed_size_list(expected):
+        return (
+            pa.types.is_fixed_size_list(found)
+            and found.list_size == expected.list_size
+            and _same_type(found.value_type, expected.value_type)
+        )
+    return bool(found == expected)
+
+
+def _read_part(part: Path) -> pa.Table:
+    try:
+        with part.open("rb") as handle:
+            parquet = pq.ParquetFile(handle)
+            names = set(parquet.schema_arrow.names)
+            for field in SCHEMA:
+                if field.name not in names:
+                    raise FormatError(
+                        f"the part file has no column {field.name!r} (expected type {field.type})",
+                        source=str(part),
+                    )
+                found = parquet.schema_arrow.field(field.name).type
+                if not _same_type(found, field.type):
+                    raise FormatError(
+                        f"the column {field.name!r} has type {found}, expected {field.type}",
+                        source=str(part),
+                    )
+            table = parquet.read(columns=SCHEMA.names)
+    except (pa.ArrowException, OSError) as exc:
+        raise FormatError(
+            f"cannot read the part file as Parquet ({exc})", source=str(part)
+        ) from exc
+    return table
+
+
+def _check_points(
+    column: pa.ListArray, width: int, name: str, part: Path
+) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
+    """The offsets (n_rows + 1,) and the flat float64 values of a list column."""
+    if width == 1:
+        child = column.values
+        flat_arrow = child
+        child_nulls = 0
+    else:
+        child = column.values
+        child_nulls = child.null_count
+        flat_arrow = child.values.slice(child.offset * width, len(child) * width)
+    if child_nulls or flat_arrow.null_count:
+        raise FormatError(f"the column {name!r} holds null values", source=str(part))
+    offsets = column.offsets.to_numpy(zero_copy_only=False).astype(np.int64)
+    flat = flat_arrow.to_numpy(zero_copy_only=False)
+    return offsets, flat
+
+
+def _trajectories(
+    table: pa.Table,
+    part: Path,
+    filter: Callable[[Trajectory], bool] | None,
+) -> Iterator[Trajectory]:
+    for name in ("episode_id", "frame", "reference", "times", "positions", "meta_json"):
+        if table.column(name).null_count:
+            raise FormatError(f"the column {name!r} holds null values", source=str(part))
+    times_col = table.column("times").combine_chunks()
+    pos_col = table.column("positions").combine_chunks()
+    quat_col = table.column("orientations").combine_chunks()
+    t_off, t_flat = _check_points(times_col, 1, "times", part)
+    p_off, p_flat = _check_points(pos_col, 3, "positions", part)
+    q_off, q_flat = _check_points(quat_col, 4, "orientations", part)
+    q_null = quat_col.is_null().to_numpy(zero_copy_only=False)
+    frames = table.column("frame").to_pylist()
+    references = table.column("reference").to_pylist()
+    metas = table.column("meta_json").to_pylist()
+    rows = table.column("row_index").to_pylist()
+
+    for i in range(table.num_rows):
+        location = f"row {rows[i]}"
+        try:
+            meta = json.loads(metas[i])
+        except json.JSONDecodeError as exc:
+            raise FormatError(
+                f"meta_json is not valid JSON ({exc})", source=str(part), location=location
+            ) from exc
+        if not isinstance(meta, dict):
+            raise FormatError(
+                "meta_json must hold a JSON object", source=str(part), location=location
+            )
+        times = t_flat[t_off[i] : t_off[i + 1]]
+        positions = p_flat[3 * p_off[i] : 3 * p_off[i + 1]].reshape(-1, 3)
+        quats = None if q_null[i] else q_flat[4 * q_off[i] : 4 * q_off[i + 1]].reshape(-1, 4)
+        try:
+            traj = Trajectory(
+                times=times,
+                positions=positions,
+                orientations=quats,
+                frame=frames[i],
+                reference=references[i],
+                meta=meta,
+            )
+        except UsageError as exc:
+            raise RecordError(str(exc), source=str(part), location=location) from exc
+        if filter is None or filter(traj):
+            yield traj
+
+
+def iter_episodes(
+    path: str | os.PathLike[str],
+    *,
+    where: Where | None = None,
+    filter: Callable[[Trajectory], bool] | None = None,
+) -> Iterator[Trajectory]:
+    """Stream the trajectories of a store, one part file in memory at a time.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The store folder.
+    where : mapping, optional
+        Column filters applied before any JSON is parsed: each key is one of
+        :data:`WHERE_COLUMNS` and each value a string, None (matches a null) or a
+        collection of them (matches any). All keys must match, e.g.
+        ``{"context": "GRASP", "outcome": ["succeeded", None]}``.
+    filter : callable, optional
+        Keeps the trajectories for which ``filter(trajectory)`` is true.
+
+    Yields
+    ------
+    Trajectory
+        In write order: part files sorted by name, rows in order.
+
+    Raises
+    ------
+    SourceNotFoundError
+        The folder does not exist.
+    StoreError
+        The folder is not a robomem episode store.
+    FormatError
+        A part file is not Parquet, is truncated, or lacks a column (the message
+        names the file and the column).
+    RecordError
+        A row holds a trajectory that is not valid (names the file and the row).
+    """
+    checked = _check_where(where)
+    folder = _open_store_for_reading(path)
+    return _iter_parts(_part_paths(folder), checked, filter)
+
+
+def _iter_parts(
+    parts: list[Path],
+    where: list[tuple[str, list[str], bool]],
+    filter: Callable[[Trajectory], bool] | None,
+) -> Iterator[Trajectory]:
+    for part in parts:
+        table = _read_part(part)
+        table = table.append_column(
+            "row_index", pa.array(np.arange(table.num_rows, dtype=np.int64))
+        )
+        if where:
+            table = table.filter(_where_mask(table, where))
+        yield from _trajectories(table, part, filter)
+
+
+def read_episodes(
+    path: str | os.PathLike[str],
+    *,
+    where: Where | None = None,
+    filter: Callable[[Trajectory], bool] | None = None,
+) -> list[Trajectory]:
+    """Read the trajectories of a store, in write order.
+
+    Takes the same arguments and raises the same errors as :func:`iter_episodes`.
+
+    Returns
+    -------
+    list of Trajectory
+        Part files sorted by name, rows in order.
+    """
+    return list(iter_episodes(path, where=where, filter=filter))
