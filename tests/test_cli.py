@@ -41,10 +41,23 @@ def test_tasks_lists_the_real_pr2_log():
     assert (grasp["context"], grasp["start"], grasp["end"]) == ("GRASP", 1396512489.0, 1396512505.0)
     assert sorted(r["context"] for r in rows).count("PUTDOWN") == 4
     text = run("tasks", log, "--context", "GRASP").stdout.splitlines()
-    assert text[0].split() == ["id", "type", "context", "start", "end", "outcome", "failures", "parent"]
+    assert text[0].split() == [
+        "id",
+        "type",
+        "context",
+        "start",
+        "end",
+        "outcome",
+        "failures",
+        "parent",
+    ]
     assert len(text) == 4
     assert text[1].split()[:5] == [
-        "CRAMAction_487HDNIf", "CRAMAction", "GRASP", "1396512489.000", "1396512505.000"
+        "CRAMAction_487HDNIf",
+        "CRAMAction",
+        "GRASP",
+        "1396512489.000",
+        "1396512505.000",
     ]
 
 
@@ -83,8 +96,18 @@ def test_trajectory_of_a_bag_matches_an_independent_composition():
 
 def test_trajectory_window_and_plain_output():
     result = run(
-        "trajectory", BUNDLED / "tf.json.gz", "--frame", "r_wrist_roll_link",
-        "--reference", "base_link", "--from", "1396512410", "--to", "1396512411", "--rate", "10",
+        "trajectory",
+        BUNDLED / "tf.json.gz",
+        "--frame",
+        "r_wrist_roll_link",
+        "--reference",
+        "base_link",
+        "--from",
+        "1396512410",
+        "--to",
+        "1396512411",
+        "--rate",
+        "10",
     )
     assert result.exit_code == 0, result.output
     lines = result.stdout.splitlines()
@@ -96,8 +119,16 @@ def test_trajectory_window_and_plain_output():
 def test_ingest_an_experiment_folder_into_a_store(tmp_path):
     out = tmp_path / "episodes"
     result = run(
-        "ingest", BUNDLED, "--task", "GRASP", "--frame", "r_wrist_roll_link",
-        "--reference", "base_link", "-o", out,
+        "ingest",
+        BUNDLED,
+        "--task",
+        "GRASP",
+        "--frame",
+        "r_wrist_roll_link",
+        "--reference",
+        "base_link",
+        "-o",
+        out,
     )
     assert result.exit_code == 0, result.output
     assert "wrote 9 trajectories" in result.stdout
@@ -106,8 +137,18 @@ def test_ingest_an_experiment_folder_into_a_store(tmp_path):
     assert {e.meta["context"] for e in episodes} == {"GRASP"}
     assert all(str(BUNDLED / "tf.json.gz") in e.meta["sources"] for e in episodes)
     again = run(
-        "ingest", BUNDLED, "--task", "GRASP", "--outcome", "failed", "--frame",
-        "r_wrist_roll_link", "--reference", "base_link", "-o", out,
+        "ingest",
+        BUNDLED,
+        "--task",
+        "GRASP",
+        "--outcome",
+        "failed",
+        "--frame",
+        "r_wrist_roll_link",
+        "--reference",
+        "base_link",
+        "-o",
+        out,
     )
     assert again.exit_code == 0, again.output
     assert len(read_episodes(out)) == 9 + 2  # appended: the two failed grasps
@@ -116,8 +157,18 @@ def test_ingest_an_experiment_folder_into_a_store(tmp_path):
 def test_ingest_a_bag_alone_with_windows(tmp_path):
     bag = need_shared("bags", "nav2_turtlebot.mcap")
     result = run(
-        "ingest", bag, "--window", "930:940", "--window", "950:955.5", "--frame", "base_link",
-        "--reference", "odom", "-o", tmp_path / "ep",
+        "ingest",
+        bag,
+        "--window",
+        "930:940",
+        "--window",
+        "950:955.5",
+        "--frame",
+        "base_link",
+        "--reference",
+        "odom",
+        "-o",
+        tmp_path / "ep",
     )
     assert result.exit_code == 0, result.output
     episodes = read_episodes(tmp_path / "ep")
@@ -146,7 +197,15 @@ def test_errors_are_one_line_and_exit_1(tmp_path):
     result = run("trajectory", bad, "--frame", "a", "--reference", "b")
     assert result.exit_code == 1 and "line 1: malformed JSON" in result.output
     result = run(
-        "ingest", bad, "--frame", "a", "--reference", "b", "-o", tmp_path / "o",
-        "--window", "5:1",
+        "ingest",
+        bad,
+        "--frame",
+        "a",
+        "--reference",
+        "b",
+        "-o",
+        tmp_path / "o",
+        "--window",
+        "5:1",
     )
     assert result.exit_code == 1 and "START <= END" in result.output

@@ -28,7 +28,7 @@ def extract(folder: Path, **kwargs):
 
 def check_against_truth(folder: Path) -> int:
     truth = SampleTruth.from_json((folder / "truth.json").read_text())
-    grasps, result = extract(folder)
+    _, result = extract(folder)
     assert [t.meta["task_id"] for t in result.trajectories] == [g.id for g in truth.grasps]
     checked = 0
     for traj in result.trajectories:
@@ -107,8 +107,6 @@ def test_bad_frames_and_arguments():
     with pytest.raises(UnknownFrameError, match="r_gripper"):
         extract_trajectories(grasps, buffer, frame="r_gripper", reference="base_link")
     with pytest.raises(UsageError, match="lookback"):
-        extract_trajectories(
-            grasps, buffer, frame=WRIST_FRAME, reference="base_link", lookback=-1
-        )
+        extract_trajectories(grasps, buffer, frame=WRIST_FRAME, reference="base_link", lookback=-1)
     with pytest.raises(UsageError, match="rate"):
         extract_trajectories(grasps, buffer, frame=WRIST_FRAME, reference="base_link", rate=0)

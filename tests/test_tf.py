@@ -53,9 +53,11 @@ def same_rotation(q1, q2, tol=1e-12):
     return min(np.abs(q1 - q2).max(), np.abs(q1 + q2).max()) <= tol
 
 
-unit_quats = st.lists(
-    st.floats(-1, 1, allow_nan=False), min_size=4, max_size=4
-).filter(lambda v: np.linalg.norm(v) > 0.1).map(lambda v: np.array(v) / np.linalg.norm(v))
+unit_quats = (
+    st.lists(st.floats(-1, 1, allow_nan=False), min_size=4, max_size=4)
+    .filter(lambda v: np.linalg.norm(v) > 0.1)
+    .map(lambda v: np.array(v) / np.linalg.norm(v))
+)
 vectors = st.lists(st.floats(-3, 3, allow_nan=False), min_size=3, max_size=3)
 
 
@@ -82,9 +84,7 @@ def test_any_frame_in_any_frame_equals_matrix_composition(tree, data):
     expected = np.linalg.inv(to_root[r]) @ to_root[a]
     got = b.lookup(a, r, 0.0)
     np.testing.assert_allclose(got[:3], expected[:3, 3], atol=1e-9)
-    np.testing.assert_allclose(
-        Rotation.from_quat(got[3:]).as_matrix(), expected[:3, :3], atol=1e-9
-    )
+    np.testing.assert_allclose(Rotation.from_quat(got[3:]).as_matrix(), expected[:3, :3], atol=1e-9)
 
 
 def test_interpolation_is_lerp_and_slerp():
@@ -166,7 +166,10 @@ def test_time_running_backwards_is_detected_and_skippable():
         TransformBuffer().extend(records(rows))
     b = TransformBuffer()
     skipped = b.extend(records(rows), on_error="skip")
-    assert skipped == {"duplicate stamp": (1, "test, row 4"), "out-of-order stamp": (2, "test, row 1")}
+    assert skipped == {
+        "duplicate stamp": (1, "test, row 4"),
+        "out-of-order stamp": (2, "test, row 1"),
+    }
     assert len(b) == 2
 
 

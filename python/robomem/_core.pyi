@@ -5,6 +5,8 @@ from typing import final
 import numpy as np
 import numpy.typing as npt
 
+__all__ = ["TransformBuffer", "TransformRecords", "__version__", "read_tfjson"]
+
 __version__: str
 
 @final
@@ -47,12 +49,15 @@ class TransformRecords:
     def __len__(self) -> int: ...
 
 def read_tfjson(path: str, *, on_error: str = "raise") -> TransformRecords: ...
+
 @final
 class TransformBuffer:
     """A time-indexed tree of transforms."""
 
     def __new__(cls) -> TransformBuffer: ...
-    def extend(self, records: TransformRecords, *, on_error: str = "raise") -> dict[str, tuple[int, str]]: ...
+    def extend(
+        self, records: TransformRecords, *, on_error: str = "raise"
+    ) -> dict[str, tuple[int, str]]: ...
     def __len__(self) -> int: ...
     @property
     def frames(self) -> list[str]: ...
@@ -67,6 +72,9 @@ class TransformBuffer:
     def lookup_many(
         self, frame: str, reference: str, times: npt.NDArray[np.float64], *, hold: float = 0.0
     ) -> npt.NDArray[np.float64]: ...
-    def chain_stamps(
-        self, frame: str, reference: str, start: float, end: float
+    def lookup_many_ns(
+        self, frame: str, reference: str, stamps: npt.NDArray[np.int64], *, hold: float = 0.0
     ) -> npt.NDArray[np.float64]: ...
+    def chain_stamps(
+        self, frame: str, reference: str, start_ns: int, end_ns: int
+    ) -> npt.NDArray[np.int64]: ...

@@ -62,6 +62,8 @@ def describe_skips(reports: SkipReport | Iterable[SkipReport]) -> str:
             counter.merge(report)
     if not counter:
         return "skipped no records"
-    parts = [f"{count} {reason} (first at {loc})" for reason, (count, loc) in counter.as_dict().items()]
+    parts = [
+        f"{count} {reason} (first at {loc})" for reason, (count, loc) in counter.as_dict().items()
+    ]
     noun = "record" if counter.total == 1 else "records"
     return f"skipped {counter.total} {noun}: " + "; ".join(parts)

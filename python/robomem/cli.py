@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -45,21 +45,21 @@ _err = Console(stderr=True)
 _out = Console(soft_wrap=True, highlight=False)
 
 
-class OnErrorChoice(str, Enum):
+class OnErrorChoice(StrEnum):
     """What to do with a bad record."""
 
     raise_ = "raise"
     skip = "skip"
 
 
-class OutcomeChoice(str, Enum):
+class OutcomeChoice(StrEnum):
     """A task outcome."""
 
     succeeded = "succeeded"
     failed = "failed"
 
 
-class ModeChoice(str, Enum):
+class ModeChoice(StrEnum):
     """How to write into an existing episode store."""
 
     append = "append"
@@ -185,9 +185,7 @@ def _chain_window(buffer: TransformBuffer, frame: str, reference: str) -> tuple[
             f"every edge between '{frame}' and '{reference}' is static: give --from and --to"
         )
     if first > last:
-        raise UsageError(
-            f"the edges between '{frame}' and '{reference}' have no time in common"
-        )
+        raise UsageError(f"the edges between '{frame}' and '{reference}' have no time in common")
     return first, last
 
 
@@ -408,7 +406,9 @@ def ingest(
                 skipped.merge(result.skipped)
                 trajectories += result.trajectories
                 n_skip = len(chosen) - len(result.trajectories)
-                table.add_row(exp.name, str(len(chosen)), str(len(result.trajectories)), str(n_skip))
+                table.add_row(
+                    exp.name, str(len(chosen)), str(len(result.trajectories)), str(n_skip)
+                )
                 bar.advance(job)
         written = write_episodes(output, trajectories, mode=mode.value)
         _out.print(table)

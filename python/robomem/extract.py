@@ -103,8 +103,8 @@ def sample_stamps_ns(
         if not rate > 0:
             raise UsageError(f"rate must be positive Hz, got {rate}")
         step = _NS / rate
-        inner = start_ns + np.round(np.arange(1, (end_ns - start_ns) / step) * step)
-        inner = inner.astype(np.int64)
+        offsets = np.round(np.arange(1, (end_ns - start_ns) / step) * step)
+        inner = start_ns + offsets.astype(np.int64)
     else:
         inner = buffer.chain_stamps(frame, reference, start_ns, end_ns)
         inner = inner[(inner > start_ns) & (inner < end_ns)]
@@ -113,7 +113,8 @@ def sample_stamps_ns(
     # Trajectory times are float seconds: stamps closer than a float can tell apart
     # (about 0.2 µs for unix times) would collide, so the later one is merged away.
     distinct = np.concatenate([[True], np.diff(stamps / _NS) > 0])
-    return stamps[distinct]
+    out: np.ndarray[Any, np.dtype[np.int64]] = stamps[distinct]
+    return out
 
 
 def task_meta(task: Task, sources: Sequence[str] = ()) -> dict[str, Any]:

@@ -24,8 +24,14 @@ from robomem.io.tfjson import read_tfjson
 BUNDLED = Path(__file__).resolve().parents[2] / "examples" / "data" / "pr2-grasp" / "tf.json.gz"
 
 
-def doc(stamp_ms=1396512489123, parent="/odom_combined", child="/base_footprint",
-        xyz=(1.0, 2.0, 0.5), q=(0.0, 0.0, 0.0, 1.0), topic="/tf"):
+def doc(
+    stamp_ms=1396512489123,
+    parent="/odom_combined",
+    child="/base_footprint",
+    xyz=(1.0, 2.0, 0.5),
+    q=(0.0, 0.0, 0.0, 1.0),
+    topic="/tf",
+):
     return {
         "_id": {"$oid": "0" * 24},
         "transforms": [
@@ -69,7 +75,9 @@ def test_bundled_log_matches_json_loads_row_for_row():
     assert records.parents == parents and records.children == children
     np.testing.assert_array_equal(records.translations, xyz)  # parsed exactly
     quat = np.array(quat)
-    np.testing.assert_allclose(records.rotations, quat / np.linalg.norm(quat, axis=1)[:, None], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        records.rotations, quat / np.linalg.norm(quat, axis=1)[:, None], rtol=0, atol=1e-15
+    )
 
 
 def test_stamp_forms_and_plain_or_gzip(tmp_path):
@@ -132,11 +140,15 @@ def test_bad_line_is_named_and_skippable(tmp_path, case):
     assert count == 1 and first.startswith(f"{path}, line 2")
 
 
-@pytest.mark.parametrize(("stamps", "what"), [([0, 20, 20], "repeats"), ([0, 40, 20], "is earlier")])
+@pytest.mark.parametrize(
+    ("stamps", "what"), [([0, 20, 20], "repeats"), ([0, 40, 20], "is earlier")]
+)
 def test_duplicate_and_out_of_order_stamps(tmp_path, stamps, what):
     lines = [json.dumps(doc(stamp_ms=1396512489000 + s)) for s in stamps]
     path = write_lines(tmp_path / "tf.json", lines)
-    with pytest.raises(TimeOrderError, match=rf"line 3, transform 0: time runs backwards.*{what}.*line 2"):
+    with pytest.raises(
+        TimeOrderError, match=rf"line 3, transform 0: time runs backwards.*{what}.*line 2"
+    ):
         load_buffer([path])
     buffer, skipped = load_buffer([path], on_error="skip")
     assert len(buffer) == 2 and skipped.total == 1
@@ -146,7 +158,9 @@ def test_truncated_gzip(tmp_path):
     data = gzip.compress(("\n".join(good_lines(3000)) + "\n").encode())
     path = tmp_path / "tf.json.gz"
     path.write_bytes(data[: len(data) // 2])
-    with pytest.raises(FormatError, match=r"tf\.json\.gz, line \d+: cannot read past line \d+.*gzip"):
+    with pytest.raises(
+        FormatError, match=r"tf\.json\.gz, line \d+: cannot read past line \d+.*gzip"
+    ):
         read_tfjson(path)
     records = read_tfjson(path, on_error="skip")
     assert 0 < len(records) < 3000

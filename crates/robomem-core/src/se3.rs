@@ -207,7 +207,10 @@ mod tests {
         for &angle in &[1e-3, 1e-5, 1e-8] {
             let q = slerp(&about_z(0.0), &about_z(angle), 0.3);
             let got = 2.0 * q[2].atan2(q[3]);
-            assert!((got - 0.3 * angle).abs() <= 1e-18 + 1e-13 * angle, "{angle}: {got}");
+            assert!(
+                (got - 0.3 * angle).abs() <= 1e-18 + 1e-13 * angle,
+                "{angle}: {got}"
+            );
         }
     }
 

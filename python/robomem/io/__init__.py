@@ -1,1 +1,4 @@
-"""Readers and writers: task logs (KnowRob OWL), motion logs (tf.json, ROS bags), the episode store."""
+"""Readers and writers.
+
+Task logs (KnowRob OWL), motion logs (tf.json, ROS bags) and the episode store.
+"""
