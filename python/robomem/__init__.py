@@ -1,7 +1,70 @@
-"""robomem: robots learning from their own episodic memories."""
+"""robomem: robots learning from their own episodic memories.
 
-from robomem._core import __version__
-from robomem.errors import RobomemError
+Read a robot's task logs (KnowRob/CRAM OWL) and motion logs (tf.json, ROS 1 and
+ROS 2 bags), rebuild its transform tree over time, and cut out, for every task of a
+kind, the trajectory of a frame in a reference frame, annotated with the task::
+
+    log = robomem.read_tasks("run/cram_log.owl")
+    buffer, skipped = robomem.load_buffer(["run/tf.json.gz"])
+    episodes = robomem.extract_trajectories(
+        log.select(context="GRASP"), buffer, frame="r_wrist_roll_link", reference="base_link"
+    )
+    robomem.write_episodes("episodes/", episodes.trajectories)
+"""
+
+from robomem._core import TransformBuffer, TransformRecords, __version__
+from robomem.errors import (
+    ConnectivityError,
+    CycleError,
+    ExtrapolationError,
+    FormatError,
+    InputError,
+    RecordError,
+    RobomemError,
+    SourceNotFoundError,
+    StoreError,
+    TimeOrderError,
+    TransformError,
+    UnknownFrameError,
+    UsageError,
+)
+from robomem.extract import Extraction, extract_trajectories
+from robomem.io.bags import read_bag_tf
+from robomem.io.knowrob import TaskLog, read_tasks
+from robomem.io.motion import load_buffer, read_motion
+from robomem.io.store import iter_episodes, read_episodes, write_episodes
+from robomem.io.tfjson import read_tfjson
 from robomem.model import Outcome, Task, Trajectory
 
-__all__ = ["Outcome", "RobomemError", "Task", "Trajectory", "__version__"]
+__all__ = [
+    "ConnectivityError",
+    "CycleError",
+    "Extraction",
+    "ExtrapolationError",
+    "FormatError",
+    "InputError",
+    "Outcome",
+    "RecordError",
+    "RobomemError",
+    "SourceNotFoundError",
+    "StoreError",
+    "Task",
+    "TaskLog",
+    "TimeOrderError",
+    "Trajectory",
+    "TransformBuffer",
+    "TransformError",
+    "TransformRecords",
+    "UnknownFrameError",
+    "UsageError",
+    "__version__",
+    "extract_trajectories",
+    "iter_episodes",
+    "load_buffer",
+    "read_bag_tf",
+    "read_episodes",
+    "read_motion",
+    "read_tasks",
+    "read_tfjson",
+    "write_episodes",
+]
