@@ -22,10 +22,12 @@ $(EXT_STAMP): $(VENV)/bin/maturin pyproject.toml $(RUST_SOURCES)
 
 build: $(EXT_STAMP)
 
+# The main job on the bundled sample experiment (a PR2-like robot doing GRASPs).
 demo: build
-	$(VENV)/bin/robomem ingest examples/data/pr2-grasp --task GRASP \
-	  --frame r_wrist_roll_link --reference base_link -o demo-output/episodes
 	$(VENV)/bin/robomem tasks examples/data/pr2-grasp/cram_log.owl --context GRASP
+	$(VENV)/bin/robomem ingest examples/data/pr2-grasp --task GRASP \
+	  --frame r_wrist_roll_link --reference base_link -o demo-output/episodes --mode overwrite
+	@echo "episodes written to demo-output/episodes (read them with robomem.read_episodes)"
 
 test: build lint test-rust test-python
 
