@@ -94,6 +94,11 @@ def _progress() -> Iterator[Progress]:
         yield bar
 
 
+@contextmanager
+def _quiet() -> Iterator[None]:
+    yield
+
+
 # --- tasks -------------------------------------------------------------------------------
 
 
@@ -211,7 +216,8 @@ def trajectory(
     """
 
     def body() -> None:
-        buffer, skipped = load_buffer(sources, on_error=on_error.value)
+        with _err.status("reading motion logs", spinner="dots") if _err.is_terminal else _quiet():
+            buffer, skipped = load_buffer(sources, on_error=on_error.value)
         if start is None or end is None:
             first, last = _chain_window(buffer, frame, reference)
             t0 = first if start is None else round(start * 1e6) * 1000
