@@ -535,7 +535,8 @@ def test_nav2_frame_chains(frame: str, reference: str) -> None:
 
 @pytest.mark.parametrize("path", [ROS1_BAG, ROS2_DIR, ROS2_DIR / "tf_example.db3"], ids=str)
 def test_tf_example_frame_chain(path: Path) -> None:
-    ref = Reference(raw_transforms(need(path) if path.suffix != ".db3" else path.parent))
+    need(path)
+    ref = Reference(raw_transforms(path if path.suffix != ".db3" else path.parent))
     buffer = buffer_of(path)
     lo, hi = ref.span("base_link", "odom")
     for time in query_times(lo, hi, 61):
