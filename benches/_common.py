@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
 import subprocess
@@ -19,12 +20,28 @@ def pin_to_one_core() -> str:
     ``RAYON_NUM_THREADS`` only takes effect if set before the Rust extension starts a
     pool, so call this before importing ``robomem``.
     """
-    os.environ["RAYON_NUM_THREADS"] = "1"
+    for var in ("RAYON_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+        os.environ[var] = "1"
     if not hasattr(os, "sched_setaffinity"):
         return "RAYON_NUM_THREADS=1 (no sched_setaffinity on this platform: not pinned)"
     cpu = min(os.sched_getaffinity(0))
+    # Every thread already running (numpy's BLAS pool starts at import), then the
+    # process: threads started later inherit the mask.
+    tasks = Path("/proc/self/task")
+    for tid in sorted(int(t.name) for t in tasks.iterdir()) if tasks.is_dir() else []:
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(tid, {cpu})
     os.sched_setaffinity(0, {cpu})
-    return f"pinned to CPU {cpu} (sched_setaffinity) with RAYON_NUM_THREADS=1"
+    try:  # numpy's BLAS pool started before the variables were set: shrink it too
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:
+        pass
+    return (
+        f"every thread pinned to CPU {cpu} (sched_setaffinity), "
+        "RAYON_NUM_THREADS=OPENBLAS_NUM_THREADS=1"
+    )
 
 
 def timed(run: Callable[[], T]) -> tuple[float, T]:

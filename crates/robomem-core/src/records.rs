@@ -6,11 +6,41 @@
 //! the quaternion's norm is within [`QUAT_NORM_TOLERANCE`] of 1 (it is then normalised).
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 
 use crate::error::{handle, Error, OnError, Origin, Result, SkipReport};
 
 /// How far from 1 a quaternion's norm may be before the record is rejected.
 pub const QUAT_NORM_TOLERANCE: f64 = 1e-3;
+
+/// FNV-1a: frame names are short and trusted enough that SipHash's flooding resistance
+/// is not worth its cost, paid twice per transform when names are interned.
+#[derive(Clone, Copy)]
+pub struct FnvHasher(u64);
+
+impl Default for FnvHasher {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Hasher for FnvHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        let mut h = self.0;
+        for &b in bytes {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+        self.0 = h;
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+/// A map from frame name to id, hashed with [`FnvHasher`].
+pub type NameIndex = HashMap<String, u32, BuildHasherDefault<FnvHasher>>;
 
 /// Where each row came from.
 #[derive(Debug, Clone)]
@@ -26,7 +56,7 @@ enum Locations {
 pub struct TfRecords {
     source: String,
     names: Vec<String>,
-    index: HashMap<String, u32>,
+    index: NameIndex,
     /// Parent frame of each row, an index into [`TfRecords::names`].
     pub parent: Vec<u32>,
     /// Child frame of each row.
@@ -52,7 +82,7 @@ impl TfRecords {
         Self {
             source: source.into(),
             names: Vec::new(),
-            index: HashMap::new(),
+            index: NameIndex::default(),
             parent: Vec::new(),
             child: Vec::new(),
             stamp: Vec::new(),
@@ -186,11 +216,12 @@ impl TfRecords {
         mut value: [f64; 7],
         is_static: bool,
         on_error: OnError,
-        origin: impl FnOnce() -> Origin,
+        origin: impl FnOnce(&str) -> Origin,
     ) -> Result<bool> {
         let parent = canonical_frame(parent);
         let child = canonical_frame(child);
-        if let Err((reason, err)) = Self::check(parent, child, &mut value, origin) {
+        let source = &self.source;
+        if let Err((reason, err)) = Self::check(parent, child, &mut value, || origin(source)) {
             handle(on_error, &mut self.skipped, reason, err)?;
             return Ok(false);
         }
@@ -217,8 +248,9 @@ impl TfRecords {
         is_static: bool,
         on_error: OnError,
     ) -> Result<()> {
-        let source = self.source.clone();
-        let origin = || Origin::new(source, format!("line {line}, transform {k}"));
+        // The origin is built only for a bad row: cloning the source name per row would
+        // be an allocation per transform.
+        let origin = |source: &str| Origin::new(source, format!("line {line}, transform {k}"));
         if self.push_checked(parent, child, stamp, value, is_static, on_error, origin)? {
             if let Locations::Lines(v) = &mut self.locations {
                 v.push((line, k));
@@ -239,9 +271,8 @@ impl TfRecords {
         is_static: bool,
         on_error: OnError,
     ) -> Result<()> {
-        let origin = || Origin::new(self.source.clone(), label);
-        let origin = origin();
-        if self.push_checked(parent, child, stamp, value, is_static, on_error, || origin)? {
+        let origin = |source: &str| Origin::new(source, label);
+        if self.push_checked(parent, child, stamp, value, is_static, on_error, origin)? {
             match &mut self.locations {
                 Locations::Labels(v) => v.push(label.to_owned()),
                 Locations::Lines(v) => v.push((0, 0)),

@@ -44,7 +44,27 @@ struct Edge {
     stamps: Vec<i64>,
     values: Vec<[f64; 7]>,
     /// Where the last value came from, for time-order errors.
-    last_origin: Origin,
+    last_origin: LastOrigin,
+}
+
+/// Where an edge's last value came from. While records are being added it is only their
+/// row index: building an [`Origin`] (two strings) for every transform would cost more
+/// than storing it.
+#[derive(Debug, Clone)]
+enum LastOrigin {
+    /// Row of the records now being added.
+    Row(usize),
+    /// From an earlier `extend`.
+    Stored(Origin),
+}
+
+impl LastOrigin {
+    fn resolve(&self, records: &TfRecords) -> Origin {
+        match self {
+            Self::Row(i) => records.origin(*i),
+            Self::Stored(o) => o.clone(),
+        }
+    }
 }
 
 /// The chain between two frames, resolved once and evaluated at many times.
@@ -173,8 +193,10 @@ impl TransformBuffer {
             .map(|e| {
                 e.stamps.capacity() * std::mem::size_of::<i64>()
                     + e.values.capacity() * std::mem::size_of::<[f64; 7]>()
-                    + e.last_origin.source.capacity()
-                    + e.last_origin.location.capacity()
+                    + match &e.last_origin {
+                        LastOrigin::Stored(o) => o.source.capacity() + o.location.capacity(),
+                        LastOrigin::Row(_) => 0,
+                    }
             })
             .sum();
         let names: usize = self.names.iter().map(|n| 2 * n.capacity() + 40).sum();
@@ -187,6 +209,41 @@ impl TransformBuffer {
     pub fn extend(&mut self, records: &TfRecords, on_error: OnError) -> Result<SkipReport> {
         let mut skipped = records.skipped.clone();
         let map: Vec<u32> = records.names().iter().map(|n| self.intern(n)).collect();
+        // Reserve each edge's rows up front: growing by doubling would copy the series
+        // and leave up to half of it as spare capacity (or a shrinking copy) at the end.
+        let mut incoming = vec![0usize; self.edges.len()];
+        for (&c, &st) in records.child.iter().zip(&records.is_static) {
+            if !st {
+                incoming[map[c as usize] as usize] += 1;
+            }
+        }
+        for (e, &n) in self.edges.iter_mut().zip(&incoming) {
+            if let Some(e) = e {
+                e.stamps.reserve_exact(n);
+                e.values.reserve_exact(n);
+            }
+        }
+        let result = self.insert_all(records, &map, &incoming, on_error, &mut skipped);
+        // Even after an error, the edges touched must not keep row indices of `records`.
+        for e in self.edges.iter_mut().flatten() {
+            if let LastOrigin::Row(i) = e.last_origin {
+                e.last_origin = LastOrigin::Stored(records.origin(i));
+            }
+            e.stamps.shrink_to_fit();
+            e.values.shrink_to_fit();
+        }
+        result?;
+        Ok(skipped)
+    }
+
+    fn insert_all(
+        &mut self,
+        records: &TfRecords,
+        map: &[u32],
+        incoming: &[usize],
+        on_error: OnError,
+        skipped: &mut SkipReport,
+    ) -> Result<()> {
         for i in 0..records.len() {
             let parent = map[records.parent[i] as usize];
             let child = map[records.child[i] as usize];
@@ -196,19 +253,18 @@ impl TransformBuffer {
                 records.stamp[i],
                 records.value[i],
                 records.is_static[i],
-                || records.origin(i),
+                records,
+                i,
+                incoming[child as usize],
             );
             if let Err((reason, err)) = result {
-                handle(on_error, &mut skipped, reason, err)?;
+                handle(on_error, skipped, reason, err)?;
             }
         }
-        for e in self.edges.iter_mut().flatten() {
-            e.stamps.shrink_to_fit();
-            e.values.shrink_to_fit();
-        }
-        Ok(skipped)
+        Ok(())
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn insert(
         &mut self,
         parent: u32,
@@ -216,17 +272,24 @@ impl TransformBuffer {
         stamp: i64,
         value: [f64; 7],
         is_static: bool,
-        origin: impl Fn() -> Origin,
+        records: &TfRecords,
+        row: usize,
+        expected_rows: usize,
     ) -> std::result::Result<(), (&'static str, Error)> {
+        let origin = || records.origin(row);
         let names = &self.names;
         let slot = &mut self.edges[child as usize];
         let Some(edge) = slot else {
+            let mut stamps = Vec::with_capacity(expected_rows.max(1));
+            let mut values = Vec::with_capacity(expected_rows.max(1));
+            stamps.push(stamp);
+            values.push(value);
             *slot = Some(Edge {
                 parent,
                 is_static,
-                stamps: vec![stamp],
-                values: vec![value],
-                last_origin: origin(),
+                stamps,
+                values,
+                last_origin: LastOrigin::Row(row),
             });
             self.n_transforms += 1;
             return Ok(());
@@ -247,7 +310,7 @@ impl TransformBuffer {
                     "frame '{}' is given parent '{}', but earlier (at {}) its parent was '{}'; a frame has one parent",
                     names[child as usize],
                     names[parent as usize],
-                    edge.last_origin,
+                    edge.last_origin.resolve(records),
                     names[edge.parent as usize]
                 ),
             );
@@ -262,7 +325,9 @@ impl TransformBuffer {
                 "edge both static and dynamic",
                 format!(
                     "edge {} → {} arrives as {now} here but was {before} earlier (at {})",
-                    names[parent as usize], names[child as usize], edge.last_origin
+                    names[parent as usize],
+                    names[child as usize],
+                    edge.last_origin.resolve(records)
                 ),
             );
         }
@@ -270,7 +335,7 @@ impl TransformBuffer {
             // A republished static transform replaces the old one, as tf2 does.
             edge.stamps[0] = stamp;
             edge.values[0] = value;
-            edge.last_origin = origin();
+            edge.last_origin = LastOrigin::Row(row);
             return Ok(());
         }
         let last = *edge.stamps.last().expect("an edge has a stamp");
@@ -290,14 +355,14 @@ impl TransformBuffer {
                         names[child as usize],
                         secs(stamp),
                         secs(last),
-                        edge.last_origin
+                        edge.last_origin.resolve(records)
                     ),
                 },
             ));
         }
         edge.stamps.push(stamp);
         edge.values.push(value);
-        edge.last_origin = origin();
+        edge.last_origin = LastOrigin::Row(row);
         self.n_transforms += 1;
         Ok(())
     }

@@ -280,6 +280,7 @@ pub fn read_tfjson(path: &str, on_error: OnError) -> Result<TfRecords> {
     let mut reader = open(path)?;
     let mut records = TfRecords::by_line(path);
     let mut buf = Vec::with_capacity(1 << 16);
+    let mut rows = Vec::new();
     let mut line_no: u64 = 0;
     loop {
         buf.clear();
@@ -312,10 +313,374 @@ pub fn read_tfjson(path: &str, on_error: OnError) -> Result<TfRecords> {
             origin: records.line_origin(line_no),
             message: "more than 2^32 lines".into(),
         })?;
-        parse_line(line, line32, &mut records, on_error)?;
+        if !fast_line(line, line32, &mut records, on_error, &mut rows)? {
+            parse_line(line, line32, &mut records, on_error)?;
+        }
     }
     records.shrink_to_fit();
     Ok(records)
+}
+
+/// One transform as [`fast_doc`] read it; frame names are byte ranges of the line.
+struct FastRow {
+    parent: (usize, usize),
+    child: (usize, usize),
+    stamp: i64,
+    value: [f64; 7],
+}
+
+/// Reads a line in the fast path; `Ok(false)` hands it to [`parse_line`].
+fn fast_line(
+    line: &[u8],
+    line_no: u32,
+    records: &mut TfRecords,
+    on_error: OnError,
+    rows: &mut Vec<FastRow>,
+) -> Result<bool> {
+    let is_static = match fast_doc(line, rows) {
+        Some(None) => false,
+        Some(Some(topic)) => match topic {
+            "/tf" | "tf" => false,
+            "/tf_static" | "tf_static" => true,
+            _ => return Ok(false),
+        },
+        None => return Ok(false),
+    };
+    for (k, r) in rows.iter().enumerate() {
+        // The ranges were checked to be UTF-8 by `fast_doc`.
+        let name = |(a, b): (usize, usize)| std::str::from_utf8(&line[a..b]).unwrap_or_default();
+        records.push_line(
+            line_no,
+            k as u32,
+            name(r.parent),
+            name(r.child),
+            r.stamp,
+            r.value,
+            is_static,
+            on_error,
+        )?;
+    }
+    Ok(true)
+}
+
+/// The fast path: a scanner for the layout mongoexport writes, about twice as fast as
+/// the serde path because it builds nothing it does not keep.
+///
+/// It accepts only what the serde path would read to the same values: `$date` as a
+/// whole number of milliseconds, plain JSON numbers, strings without escapes, each
+/// known field once, and nothing after the document. Anything else (other stamp forms,
+/// extended-JSON numbers, escapes, errors of every kind) gives `None`, and the line is
+/// read again by [`parse_line`], which knows every variant and words the errors.
+/// Returns the `__topic` (if any), with the transforms in `rows`.
+fn fast_doc<'a>(line: &'a [u8], rows: &mut Vec<FastRow>) -> Option<Option<&'a str>> {
+    rows.clear();
+    let mut c = Cursor { s: line, i: 0 };
+    let mut topic = None;
+    let mut seen = false;
+    c.object(|c, key| match key {
+        b"transforms" if !seen => {
+            seen = true;
+            c.transforms(rows)
+        }
+        b"__topic" if topic.is_none() => {
+            topic = Some(c.string()?);
+            Some(())
+        }
+        b"transforms" | b"__topic" => None,
+        _ => c.skip_value(0),
+    })?;
+    c.ws();
+    (seen && c.i == line.len()).then_some(topic)
+}
+
+const MAX_DEPTH: u32 = 100;
+
+struct Cursor<'a> {
+    s: &'a [u8],
+    i: usize,
+}
+
+impl<'a> Cursor<'a> {
+    fn ws(&mut self) {
+        while let Some(b' ' | b'\t' | b'\n' | b'\r') = self.s.get(self.i) {
+            self.i += 1;
+        }
+    }
+
+    fn peek(&mut self) -> Option<u8> {
+        self.ws();
+        self.s.get(self.i).copied()
+    }
+
+    fn eat(&mut self, c: u8) -> Option<()> {
+        (self.peek()? == c).then(|| self.i += 1)
+    }
+
+    /// The bytes of a string without escapes or control characters.
+    fn raw_string(&mut self) -> Option<(usize, usize)> {
+        self.eat(b'"')?;
+        let start = self.i;
+        loop {
+            match *self.s.get(self.i)? {
+                b'"' => break,
+                b'\\' | 0..=0x1f => return None,
+                _ => self.i += 1,
+            }
+        }
+        self.i += 1;
+        Some((start, self.i - 1))
+    }
+
+    fn string(&mut self) -> Option<&'a str> {
+        let (a, b) = self.raw_string()?;
+        std::str::from_utf8(&self.s[a..b]).ok()
+    }
+
+    /// `{ "key": value, … }`, calling `field` with the cursor on each value. The
+    /// serde path rejects a key that is not UTF-8, so an unknown key is checked here.
+    fn object(&mut self, mut field: impl FnMut(&mut Self, &'a [u8]) -> Option<()>) -> Option<()> {
+        self.eat(b'{')?;
+        if self.peek()? == b'}' {
+            self.i += 1;
+            return Some(());
+        }
+        loop {
+            let (a, b) = self.raw_string()?;
+            self.eat(b':')?;
+            field(self, &self.s[a..b])?;
+            match self.peek()? {
+                b',' => self.i += 1,
+                b'}' => {
+                    self.i += 1;
+                    return Some(());
+                }
+                _ => return None,
+            }
+        }
+    }
+
+    fn digits(&mut self) -> usize {
+        let start = self.i;
+        while let Some(b'0'..=b'9') = self.s.get(self.i) {
+            self.i += 1;
+        }
+        self.i - start
+    }
+
+    /// A number in strict JSON grammar: its text and whether it is an integer.
+    fn number(&mut self) -> Option<(&'a str, bool)> {
+        self.ws();
+        let start = self.i;
+        if self.s.get(self.i) == Some(&b'-') {
+            self.i += 1;
+        }
+        match self.s.get(self.i)? {
+            b'0' => self.i += 1,
+            b'1'..=b'9' => {
+                self.digits();
+            }
+            _ => return None,
+        }
+        let mut integer = true;
+        if self.s.get(self.i) == Some(&b'.') {
+            integer = false;
+            self.i += 1;
+            (self.digits() > 0).then_some(())?;
+        }
+        if let Some(b'e' | b'E') = self.s.get(self.i) {
+            integer = false;
+            self.i += 1;
+            if let Some(b'+' | b'-') = self.s.get(self.i) {
+                self.i += 1;
+            }
+            (self.digits() > 0).then_some(())?;
+        }
+        let text = std::str::from_utf8(&self.s[start..self.i]).ok()?;
+        Some((text, integer))
+    }
+
+    /// A finite number as [`Num`] reads it (an integer converts as serde's `u64`/`i64`).
+    fn float(&mut self) -> Option<f64> {
+        let (text, integer) = self.number()?;
+        if integer {
+            if let Ok(v) = text.parse::<u64>() {
+                return Some(v as f64);
+            }
+            // serde_json reads "-0" as -0.0; beyond i64 it parses a float: leave that to it.
+            return match text.parse::<i64>().ok()? {
+                0 => Some(-0.0),
+                v => Some(v as f64),
+            };
+        }
+        text.parse::<f64>().ok().filter(|v| v.is_finite())
+    }
+
+    fn skip_value(&mut self, depth: u32) -> Option<()> {
+        if depth > MAX_DEPTH {
+            return None;
+        }
+        match self.peek()? {
+            b'"' => self.raw_string().map(drop),
+            b'{' => self.object(|c, key| {
+                std::str::from_utf8(key).ok()?;
+                c.skip_value(depth + 1)
+            }),
+            b'[' => {
+                self.i += 1;
+                if self.peek()? == b']' {
+                    self.i += 1;
+                    return Some(());
+                }
+                loop {
+                    self.skip_value(depth + 1)?;
+                    match self.peek()? {
+                        b',' => self.i += 1,
+                        b']' => {
+                            self.i += 1;
+                            return Some(());
+                        }
+                        _ => return None,
+                    }
+                }
+            }
+            b't' | b'f' | b'n' => {
+                let rest = &self.s[self.i..];
+                let n = [&b"true"[..], b"false", b"null"]
+                    .iter()
+                    .find(|w| rest.starts_with(w))?
+                    .len();
+                self.i += n;
+                Some(())
+            }
+            _ => self.number().map(drop),
+        }
+    }
+
+    fn transforms(&mut self, rows: &mut Vec<FastRow>) -> Option<()> {
+        self.eat(b'[')?;
+        if self.peek()? == b']' {
+            self.i += 1;
+            return Some(());
+        }
+        loop {
+            rows.push(self.stamped()?);
+            match self.peek()? {
+                b',' => self.i += 1,
+                b']' => {
+                    self.i += 1;
+                    return Some(());
+                }
+                _ => return None,
+            }
+        }
+    }
+
+    fn name(&mut self) -> Option<(usize, usize)> {
+        let (a, b) = self.raw_string()?;
+        std::str::from_utf8(&self.s[a..b]).ok()?;
+        Some((a, b))
+    }
+
+    fn stamped(&mut self) -> Option<FastRow> {
+        let (mut stamp, mut parent, mut child) = (None, None, None);
+        let (mut t, mut q) = (None, None);
+        let mut header = false;
+        let mut transform = false;
+        self.object(|c, key| match key {
+            b"header" if !header => {
+                header = true;
+                c.object(|c, key| match key {
+                    b"stamp" if stamp.is_none() => {
+                        stamp = Some(c.stamp()?);
+                        Some(())
+                    }
+                    b"frame_id" if parent.is_none() => {
+                        parent = Some(c.name()?);
+                        Some(())
+                    }
+                    b"stamp" | b"frame_id" => None,
+                    _ => {
+                        std::str::from_utf8(key).ok()?;
+                        c.skip_value(1)
+                    }
+                })
+            }
+            b"child_frame_id" if child.is_none() => {
+                child = Some(c.name()?);
+                Some(())
+            }
+            b"transform" if !transform => {
+                transform = true;
+                c.object(|c, key| match key {
+                    b"translation" if t.is_none() => {
+                        t = Some(c.components::<3>([b"x", b"y", b"z"])?);
+                        Some(())
+                    }
+                    b"rotation" if q.is_none() => {
+                        q = Some(c.components::<4>([b"x", b"y", b"z", b"w"])?);
+                        Some(())
+                    }
+                    b"translation" | b"rotation" => None,
+                    _ => {
+                        std::str::from_utf8(key).ok()?;
+                        c.skip_value(1)
+                    }
+                })
+            }
+            b"header" | b"child_frame_id" | b"transform" => None,
+            _ => {
+                std::str::from_utf8(key).ok()?;
+                c.skip_value(1)
+            }
+        })?;
+        let (t, q) = (t?, q?);
+        Some(FastRow {
+            parent: parent?,
+            child: child?,
+            stamp: stamp?,
+            value: [t[0], t[1], t[2], q[0], q[1], q[2], q[3]],
+        })
+    }
+
+    /// `{"$date": <whole milliseconds>}` and nothing else.
+    fn stamp(&mut self) -> Option<i64> {
+        let mut ns = None;
+        self.object(|c, key| {
+            if key != b"$date" || ns.is_some() {
+                return None;
+            }
+            let (text, integer) = c.number()?;
+            ns = Some(
+                text.parse::<i64>()
+                    .ok()
+                    .filter(|_| integer)?
+                    .checked_mul(1_000_000)?,
+            );
+            Some(())
+        })?;
+        ns
+    }
+
+    /// An object with the numeric fields `names`, each exactly once.
+    fn components<const N: usize>(&mut self, names: [&[u8]; N]) -> Option<[f64; N]> {
+        let mut out = [None; N];
+        self.object(|c, key| match names.iter().position(|n| *n == key) {
+            Some(k) if out[k].is_none() => {
+                out[k] = Some(c.float()?);
+                Some(())
+            }
+            Some(_) => None,
+            None => {
+                std::str::from_utf8(key).ok()?;
+                c.skip_value(1)
+            }
+        })?;
+        let mut v = [0.0; N];
+        for (v, o) in v.iter_mut().zip(out) {
+            *v = o?;
+        }
+        Some(v)
+    }
 }
 
 fn parse_line(line: &[u8], line_no: u32, records: &mut TfRecords, on_error: OnError) -> Result<()> {
@@ -506,6 +871,53 @@ mod tests {
             e.to_string().contains("cut.json.gz") && e.to_string().contains("gzip"),
             "{e}"
         );
+    }
+
+    /// The fast path reads the mongoexport layout to the serde path's values, and hands
+    /// back every line it does not read exactly as the serde path would.
+    #[test]
+    fn fast_path_agrees_with_serde_or_declines() {
+        let mongo = r#"{"_id":{"$oid":"533d"},"transforms":[{"header":{"seq":4,"stamp":{"$date":1396512402111},"frame_id":"/odom_combined"},"child_frame_id":"/base_footprint","transform":{"translation":{"x":5.3818913547462266e-06,"y":-5.5e-06,"z":0},"rotation":{"x":0.0,"y":-0,"z":1.253163182702706e-07,"w":0.9999999999999921}}},{"header":{"stamp":{"$date":1},"frame_id":"a"},"child_frame_id":"b","transform":{"rotation":{"w":1,"x":0,"y":0,"z":0},"translation":{"x":1E2,"y":-1.5e+1,"z":18446744073709551615}}}],"__recorded":{"$date":1396512402114},"__topic":"/tf","__host":"pr2", "extra": [1, [true, null], {"k": "v"}, false]}  "#;
+        let mut rows = Vec::new();
+        assert_eq!(fast_doc(mongo.as_bytes(), &mut rows), Some(Some("/tf")));
+        let doc: Doc = serde_json::from_str(mongo).unwrap();
+        let want = doc.transforms.unwrap();
+        assert_eq!(rows.len(), want.len());
+        for (r, w) in rows.iter().zip(&want) {
+            let (tr, ro) = (&w.transform.translation, &w.transform.rotation);
+            let v = [tr.x.0, tr.y.0, tr.z.0, ro.x.0, ro.y.0, ro.z.0, ro.w.0];
+            assert_eq!(r.value.map(f64::to_bits), v.map(f64::to_bits));
+            assert_eq!(r.stamp, w.header.stamp.0);
+            assert_eq!(&mongo[r.parent.0..r.parent.1], w.header.frame_id);
+            assert_eq!(&mongo[r.child.0..r.child.1], w.child_frame_id);
+        }
+        let ok = r#"{"header":{"stamp":{"$date":1},"frame_id":"a"},"child_frame_id":"b","transform":{"translation":{"x":1,"y":0,"z":0},"rotation":{"x":0,"y":0,"z":0,"w":1}}}"#;
+        let wrap = |t: &str| format!(r#"{{"transforms":[{t}]}}"#);
+        assert_eq!(fast_doc(wrap(ok).as_bytes(), &mut rows), Some(None));
+        let declined = [
+            ok.replace(r#"{"$date":1}"#, r#"{"$date":{"$numberLong":"1"}}"#),
+            ok.replace(r#"{"$date":1}"#, r#"{"$date":1.5}"#),
+            ok.replace(r#"{"$date":1}"#, r#"{"secs":1,"nsecs":2}"#),
+            ok.replace(r#""x":1"#, r#""x":{"$numberDouble":"1"}"#),
+            ok.replace(r#""x":1"#, r#""x":NaN"#),
+            ok.replace(r#""x":1"#, r#""x":1e400"#),
+            ok.replace(r#""x":1"#, r#""x":01"#),
+            ok.replace(r#""x":1"#, r#""x":1.,"q":2"#),
+            ok.replace(r#""x":1"#, r#""x":1,"x":2"#),
+            ok.replace(r#""frame_id":"a""#, r#""frame_id":"\u0061""#),
+            ok.replace(r#","child_frame_id":"b""#, ""),
+            ok.replace(r#""w":1"#, r#""w":1.0,"#),
+        ];
+        for bad in &declined {
+            assert_eq!(fast_doc(wrap(bad).as_bytes(), &mut rows), None, "{bad}");
+        }
+        for bad in [
+            format!("{} x", wrap(ok)),
+            "{}".into(),
+            r#"{"transforms":null}"#.into(),
+        ] {
+            assert_eq!(fast_doc(bad.as_bytes(), &mut rows), None, "{bad}");
+        }
     }
 
     #[test]
