@@ -42,6 +42,39 @@ impl Hasher for FnvHasher {
 /// A map from frame name to id, hashed with [`FnvHasher`].
 pub type NameIndex = HashMap<String, u32, BuildHasherDefault<FnvHasher>>;
 
+/// Frame names interned to dense ids `0, 1, …` in the order first seen; reads as the
+/// slice of names, indexed by id.
+#[derive(Debug, Clone, Default)]
+pub struct FrameNames {
+    names: Vec<String>,
+    index: NameIndex,
+}
+
+impl FrameNames {
+    /// The id of `name`, given a new one if it was not seen before.
+    pub fn intern(&mut self, name: &str) -> u32 {
+        if let Some(&id) = self.index.get(name) {
+            return id;
+        }
+        let id = u32::try_from(self.names.len()).expect("fewer than 2^32 frames");
+        self.names.push(name.to_owned());
+        self.index.insert(name.to_owned(), id);
+        id
+    }
+
+    /// The id of `name`, if it was seen.
+    pub fn get(&self, name: &str) -> Option<u32> {
+        self.index.get(name).copied()
+    }
+}
+
+impl std::ops::Deref for FrameNames {
+    type Target = [String];
+    fn deref(&self) -> &[String] {
+        &self.names
+    }
+}
+
 /// Where each row came from.
 #[derive(Debug, Clone)]
 enum Locations {
@@ -55,8 +88,7 @@ enum Locations {
 #[derive(Debug, Clone)]
 pub struct TfRecords {
     source: String,
-    names: Vec<String>,
-    index: NameIndex,
+    names: FrameNames,
     /// Parent frame of each row, an index into [`TfRecords::names`].
     pub parent: Vec<u32>,
     /// Child frame of each row.
@@ -81,8 +113,7 @@ impl TfRecords {
     fn with_locations(source: impl Into<String>, locations: Locations) -> Self {
         Self {
             source: source.into(),
-            names: Vec::new(),
-            index: NameIndex::default(),
+            names: FrameNames::default(),
             parent: Vec::new(),
             child: Vec::new(),
             stamp: Vec::new(),
@@ -138,16 +169,6 @@ impl TfRecords {
     /// The origin of a line (for text formats), for errors before a row exists.
     pub fn line_origin(&self, line: u64) -> Origin {
         Origin::new(self.source.clone(), format!("line {line}"))
-    }
-
-    fn intern(&mut self, name: &str) -> u32 {
-        if let Some(&id) = self.index.get(name) {
-            return id;
-        }
-        let id = u32::try_from(self.names.len()).expect("fewer than 2^32 frames");
-        self.names.push(name.to_owned());
-        self.index.insert(name.to_owned(), id);
-        id
     }
 
     /// Validates a row; returns the reason and the error for a bad one.
@@ -225,8 +246,8 @@ impl TfRecords {
             handle(on_error, &mut self.skipped, reason, err)?;
             return Ok(false);
         }
-        let p = self.intern(parent);
-        let c = self.intern(child);
+        let p = self.names.intern(parent);
+        let c = self.names.intern(child);
         self.parent.push(p);
         self.child.push(c);
         self.stamp.push(stamp);

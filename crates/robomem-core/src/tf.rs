@@ -12,10 +12,8 @@
 //! its last by more than the `hold` the caller allows, is an extrapolation error; the
 //! buffer never extrapolates silently and never returns an identity for a missing edge.
 
-use std::collections::HashMap;
-
 use crate::error::{handle, Error, OnError, Origin, Result, SkipReport};
-use crate::records::{canonical_frame, TfRecords};
+use crate::records::{canonical_frame, FrameNames, TfRecords};
 use crate::se3::Transform;
 
 /// Seconds for messages, from integer nanoseconds.
@@ -100,8 +98,7 @@ impl Chain {
 /// The transform tree over time.
 #[derive(Debug, Clone, Default)]
 pub struct TransformBuffer {
-    names: Vec<String>,
-    index: HashMap<String, u32>,
+    names: FrameNames,
     /// `edges[child]`: the edge to the child's parent, if it has one.
     edges: Vec<Option<Edge>>,
     n_transforms: usize,
@@ -114,13 +111,10 @@ impl TransformBuffer {
     }
 
     fn intern(&mut self, name: &str) -> u32 {
-        if let Some(&id) = self.index.get(name) {
-            return id;
+        let id = self.names.intern(name);
+        if id as usize == self.edges.len() {
+            self.edges.push(None);
         }
-        let id = u32::try_from(self.names.len()).expect("fewer than 2^32 frames");
-        self.names.push(name.to_owned());
-        self.index.insert(name.to_owned(), id);
-        self.edges.push(None);
         id
     }
 
@@ -141,7 +135,7 @@ impl TransformBuffer {
 
     fn id(&self, frame: &str) -> Result<u32> {
         let name = canonical_frame(frame);
-        self.index.get(name).copied().ok_or_else(|| {
+        self.names.get(name).ok_or_else(|| {
             let mut known: Vec<&str> = self.names.iter().map(String::as_str).collect();
             known.sort_unstable();
             let shown = if known.len() > 12 {
