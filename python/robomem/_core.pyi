@@ -29,6 +29,7 @@ class TransformRecords:
         locations: list[str],
         *,
         on_error: str = "raise",
+        skipped: dict[str, tuple[int, str]] | None = None,
     ) -> TransformRecords: ...
     @property
     def source(self) -> str: ...

@@ -391,9 +391,10 @@ def test_message_of_another_type_on_tf(tmp_path: Path) -> None:
     with pytest.raises(RecordError, match="got std_msgs/msg/String") as info:
         read_bag_tf(bag)
     assert info.value.location == "message 0 on /tf"
-    with pytest.warns(UserWarning, match=r"skipped 2 records: 2 message not a .*message 0 on /tf"):
-        records = read_bag_tf(bag, on_error="skip")
+    records = read_bag_tf(bag, on_error="skip")
     assert len(records) == 1
+    ((reason, (count, first)),) = records.skipped.items()
+    assert reason.startswith("message not a") and count == 2 and first == f"{bag}, message 0 on /tf"
 
 
 def test_undecodable_message(tmp_path: Path) -> None:
@@ -408,8 +409,9 @@ def test_undecodable_message(tmp_path: Path) -> None:
     with pytest.raises(RecordError, match="cannot decode") as info:
         read_bag_tf(bag)
     assert info.value.location == "message 1 on /tf"
-    with pytest.warns(UserWarning, match="1 undecodable message"):
-        assert len(read_bag_tf(bag, on_error="skip")) == 1
+    records = read_bag_tf(bag, on_error="skip")
+    assert len(records) == 1
+    assert records.skipped == {"undecodable message": (1, f"{bag}, message 1 on /tf")}
 
 
 # --- frame chains against an independent composition ------------------------------------

@@ -108,6 +108,13 @@ impl SkipReport {
             .and_modify(|e| e.0 += 1)
             .or_insert_with(|| (1, origin.to_string()));
     }
+    /// Counts `count` records skipped for `reason`, the first at `first`.
+    pub fn add_count(&mut self, reason: &str, count: u64, first: &str) {
+        self.entries
+            .entry(reason.to_owned())
+            .and_modify(|e| e.0 += count)
+            .or_insert_with(|| (count, first.to_owned()));
+    }
     /// Adds another report's counts to this one.
     pub fn merge(&mut self, other: &SkipReport) {
         for (reason, (count, first)) in &other.entries {

@@ -29,7 +29,7 @@ pub struct PyRecords {
 #[pymethods]
 impl PyRecords {
     #[new]
-    #[pyo3(signature = (source, stamps, parents, children, translations, rotations, is_static, locations, *, on_error = "raise"))]
+    #[pyo3(signature = (source, stamps, parents, children, translations, rotations, is_static, locations, *, on_error = "raise", skipped = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         source: &str,
@@ -41,6 +41,7 @@ impl PyRecords {
         is_static: PyReadonlyArray1<'_, bool>,
         locations: Vec<String>,
         on_error: &str,
+        skipped: Option<std::collections::BTreeMap<String, (u64, String)>>,
     ) -> PyResult<Self> {
         let policy = self::on_error(on_error)?;
         let n = stamps.len()?;
@@ -67,6 +68,10 @@ impl PyRecords {
         let stamps = stamps.as_array();
         let is_static = is_static.as_array();
         let mut records = TfRecords::by_label(source);
+        // What the caller skipped before building rows (whole messages, say).
+        for (reason, (count, first)) in skipped.unwrap_or_default() {
+            records.skipped.add_count(&reason, count, &first);
+        }
         for i in 0..n {
             let value = [
                 t[[i, 0]],

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import warnings
 from collections.abc import Callable, Collection, Iterator, Sequence
 from os import PathLike
 from pathlib import Path
@@ -42,7 +41,7 @@ from rosbags.interfaces import Connection, MessageDefinitionFormat
 from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from robomem._core import TransformRecords
-from robomem._skips import SkipCounter, check_on_error, describe_skips
+from robomem._skips import SkipCounter, check_on_error
 from robomem.errors import FormatError, InputError, RecordError, RobomemError, SourceNotFoundError
 
 if TYPE_CHECKING:
@@ -259,7 +258,9 @@ class _Columns:
             locations.append(f"{location}, transform {index}" if several else location)
         self.static.extend([static] * len(transforms))
 
-    def records(self, source: str, on_error: str) -> TransformRecords:
+    def records(
+        self, source: str, on_error: str, skipped: dict[str, tuple[int, str]]
+    ) -> TransformRecords:
         values = np.array(self.values, dtype=np.float64).reshape(-1, 7)
         return TransformRecords(
             source,
@@ -271,6 +272,7 @@ class _Columns:
             np.array(self.static, dtype=np.bool_),
             self.locations,
             on_error=on_error,
+            skipped=skipped,
         )
 
 
@@ -306,8 +308,8 @@ def read_bag_tf(
         What to do with an invalid transform (non-finite value, non-unit quaternion,
         bad frame name; judged by the core) or an invalid message (of another type than
         ``tf2_msgs/msg/TFMessage``, or undecodable): raise :class:`RecordError`, or skip
-        it. Skipped transforms are counted in the result's ``skipped``; skipped whole
-        messages are reported with a :class:`UserWarning`, as they have no rows.
+        it. Skipped transforms and skipped whole messages are counted in the
+        result's ``skipped``.
 
     Returns
     -------
@@ -396,7 +398,7 @@ def read_bag_tf(
                         source=source,
                         location=location,
                     )
-                skips.add(reason, location)
+                skips.add(reason, f"{source}, {location}")
                 continue
             try:
                 message = decoder(raw, connection.msgtype)
@@ -407,12 +409,10 @@ def read_bag_tf(
                         source=source,
                         location=location,
                     ) from err
-                skips.add("undecodable message", location)
+                skips.add("undecodable message", f"{source}, {location}")
                 continue
             columns.add_message(message, static_topics[topic], location)
     finally:
         with contextlib.suppress(Exception):  # a failed close must not hide the first error
             reader.close()
-    if skips:
-        warnings.warn(f"{source}: {describe_skips(skips.as_dict())}", UserWarning, stacklevel=2)
-    return columns.records(source, on_error)
+    return columns.records(source, on_error, skips.as_dict())
