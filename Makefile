@@ -17,7 +17,7 @@ $(VENV)/bin/maturin:
 # its dependencies and the dev tools; again whenever a Rust source or pyproject changes.
 EXT_STAMP := $(VENV)/.extension
 $(EXT_STAMP): $(VENV)/bin/maturin pyproject.toml $(RUST_SOURCES)
-	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --quiet --extras dev
+	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --quiet --extras dev,sim
 	touch $@
 
 build: $(EXT_STAMP)

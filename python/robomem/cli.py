@@ -427,6 +427,71 @@ def ingest(
     _run(body)
 
 
+# --- simulate ----------------------------------------------------------------------------
+
+
+class SceneChoice(StrEnum):
+    """A simulated scene."""
+
+    open = "open"
+    cluttered = "cluttered"
+    shelf = "shelf"
+
+
+@app.command()
+def simulate(
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder for the experiments.")],
+    episodes: Annotated[int, typer.Option(help="How many GRASP episodes.", min=1)] = 20,
+    scene: Annotated[SceneChoice, typer.Option(help="The scene.")] = SceneChoice.open,
+    seed: Annotated[int, typer.Option(help="Everything random derives from it.", min=0)] = 0,
+    per_experiment: Annotated[
+        int, typer.Option(help="Episodes per experiment folder.", min=1)
+    ] = 10,
+    workers: Annotated[
+        int | None, typer.Option(help="Processes (default: one a core).", min=1)
+    ] = None,
+    bags: Annotated[bool, typer.Option(help="Also write each motion as .mcap and .bag.")] = True,
+) -> None:
+    """Simulate GRASP episodes of a Franka Panda and log them as a CRAM robot would.
+
+    Writes OUTPUT/experiment-NNN/ folders (cram_log.owl, tf.json.gz, bags/, truth.json)
+    and OUTPUT/truth.json. Needs the optional extra: pip install 'robomem[sim]'.
+    """
+
+    def body() -> None:
+        try:
+            from robomem.sim.experiment import simulate as run
+        except ImportError as err:
+            raise UsageError(
+                f"robomem simulate needs the optional extra 'sim' ({err.name} is missing): "
+                "pip install 'robomem[sim]'"
+            ) from None
+        with _progress() as bar:
+            job = bar.add_task("simulating", total=episodes)
+            results = run(
+                output,
+                episodes=episodes,
+                scene=scene.value,
+                seed=seed,
+                per_experiment=per_experiment,
+                workers=workers,
+                bags=bags,
+                progress=lambda n: bar.advance(job, n),
+            )
+        table = Table("strategy", "outcome", "episodes", title=f"simulated ({scene.value})")
+        totals: dict[str, int] = {}
+        for _, _, counts in results:
+            for key, n in counts.items():
+                totals[key] = totals.get(key, 0) + n
+        for key in sorted(totals):
+            strategy, outcome = key.split("/", 1)
+            table.add_row(strategy, outcome, str(totals[key]))
+        _out.print(table)
+        _out.print(f"wrote {len(results)} experiments to {output} (truth in {output}/truth.json)")
+
+    _run(body)
+
+
 def main() -> None:
     """Entry point of the ``robomem`` script."""
     np.set_printoptions(precision=6, suppress=True)

@@ -1,0 +1,38 @@
+"""The episode simulator: a kinematic pybullet world of a Franka Panda at a table, and
+OMPL joint-space planners collision-checked in it (optional extra: needs pybullet, ompl)."""
+
+from robomem.sim.planning import (
+    JointPath,
+    RoadmapPlanner,
+    cartesian_path,
+    plan_rrt_connect,
+    time_parameterize,
+)
+from robomem.sim.world import (
+    HOME_CONFIGURATION,
+    SCENE_KINDS,
+    TABLE_TOP,
+    Obstacle,
+    Pose,
+    Scene,
+    SceneObject,
+    World,
+    make_scene,
+)
+
+__all__ = [
+    "HOME_CONFIGURATION",
+    "SCENE_KINDS",
+    "TABLE_TOP",
+    "JointPath",
+    "Obstacle",
+    "Pose",
+    "RoadmapPlanner",
+    "Scene",
+    "SceneObject",
+    "World",
+    "cartesian_path",
+    "make_scene",
+    "plan_rrt_connect",
+    "time_parameterize",
+]

@@ -1,0 +1,445 @@
+"""One simulated GRASP episode: perceive, solve IK, plan, execute, close the gripper.
+
+An episode happens in a :class:`~robomem.sim.world.World` built from its own scene (the
+base placed where the mobile robot stopped, objects on the table). Its phases, in
+time order, each sampled at 50 Hz on whole milliseconds:
+
+1. *drive*: the base moves from where the previous episode left it to this episode's
+   spot (minimum-jerk in x, y and yaw, arm at home) — a ``BaseMovement`` task;
+2. *perceive*: a ``UIMAPerception`` that reports the object's pose in ``map``
+   (``ObjectNotFound`` at the configured rate ends the GRASP there);
+3. *approach*: IK for the pre-grasp pose of the episode's strategy, OMPL RRTConnect in
+   joint space from home (through a via point for ``"around"``), simplified and
+   time-parameterised; no IK or no plan raises ``ManipulationPoseUnreachable`` (a first
+   planning failure is caught and retried with more time, as CRAM's failure handling
+   does; a second one fails the GRASP);
+4. *grasp*: a straight Cartesian approach, the fingers closing on the object;
+5. *lift*: straight up, the object attached (``ObjectLost`` at the configured rate);
+6. *retreat*: back home along the approach path, outside the GRASP task.
+
+The strategy (``"above"``, ``"side"``, ``"around"``) is drawn per episode from those that
+suit the scene; it is ground truth for evaluation and never an input to learning.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial.transform import Rotation
+
+from robomem.sim.planning import cartesian_path, plan_rrt_connect, time_parameterize
+from robomem.sim.world import Pose, Scene, World
+
+__all__ = [
+    "GRIPPER_FRAME",
+    "HOME",
+    "REFERENCE_FRAME",
+    "STRATEGIES",
+    "EpisodeConfig",
+    "Phase",
+    "SimulatedEpisode",
+    "run_episode",
+    "strategies_for",
+]
+
+FloatArray = npt.NDArray[np.float64]
+Strategy = Literal["above", "side", "around"]
+
+STRATEGIES: tuple[Strategy, ...] = ("above", "side", "around")
+#: The Panda's "ready" configuration, where every episode starts and ends.
+HOME: tuple[float, ...] = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
+#: The frame whose trajectory the episodes are about, and the frame it is expressed in.
+GRIPPER_FRAME = "panda_hand"
+REFERENCE_FRAME = "panda_link0"
+
+DT_NS = 20_000_000  # 50 Hz
+FINGERS_OPEN = 0.04
+
+
+def strategies_for(kind: str) -> tuple[Strategy, ...]:
+    """The approach strategies that suit a scene kind (no grasping from above under a roof)."""
+    if kind == "open":
+        return ("above", "side")
+    if kind == "cluttered":
+        return ("above", "side", "around")
+    return ("side", "around")
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Rates and limits of the episodes.
+
+    Attributes
+    ----------
+    p_not_found : float
+        Probability that perception does not find the object (``ObjectNotFound``).
+    p_drop : float
+        Probability that the object slips out while lifting (``ObjectLost``).
+    plan_time : float
+        Seconds for the first planning attempt; a retry gets three times as long.
+    pregrasp_offset : float
+        Metres between the pre-grasp and the grasp pose, along the approach.
+    lift : float
+        Metres lifted after the grasp.
+    speed : float
+        Fraction of the Panda's joint velocity limits used when executing.
+    """
+
+    p_not_found: float = 0.03
+    p_drop: float = 0.04
+    plan_time: float = 1.0
+    pregrasp_offset: float = 0.12
+    lift: float = 0.10
+    speed: float = 0.5
+
+
+@dataclass(frozen=True)
+class Phase:
+    """A stretch of the episode: samples at 50 Hz and the task it belongs to.
+
+    Attributes
+    ----------
+    name : str
+        ``drive``, ``perceive``, ``approach``, ``grasp``, ``lift``, ``retreat``.
+    stamps : ndarray of shape (n,)
+        Integer nanoseconds, whole milliseconds, increasing by 20 ms.
+    arm : ndarray of shape (n, 7)
+        Arm joint angles, radians.
+    fingers : ndarray of shape (n,)
+        Finger opening, metres per finger.
+    base : ndarray of shape (n, 3)
+        Base pose in ``map``: x, y (metres), yaw (radians).
+    """
+
+    name: str
+    stamps: npt.NDArray[np.int64]
+    arm: FloatArray
+    fingers: FloatArray
+    base: FloatArray
+
+
+@dataclass
+class SimulatedEpisode:
+    """What happened in one episode, and what the simulator itself recorded.
+
+    Attributes
+    ----------
+    index : int
+    scene : Scene
+    strategy : str
+    object_name : str
+    succeeded : bool
+    failure : str or None
+        The failure class that ended the GRASP, if any.
+    recovered : tuple of str
+        Failure classes raised and recovered from inside the GRASP.
+    phases : list of Phase
+    windows : dict
+        Phase name → (first stamp, last stamp) in nanoseconds.
+    record : dict
+        The simulator's own record of :data:`GRIPPER_FRAME` in :data:`REFERENCE_FRAME`
+        at every stamp of the GRASP: ``stamps`` (n,) int64 ns, ``positions`` (n, 3),
+        ``orientations`` (n, 4) xyzw, from pybullet's forward kinematics.
+    planning_time : float
+        Seconds OMPL spent planning.
+    """
+
+    index: int
+    scene: Scene
+    strategy: str
+    object_name: str
+    succeeded: bool = False
+    failure: str | None = None
+    recovered: tuple[str, ...] = ()
+    phases: list[Phase] = field(default_factory=list)
+    windows: dict[str, tuple[int, int]] = field(default_factory=dict)
+    record: dict[str, Any] = field(default_factory=dict)
+    planning_time: float = 0.0
+
+
+def _min_jerk(s: FloatArray) -> FloatArray:
+    out: FloatArray = 10 * s**3 - 15 * s**4 + 6 * s**5
+    return out
+
+
+def _yaw_of(pose: Pose) -> float:
+    return float(Rotation.from_quat(pose.orientation).as_euler("xyz")[2])
+
+
+def _base_vector(pose: Pose) -> FloatArray:
+    return np.array([pose.position[0], pose.position[1], _yaw_of(pose)])
+
+
+def _phase(
+    name: str, start_ns: int, arm: FloatArray, fingers: FloatArray | float, base: FloatArray
+) -> Phase:
+    """A phase whose rows are successive 50 Hz ticks after ``start_ns``.
+
+    ``arm`` (n, 7) must begin with the configuration the previous phase ended in, so
+    that a logger publishing only while something moves leaves no step to interpolate
+    across between the last stamp before the phase and its first.
+    """
+    arm = np.atleast_2d(np.asarray(arm, dtype=np.float64))
+    n = len(arm)
+    stamps = start_ns + DT_NS * np.arange(1, n + 1, dtype=np.int64)
+    fingers_col = np.broadcast_to(np.asarray(fingers, dtype=np.float64), (n,)).copy()
+    base_rows = np.broadcast_to(np.asarray(base, dtype=np.float64), (n, 3)).copy()
+    return Phase(name, stamps, arm, fingers_col, base_rows)
+
+
+def _hold(
+    name: str, start_ns: int, seconds: float, arm: npt.ArrayLike, fingers: float, base: FloatArray
+) -> Phase:
+    n = max(1, round(seconds * 1e9 / DT_NS))
+    return _phase(name, start_ns, np.tile(np.asarray(arm, dtype=np.float64), (n, 1)), fingers, base)
+
+
+def _starting_at(q0: FloatArray, path: FloatArray) -> FloatArray:
+    """``path`` with ``q0`` as its first row (added unless it is there already)."""
+    path = np.atleast_2d(path)
+    if np.allclose(path[0], q0, atol=1e-12):
+        return path
+    return np.vstack([q0, path])
+
+
+def _end(phases: Sequence[Phase], fallback: int) -> int:
+    return int(phases[-1].stamps[-1]) if phases else fallback
+
+
+#: (height above the object's centre in m, fraction of the pre-grasp offset) to try.
+GRASP_CANDIDATES = ((0.0, 1.0), (0.015, 1.0), (0.0, 0.7), (0.03, 0.7))
+
+#: How far the side approach points down: the hand's approach axis is (d, -SIDE_TILT)
+#: normalised, with d the horizontal direction from the base to the object. Straight
+#: horizontal approaches put the hand into the table for objects a few cm tall.
+SIDE_TILT = 0.8
+
+
+def grasp_frames(strategy: Strategy, obj: Pose, base: Pose) -> tuple[Rotation, FloatArray]:
+    """The gripper's orientation and approach direction (unit, world frame) for a strategy.
+
+    ``above`` approaches straight down with the fingers across the object's yaw;
+    ``side`` and ``around`` approach from the robot's side, along the line from the base
+    to the object tilted down by :data:`SIDE_TILT`, the fingers closing horizontally.
+    """
+    if strategy == "above":
+        yaw = _yaw_of(obj)
+        down = np.array([0.0, 0.0, -1.0])
+        return Rotation.from_euler("xyz", [math.pi, 0.0, yaw + math.pi / 2]), down
+    d = np.asarray(obj.position[:2]) - np.asarray(base.position[:2])
+    d = d / np.linalg.norm(d)
+    z = np.array([d[0], d[1], -SIDE_TILT])
+    z = z / np.linalg.norm(z)  # the hand's z axis points along the approach
+    y = np.cross([0.0, 0.0, 1.0], [d[0], d[1], 0.0])  # fingers close horizontally
+    y = y / np.linalg.norm(y)
+    x = np.cross(y, z)
+    return Rotation.from_matrix(np.column_stack([x, y, z])), z
+
+
+def run_episode(
+    world: World,
+    *,
+    index: int,
+    start_ns: int,
+    previous_base: Pose | None,
+    rng: np.random.Generator,
+    config: EpisodeConfig | None = None,
+) -> SimulatedEpisode:
+    """Simulate one GRASP episode in ``world``; see the module docstring for the phases.
+
+    Parameters
+    ----------
+    world : World
+        The episode's world (its scene fixes the base pose and the objects).
+    index : int
+        The episode's number within its experiment.
+    start_ns : int
+        The stamp (whole milliseconds, in nanoseconds) at which the episode begins.
+    previous_base : Pose or None
+        Where the base stood before; None to start at this episode's spot.
+    rng : numpy.random.Generator
+        The episode's randomness (strategy, object, failures, planner seeds).
+    config : EpisodeConfig, optional
+
+    Returns
+    -------
+    SimulatedEpisode
+    """
+    cfg = config or EpisodeConfig()
+    scene = world.scene
+    obj = scene.objects[int(rng.integers(len(scene.objects)))]
+    choices = strategies_for(scene.kind)
+    strategy = choices[int(rng.integers(len(choices)))]
+    episode = SimulatedEpisode(index, scene, strategy, obj.name)
+    home = np.asarray(HOME)
+    base_now = _base_vector(scene.base)
+    base_before = base_now if previous_base is None else _base_vector(previous_base)
+    phases = episode.phases
+
+    # 1. drive to the table
+    n_drive = 100  # 2 s
+    s = _min_jerk(np.linspace(0.0, 1.0, n_drive))
+    delta = base_now - base_before
+    delta[2] = (delta[2] + math.pi) % (2 * math.pi) - math.pi
+    base_path = base_before + s[:, None] * delta
+    drive = _phase("drive", start_ns, np.tile(home, (n_drive, 1)), FINGERS_OPEN, base_now)
+    phases.append(Phase(drive.name, drive.stamps, drive.arm, drive.fingers, base_path))
+    # 2. perceive
+    phases.append(_hold("perceive", _end(phases, start_ns), 0.5, home, FINGERS_OPEN, base_now))
+    found = rng.random() >= cfg.p_not_found
+    seeds = rng.integers(0, 2**31 - 1, size=4)
+    dropped = rng.random() < cfg.p_drop
+    if not found:
+        return _finish(world, episode, "ObjectNotFound")
+
+    rotation, approach = grasp_frames(strategy, obj.pose, scene.base)
+    quat = tuple(float(v) for v in rotation.as_quat())
+    ignore = (obj.name,)
+    ik_seed = int(seeds[3])
+    # Grasp candidates, as a grasp planner would offer them: a little higher on the object
+    # or a shorter stand-off when the first is blocked. For each, a collision-free
+    # pre-grasp whose straight-in motion is free too.
+    q_pre = straight = None
+    for k, (height, offset) in enumerate(GRASP_CANDIDATES):
+        grasp_pos = np.asarray(obj.pose.position) + np.array([0.0, 0.0, height])
+        pregrasp_pos = grasp_pos - offset * cfg.pregrasp_offset * approach
+        target = Pose.of(grasp_pos, quat)
+        q_pre = world.inverse_kinematics(
+            tuple(pregrasp_pos), quat, home, check_collision=True, seed=ik_seed + k
+        )
+        if q_pre is None:
+            continue
+        straight = cartesian_path(world, q_pre, target, steps=25, ignore=ignore)
+        if straight is not None:
+            break
+    if q_pre is None or straight is None:
+        return _finish(world, episode, "ManipulationPoseUnreachable")
+    waypoints = [home]
+    if strategy == "around":
+        # Swing in from one side: a via point back from the pre-grasp and off to the
+        # side of the straight line, so the approach curves around what is in between.
+        back = np.array([approach[0], approach[1], 0.0])
+        back /= np.linalg.norm(back)
+        side = np.cross([0.0, 0.0, 1.0], back)
+        via_pos = pregrasp_pos - 0.15 * back + 0.2 * side + [0.0, 0.0, 0.05]
+        q_via = world.inverse_kinematics(
+            tuple(via_pos), quat, q_pre, check_collision=True, seed=ik_seed
+        )
+        if q_via is None:
+            return _finish(world, episode, "ManipulationPoseUnreachable")
+        waypoints.append(q_via)
+    waypoints.append(q_pre)
+
+    # 3. approach: plan each leg; a first failure is caught and retried with more time
+    legs: list[FloatArray] = []
+    for k in range(len(waypoints) - 1):
+        path = plan_rrt_connect(
+            world, waypoints[k], waypoints[k + 1], time_limit=cfg.plan_time, seed=int(seeds[k])
+        )
+        if path is None:
+            episode.recovered += ("ManipulationPoseUnreachable",)
+            path = plan_rrt_connect(
+                world,
+                waypoints[k],
+                waypoints[k + 1],
+                time_limit=3 * cfg.plan_time,
+                seed=int(seeds[k]) + 1,
+            )
+        if path is None:
+            return _finish(world, episode, "ManipulationPoseUnreachable")
+        episode.planning_time += path.planning_time
+        legs.append(path.configurations if not legs else path.configurations[1:])
+    configs = np.vstack(legs)
+    _, q = time_parameterize(configs, speed=cfg.speed)
+    phases.append(
+        _phase("approach", _end(phases, start_ns), _starting_at(home, q), FINGERS_OPEN, base_now)
+    )
+
+    # 4. grasp: straight in (found with the pre-grasp above), then close the fingers
+    straight = _starting_at(np.asarray(q_pre), straight)
+    phases.append(_phase("grasp", _end(phases, start_ns), straight, FINGERS_OPEN, base_now))
+    width = min(FINGERS_OPEN, obj.size[0] / 2 if obj.size else 0.02)
+    phases.append(
+        _phase(
+            "grasp",
+            _end(phases, start_ns),
+            np.tile(straight[-1], (25, 1)),
+            np.linspace(FINGERS_OPEN, width, 25),
+            base_now,
+        )
+    )
+    world.attach(obj.name)
+
+    # 5. lift
+    q_grasp = straight[-1]
+    lift = cfg.lift if scene.kind != "shelf" else cfg.lift / 2  # under the shelf's roof
+    up = Pose.of(grasp_pos + np.array([0.0, 0.0, lift]), quat)
+    # The object leaves the table it rests on: contact with the table is expected here.
+    lifting = cartesian_path(world, q_grasp, up, steps=25, ignore=(*ignore, "table"))
+    if lifting is None:
+        return _finish(world, episode, "ManipulationPoseUnreachable", fingers=width)
+    phases.append(
+        _phase("lift", _end(phases, start_ns), _starting_at(q_grasp, lifting), width, base_now)
+    )
+    if dropped:
+        return _finish(world, episode, "ObjectLost", fingers=width)
+    episode.succeeded = True
+    return _finish(world, episode, None, fingers=width, retreat=configs[::-1])
+
+
+def _finish(
+    world: World,
+    episode: SimulatedEpisode,
+    failure: str | None,
+    *,
+    retreat: FloatArray | None = None,
+    fingers: float = FINGERS_OPEN,
+) -> SimulatedEpisode:
+    """Closes the episode: the GRASP window, the simulator's record, the way home."""
+    episode.failure = failure
+    phases = episode.phases
+    grasp_phases = [p for p in phases if p.name not in ("drive", "retreat")]
+    stamps = np.concatenate([p.stamps for p in grasp_phases])
+    positions = np.empty((len(stamps), 3))
+    orientations = np.empty((len(stamps), 4))
+    row = 0
+    for p in grasp_phases:
+        for q, f in zip(p.arm, p.fingers, strict=True):
+            world.set_configuration(q, fingers=float(f))
+            poses = world.link_poses()
+            base, hand = poses[REFERENCE_FRAME], poses[GRIPPER_FRAME]
+            r_base = Rotation.from_quat(base.orientation)
+            positions[row] = r_base.inv().apply(np.subtract(hand.position, base.position))
+            quat = (r_base.inv() * Rotation.from_quat(hand.orientation)).as_quat()
+            orientations[row] = quat if quat[3] >= 0 else -quat
+            row += 1
+    episode.record = {"stamps": stamps, "positions": positions, "orientations": orientations}
+    last = phases[-1]
+    here = last.arm[-1]
+    # Home again: back along the approach when there was one, else in a straight line.
+    way_home = _starting_at(here, retreat) if retreat is not None else np.vstack([here, HOME])
+    if not np.allclose(here, HOME) or len(way_home) > 2:
+        _, q = time_parameterize(way_home, speed=0.5)
+        phases.append(
+            _phase("retreat", int(last.stamps[-1]), _starting_at(here, q), fingers, last.base[-1])
+        )
+    if fingers != FINGERS_OPEN:
+        phases.append(
+            _phase(
+                "retreat",
+                int(phases[-1].stamps[-1]),
+                np.tile(phases[-1].arm[-1], (25, 1)),
+                np.linspace(fingers, FINGERS_OPEN, 25),
+                last.base[-1],
+            )
+        )
+    world.detach()
+    for p in phases:
+        first, last_stamp = episode.windows.get(p.name, (int(p.stamps[0]), int(p.stamps[-1])))
+        episode.windows[p.name] = (min(first, int(p.stamps[0])), max(last_stamp, int(p.stamps[-1])))
+    return episode

@@ -1,0 +1,600 @@
+"""Experiments: many simulated episodes in one run, logged as a CRAM/ROS robot logs them.
+
+An experiment is a folder, as the seed's CRAM logs were kept:
+
+``cram_log.owl``
+    The task log: a top-level ``CRAMAction`` holding, per episode, a ``BaseMovement``
+    (driving to the table) and a ``GRASP`` with its perception, failure handling and arm
+    movements (see :mod:`robomem.sim.episode`); failures as CRAM logs them.
+``tf.json.gz``
+    The motion log, one mongoexport document of a /tf message a line: the moving
+    links at 50 Hz (every dynamic edge that moves during a phase, at every tick of that
+    phase), a complete dump of every dynamic edge once a second, and the fixed links on
+    /tf_static. Frames: ``map → panda_link0 → … → panda_hand → …``.
+``bags/motion.mcap``, ``bags/motion.bag``
+    The same transforms as a ROS 2 MCAP and a ROS 1 bag (rosbags writers). They sit in a
+    subfolder so that ``robomem ingest`` of the experiment reads the motion once.
+``truth.json``
+    Per episode: the strategy, the outcome, the object and base poses, the GRASP's task
+    id and window, and the simulator's own record of ``panda_hand`` in ``panda_link0`` at
+    every stamp of the GRASP.
+
+Everything is deterministic for a seed; experiments run in parallel, one a process.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import string
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from robomem.errors import UsageError
+from robomem.sim.episode import (
+    FINGERS_OPEN,
+    HOME,
+    EpisodeConfig,
+    Phase,
+    SimulatedEpisode,
+    run_episode,
+)
+from robomem.sim.logs import (
+    LoggedFailure,
+    LoggedTask,
+    MotionLog,
+    Perception,
+    TransformSample,
+    write_bag,
+    write_owl,
+    write_tfjson,
+    write_truth,
+)
+from robomem.sim.world import SCENE_KINDS, Pose, World, make_scene
+
+__all__ = ["ExperimentResult", "simulate", "simulate_experiment"]
+
+FloatArray = npt.NDArray[np.float64]
+NS = 1_000_000_000
+#: Unix time of the first experiment's start (2026-01-01T00:00:00Z); each experiment
+#: starts an hour after the previous one.
+EPOCH_S = 1_767_225_600
+WORLD_FRAME = "map"
+#: pybullet computes kinematics in float32: differences below these are rounding.
+MOVE_TOLERANCE = 1e-7
+FIXED_TOLERANCE = 1e-6
+BASE_FRAME = "panda_link0"
+
+
+@dataclass
+class ExperimentResult:
+    """What one experiment produced.
+
+    Attributes
+    ----------
+    folder : Path
+    episodes : list of SimulatedEpisode
+    grasp_ids : list of str
+        The GRASP task id of each episode, in order.
+    truth : dict
+        What ``truth.json`` holds.
+    """
+
+    folder: Path
+    episodes: list[SimulatedEpisode] = field(default_factory=list)
+    grasp_ids: list[str] = field(default_factory=list)
+    truth: dict[str, Any] = field(default_factory=dict)
+
+
+# --- quaternion arithmetic on arrays (x, y, z, w) -----------------------------------------
+
+
+def _qmul(a: FloatArray, b: FloatArray) -> FloatArray:
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+def _qconj(q: FloatArray) -> FloatArray:
+    out: FloatArray = q * np.array([-1.0, -1.0, -1.0, 1.0])
+    return out
+
+
+def _rotate(q: FloatArray, v: FloatArray) -> FloatArray:
+    u, w = q[..., :3], q[..., 3:]
+    c = np.cross(u, v)
+    out: FloatArray = v + 2.0 * (w * c + np.cross(u, c))
+    return out
+
+
+def _unit(q: FloatArray) -> FloatArray:
+    out: FloatArray = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return out
+
+
+def _relative(
+    parent_p: FloatArray, parent_q: FloatArray, child_p: FloatArray, child_q: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """``T(parent ← child) = T(map ← parent)⁻¹ T(map ← child)`` for arrays of poses."""
+    inv = _qconj(_unit(parent_q))
+    return _rotate(inv, child_p - parent_p), _unit(_qmul(inv, _unit(child_q)))
+
+
+# --- the motion log ------------------------------------------------------------------------
+
+
+class _MotionLogger:
+    """Turns phases into /tf messages: moving edges at every tick, a dump every second."""
+
+    def __init__(self, edges: Sequence[tuple[str, str]], fixed: Sequence[tuple[str, str]]):
+        self.edges = list(edges)  # dynamic, (parent, child), the base edge first
+        self.fixed = list(fixed)
+        self.static: list[TransformSample] = []
+        self.messages: list[tuple[int, tuple[TransformSample, ...]]] = []
+        self.current: dict[tuple[str, str], tuple[FloatArray, FloatArray]] = {}
+        self.last_stamp = 0
+
+    def _sample(self, edge: tuple[str, str], t: FloatArray, q: FloatArray) -> TransformSample:
+        return TransformSample(edge[0], edge[1], tuple(t.tolist()), tuple(q.tolist()))
+
+    def phase(self, world: World, phase: Phase, scene_base_z: float, *, dump_all: bool) -> None:
+        n = len(phase.stamps)
+        values = self._edge_values(world, phase, scene_base_z)
+        # Edges whose transform stays put through the phase (to the float32 precision of
+        # pybullet's kinematics) are logged only in the dumps.
+        moving = [
+            e
+            for e in self.edges
+            if np.abs(values[e][0] - values[e][0][0]).max() > MOVE_TOLERANCE
+            or np.abs(values[e][1] - values[e][1][0]).max() > MOVE_TOLERANCE
+        ]
+        for k in range(n):
+            stamp = int(phase.stamps[k])
+            dump = (dump_all and k == 0) or stamp % NS == 0
+            chosen = self.edges if dump else moving
+            if not chosen:
+                continue
+            items = tuple(self._sample(e, values[e][0][k], values[e][1][k]) for e in chosen)
+            self.messages.append((stamp, items))
+        self.current = {e: (values[e][0][-1], values[e][1][-1]) for e in self.edges}
+        self.last_stamp = int(phase.stamps[-1])
+
+    def finish(self) -> None:
+        """Makes the last message a complete dump, so every edge covers the whole log."""
+        full = tuple(self._sample(e, *self.current[e]) for e in self.edges)
+        if self.messages[-1][0] == self.last_stamp:
+            self.messages[-1] = (self.last_stamp, full)
+        else:
+            self.messages.append((self.last_stamp, full))
+
+    def _edge_values(
+        self, world: World, phase: Phase, base_z: float
+    ) -> dict[tuple[str, str], tuple[FloatArray, FloatArray]]:
+        links = {child for _, child in self.edges[1:]} | {p for p, _ in self.edges[1:]}
+        links |= {c for _, c in self.fixed} | {p for p, _ in self.fixed}
+        links.discard(WORLD_FRAME)
+        n = len(phase.stamps)
+        pos = {name: np.empty((n, 3)) for name in links}
+        rot = {name: np.empty((n, 4)) for name in links}
+        for k in range(n):
+            world.set_configuration(phase.arm[k], fingers=float(phase.fingers[k]))
+            poses = world.link_poses()
+            for name in links:
+                pos[name][k] = poses[name].position
+                rot[name][k] = poses[name].orientation
+        out: dict[tuple[str, str], tuple[FloatArray, FloatArray]] = {}
+        x, y, yaw = phase.base[:, 0], phase.base[:, 1], phase.base[:, 2]
+        out[self.edges[0]] = (
+            np.column_stack([x, y, np.full(n, base_z)]),
+            np.column_stack([np.zeros(n), np.zeros(n), np.sin(yaw / 2), np.cos(yaw / 2)]),
+        )
+        for parent, child in self.edges[1:]:
+            out[(parent, child)] = _relative(pos[parent], rot[parent], pos[child], rot[child])
+        if not self.static:
+            for parent, child in self.fixed:
+                t, q = _relative(pos[parent][:1], rot[parent][:1], pos[child][:1], rot[child][:1])
+                self.static.append(self._sample((parent, child), t[0], q[0]))
+        return out
+
+    def log(self) -> MotionLog:
+        return MotionLog(static=tuple(self.static), messages=tuple(self.messages))
+
+
+def _edges_of(world: World) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """The dynamic and the fixed edges of the robot's tree (the base edge first)."""
+    dynamic = [(WORLD_FRAME, BASE_FRAME)]
+    fixed: list[tuple[str, str]] = []
+    tree = [(world.parent_of(link), link) for link in world.link_names]
+    edges = [(p, c) for p, c in tree if p is not None]
+    world.set_configuration(HOME, fingers=FINGERS_OPEN)
+    first = world.link_poses()
+    world.set_configuration(np.asarray(HOME) + 0.3, fingers=0.01)
+    second = world.link_poses()
+    world.set_configuration(HOME, fingers=FINGERS_OPEN)
+    for parent, child in edges:
+        a = _relative(
+            *(
+                np.asarray([v])
+                for v in (
+                    first[parent].position,
+                    first[parent].orientation,
+                    first[child].position,
+                    first[child].orientation,
+                )
+            )
+        )
+        b = _relative(
+            *(
+                np.asarray([v])
+                for v in (
+                    second[parent].position,
+                    second[parent].orientation,
+                    second[child].position,
+                    second[child].orientation,
+                )
+            )
+        )
+        same = np.allclose(a[0], b[0], atol=FIXED_TOLERANCE) and np.allclose(
+            np.abs(a[1]), np.abs(b[1]), atol=FIXED_TOLERANCE
+        )
+        (fixed if same else dynamic).append((parent, child))
+    return dynamic, fixed
+
+
+# --- the task log --------------------------------------------------------------------------
+
+
+class _Ids:
+    """CRAM-style individual ids: the type and eight random letters and digits."""
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.alphabet = np.array(list(string.ascii_letters + string.digits))
+
+    def __call__(self, kind: str) -> str:
+        return f"{kind}_{''.join(self.rng.choice(self.alphabet, 8))}"
+
+
+def _s(ns: int) -> float:
+    return ns / NS
+
+
+OBJECT_TYPES = {"cube": "Cube", "cup": "Cup", "box": "Box"}
+
+
+def _episode_tasks(ep: SimulatedEpisode, ids: _Ids) -> tuple[LoggedTask, LoggedTask]:
+    """The BaseMovement and the GRASP of an episode."""
+    w = ep.windows
+    drive = LoggedTask(
+        ids("BaseMovement"),
+        "BaseMovement",
+        "REPLACEABLE-FUNCTION-NAVIGATE",
+        _s(w["drive"][0]),
+        _s(w["drive"][1]),
+    )
+    grasp_id = ids("CRAMAction")
+    obj = ep.scene.object(ep.object_name)
+    designator = ids("designator")
+    object_type = OBJECT_TYPES.get(obj.kind, "Object")
+    p0, p1 = w["perceive"]
+    failure_cls = ep.failure
+    perceived = failure_cls != "ObjectNotFound"
+    perception = LoggedTask(
+        ids("UIMAPerception"),
+        "UIMAPerception",
+        "UIMA-PERCEIVE",
+        _s(p0),
+        _s(p1),
+        perception=Perception(
+            designator,
+            ids(f"{object_type}_object"),
+            object_type,
+            obj.pose.position,
+            obj.pose.orientation,
+            _s(p1),
+        )
+        if perceived
+        else None,
+        failures_raised=()
+        if perceived
+        else (LoggedFailure(ids("UIMAPerception") + "_failure_0", "ObjectNotFound", _s(p1)),),
+    )
+    subtasks = [perception]
+    end = p1
+    for name in ("approach", "grasp", "lift"):
+        if name not in w:
+            continue
+        a, b = w[name]
+        end = b
+        raised: list[LoggedFailure] = []
+        caught: list[str] = []
+        attempts: list[LoggedTask] = []
+        if name == "approach" and ep.recovered:
+            first = ids("PerformOnProcessModule")
+            failure = LoggedFailure(first + "_failure_0", ep.recovered[0], _s(a))
+            attempts.append(
+                LoggedTask(
+                    first,
+                    "PerformOnProcessModule",
+                    "GOAL-PERFORM-ON-PROCESS-MODULE",
+                    _s(a),
+                    _s(a),
+                    failures_raised=(failure,),
+                )
+            )
+            caught.append(failure.id)
+        final = ids("PerformOnProcessModule")
+        last_phase = (
+            name == "lift"
+            or (name == "grasp" and "lift" not in w)
+            or (name == "approach" and "grasp" not in w)
+        )
+        if failure_cls and failure_cls != "ObjectNotFound" and last_phase:
+            raised.append(LoggedFailure(final + "_failure_0", failure_cls, _s(b)))
+        attempts.append(
+            LoggedTask(
+                final,
+                "PerformOnProcessModule",
+                "GOAL-PERFORM-ON-PROCESS-MODULE",
+                _s(a),
+                _s(b),
+                failures_raised=tuple(raised),
+            )
+        )
+        arm = LoggedTask(
+            ids("ArmMovement"),
+            "ArmMovement",
+            "VOLUNTARY-BODY-MOVEMENT-ARMS",
+            _s(a),
+            _s(b),
+            subtasks=tuple(attempts),
+        )
+        subtasks.append(
+            LoggedTask(
+                ids("WithFailureHandling"),
+                "WithFailureHandling",
+                "WITH-FAILURE-HANDLING",
+                _s(a),
+                _s(b),
+                subtasks=(arm,),
+                failures_caught=tuple(caught),
+            )
+        )
+    if failure_cls in ("ManipulationPoseUnreachable",) and not any(
+        n in w for n in ("approach", "grasp", "lift")
+    ):
+        # No IK solution or no plan before anything moved: the arm movement fails at once.
+        final = ids("PerformOnProcessModule")
+        failing = LoggedTask(
+            final,
+            "PerformOnProcessModule",
+            "GOAL-PERFORM-ON-PROCESS-MODULE",
+            _s(p1),
+            _s(p1),
+            failures_raised=(LoggedFailure(final + "_failure_0", failure_cls, _s(p1)),),
+        )
+        subtasks.append(
+            LoggedTask(
+                ids("ArmMovement"),
+                "ArmMovement",
+                "VOLUNTARY-BODY-MOVEMENT-ARMS",
+                _s(p1),
+                _s(p1),
+                subtasks=(failing,),
+            )
+        )
+    grasp = LoggedTask(
+        grasp_id,
+        "CRAMAction",
+        "GRASP",
+        _s(p0),
+        _s(end),
+        subtasks=tuple(subtasks),
+        objects=(designator,),
+    )
+    return drive, grasp
+
+
+# --- one experiment ------------------------------------------------------------------------
+
+
+def simulate_experiment(
+    folder: str | os.PathLike[str],
+    *,
+    scene: str = "open",
+    episodes: int = 10,
+    seed: int = 0,
+    start_s: int = EPOCH_S,
+    config: EpisodeConfig | None = None,
+    bags: bool = True,
+) -> ExperimentResult:
+    """Simulate ``episodes`` episodes in one experiment and write its folder.
+
+    Parameters
+    ----------
+    folder : path-like
+        Created if missing; the files listed in the module docstring are (re)written.
+    scene : {"open", "cluttered", "shelf"}
+    episodes : int
+    seed : int
+        Everything random derives from it.
+    start_s : int
+        Unix seconds of the first stamp.
+    config : EpisodeConfig, optional
+    bags : bool
+        Also write ``bags/motion.mcap`` and ``bags/motion.bag``.
+
+    Returns
+    -------
+    ExperimentResult
+    """
+    if scene not in SCENE_KINDS:
+        raise UsageError(f"scene must be one of {', '.join(SCENE_KINDS)}, got {scene!r}")
+    if episodes < 1:
+        raise UsageError(f"episodes must be at least 1, got {episodes}")
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    ids = _Ids(seed)
+    result = ExperimentResult(out)
+    logger: _MotionLogger | None = None
+    t = start_s * NS
+    previous: Pose | None = None
+    top_tasks: list[LoggedTask] = []
+    truth_episodes: list[dict[str, Any]] = []
+    for index in range(episodes):
+        sc = make_scene(scene, rng)
+        with World(sc) as world:
+            if logger is None:
+                dynamic, fixed = _edges_of(world)
+                logger = _MotionLogger(dynamic, fixed)
+            ep = run_episode(
+                world, index=index, start_ns=t, previous_base=previous, rng=rng, config=config
+            )
+            for k, phase in enumerate(ep.phases):
+                logger.phase(world, phase, sc.base.position[2], dump_all=index == 0 and k == 0)
+        t = int(ep.phases[-1].stamps[-1])
+        previous = sc.base
+        drive, grasp = _episode_tasks(ep, ids)
+        top_tasks += [drive, grasp]
+        result.episodes.append(ep)
+        result.grasp_ids.append(grasp.id)
+        truth_episodes.append(_episode_truth(ep, grasp))
+    assert logger is not None
+    first = min(task.start for task in top_tasks)
+    top = LoggedTask(
+        ids("CRAMAction"),
+        "CRAMAction",
+        "ANONYMOUS-TOP-LEVEL",
+        first,
+        _s(t),
+        subtasks=tuple(top_tasks),
+    )
+    logger.finish()
+    log = logger.log()
+    write_tfjson(out / "tf.json.gz", log)
+    write_owl(out / "cram_log.owl", top)
+    if bags:
+        write_bag(out / "bags" / "motion.mcap", log, kind="mcap")
+        write_bag(out / "bags" / "motion.bag", log, kind="rosbag1")
+    result.truth = {
+        "scene": scene,
+        "seed": seed,
+        "gripper_frame": "panda_hand",
+        "reference_frame": BASE_FRAME,
+        "episodes": truth_episodes,
+    }
+    write_truth(out / "truth.json", result.truth)
+    return result
+
+
+def _episode_truth(ep: SimulatedEpisode, grasp: LoggedTask) -> dict[str, Any]:
+    obj = ep.scene.object(ep.object_name)
+    rec = ep.record
+    return {
+        "index": ep.index,
+        "task_id": grasp.id,
+        "start": grasp.start,
+        "end": grasp.end,
+        "strategy": ep.strategy,
+        "outcome": "succeeded" if ep.succeeded else "failed",
+        "failure": ep.failure,
+        "recovered": list(ep.recovered),
+        "object": {"name": obj.name, "kind": obj.kind, "pose": obj.pose.to_dict()},
+        "base": ep.scene.base.to_dict(),
+        "record": {
+            "stamps_ns": [int(s) for s in rec["stamps"]],
+            "positions": rec["positions"].tolist(),
+            "orientations": rec["orientations"].tolist(),
+        },
+    }
+
+
+# --- many experiments in parallel ----------------------------------------------------------
+
+
+def _run_one(args: tuple[str, str, int, int, int, bool]) -> tuple[str, int, dict[str, int]]:
+    folder, scene, episodes, seed, start_s, bags = args
+    result = simulate_experiment(
+        folder, scene=scene, episodes=episodes, seed=seed, start_s=start_s, bags=bags
+    )
+    counts: dict[str, int] = {}
+    for ep in result.episodes:
+        key = f"{ep.strategy}/{'succeeded' if ep.succeeded else ep.failure}"
+        counts[key] = counts.get(key, 0) + 1
+    return folder, len(result.episodes), counts
+
+
+def simulate(
+    out: str | os.PathLike[str],
+    *,
+    episodes: int,
+    scene: str = "open",
+    seed: int = 0,
+    per_experiment: int = 10,
+    workers: int | None = None,
+    bags: bool = True,
+    progress: Callable[[int], None] | None = None,
+) -> list[tuple[str, int, dict[str, int]]]:
+    """Simulate ``episodes`` episodes as experiments of ``per_experiment`` each, in parallel.
+
+    Experiment ``k`` is written to ``out/experiment-<k>`` with seed
+    ``SeedSequence(seed).spawn`` ``k``, so the result does not depend on ``workers``.
+    ``progress`` is called with the number of episodes of each finished experiment.
+
+    Returns
+    -------
+    list of (folder, episodes, counts)
+        ``counts`` maps ``strategy/outcome`` to a number of episodes.
+    """
+    if episodes < 1 or per_experiment < 1:
+        raise UsageError("episodes and per_experiment must be at least 1")
+    root = Path(out)
+    n_exp = math.ceil(episodes / per_experiment)
+    seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n_exp)]
+    jobs = []
+    for k in range(n_exp):
+        count = min(per_experiment, episodes - k * per_experiment)
+        jobs.append(
+            (str(root / f"experiment-{k:03d}"), scene, count, seeds[k], EPOCH_S + 3600 * k, bags)
+        )
+    workers = workers or os.cpu_count() or 1
+    results: list[tuple[str, int, dict[str, int]]] = []
+    if workers == 1 or n_exp == 1:
+        for job in jobs:
+            results.append(_run_one(job))
+            if progress:
+                progress(results[-1][1])
+    else:
+        with ProcessPoolExecutor(max_workers=min(workers, n_exp)) as pool:
+            for res in pool.map(_run_one, jobs):
+                results.append(res)
+                if progress:
+                    progress(res[1])
+    _write_summary(root, scene, seed, [Path(folder) for folder, _, _ in results])
+    return results
+
+
+def _write_summary(root: Path, scene: str, seed: int, folders: Sequence[Path]) -> None:
+    """``truth.json`` of a whole simulation: every episode, without the motion records."""
+    experiments = []
+    for folder in folders:
+        truth = json.loads((folder / "truth.json").read_text())
+        episodes = [{k: v for k, v in ep.items() if k != "record"} for ep in truth["episodes"]]
+        experiments.append({"folder": folder.name, "seed": truth["seed"], "episodes": episodes})
+    write_truth(root / "truth.json", {"scene": scene, "seed": seed, "experiments": experiments})

@@ -1,0 +1,118 @@
+"""Simulated experiments, read back through robomem's own ingestion."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+pytest.importorskip("ompl")
+
+from lxml import etree
+from scipy.spatial.transform import Rotation
+from typer.testing import CliRunner
+
+from robomem.cli import app
+from robomem.extract import extract_trajectories
+from robomem.io.knowrob import read_tasks
+from robomem.io.motion import load_buffer
+from robomem.sim.experiment import simulate_experiment
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("sim") / "experiment"
+    return simulate_experiment(folder, scene="cluttered", episodes=4, seed=5)
+
+
+@pytest.mark.parametrize("source", ["tf.json.gz", "bags/motion.mcap", "bags/motion.bag"])
+def test_ingested_gripper_equals_the_simulators_record(experiment, source):
+    buffer, skipped = load_buffer([experiment.folder / source])
+    assert not skipped
+    checked = 0
+    for ep in experiment.episodes:
+        record = ep.record
+        poses = buffer.lookup_many_ns("panda_hand", "panda_link0", np.asarray(record["stamps"]))
+        np.testing.assert_allclose(poses[:, :3], record["positions"], rtol=0, atol=1e-6)
+        q = poses[:, 3:] * np.sign(poses[:, 6:7])
+        np.testing.assert_allclose(q, record["orientations"], rtol=0, atol=1e-6)
+        checked += len(poses)
+    assert checked > 300
+
+
+def test_extracted_grasps_follow_the_record_and_the_task_log(experiment):
+    log = read_tasks(experiment.folder / "cram_log.owl")
+    grasps = log.select(context="GRASP")
+    assert [g.id for g in grasps] == experiment.grasp_ids
+    truth = json.loads((experiment.folder / "truth.json").read_text())["episodes"]
+    for grasp, ep, t in zip(grasps, experiment.episodes, truth, strict=True):
+        assert grasp.outcome.succeeded == ep.succeeded
+        assert t["outcome"] == grasp.outcome.label and t["strategy"] == ep.strategy
+        if ep.failure:
+            assert ep.failure in grasp.outcome.failures
+    buffer, _ = load_buffer([experiment.folder / "tf.json.gz"])
+    result = extract_trajectories(grasps, buffer, frame="panda_hand", reference="panda_link0")
+    for traj, ep in zip(result.trajectories, experiment.episodes, strict=True):
+        stamps = np.round(traj.times * 1e3).astype(np.int64) * 1_000_000
+        index = {int(s): k for k, s in enumerate(np.asarray(ep.record["stamps"]))}
+        rows = [index[int(s)] for s in stamps]
+        np.testing.assert_allclose(traj.positions, ep.record["positions"][rows], atol=1e-6)
+
+
+def test_perceived_object_pose_is_logged_as_a_knowrob_matrix(experiment):
+    tree = etree.parse(str(experiment.folder / "cram_log.owl"))
+    ns = {
+        "knowrob": "http://knowrob.org/kb/knowrob.owl#",
+        "rdf": "http://www.w3.org/1999/02/22-rdf-syntax-ns#",
+    }
+    matrices = [el for el in tree.iter() if el.find("knowrob:m03", ns) is not None]
+    truth = json.loads((experiment.folder / "truth.json").read_text())["episodes"]
+    seen = [t for t in truth if t["failure"] != "ObjectNotFound"]
+    assert len(matrices) == len(seen) > 0
+    for el, t in zip(matrices, seen, strict=True):
+        m = np.array(
+            [[float(el.find(f"knowrob:m{r}{c}", ns).text) for c in range(4)] for r in range(4)]
+        )
+        pose = t["object"]["pose"]
+        np.testing.assert_allclose(m[:3, 3], pose["position"], atol=1e-12)
+        np.testing.assert_allclose(
+            m[:3, :3], Rotation.from_quat(pose["orientation"]).as_matrix(), atol=1e-12
+        )
+
+
+def test_the_same_seed_gives_the_same_logs(experiment, tmp_path):
+    again = simulate_experiment(
+        tmp_path / "again", scene="cluttered", episodes=4, seed=5, bags=False
+    )
+    for name in ("tf.json.gz", "cram_log.owl", "truth.json"):
+        assert (again.folder / name).read_bytes() == (experiment.folder / name).read_bytes(), name
+
+
+def test_the_command_spreads_experiments_over_processes(tmp_path):
+    runner = CliRunner()
+    args = [
+        "simulate",
+        "--episodes",
+        "4",
+        "--scene",
+        "open",
+        "--seed",
+        "2",
+        "--per-experiment",
+        "2",
+        "--no-bags",
+    ]
+    one = runner.invoke(app, [*args, "-o", str(tmp_path / "one"), "--workers", "1"])
+    two = runner.invoke(app, [*args, "-o", str(tmp_path / "two"), "--workers", "2"])
+    assert one.exit_code == 0 and two.exit_code == 0, one.output + two.output
+    summary = json.loads((tmp_path / "two" / "truth.json").read_text())
+    assert [len(e["episodes"]) for e in summary["experiments"]] == [2, 2]
+    assert (tmp_path / "one" / "truth.json").read_bytes() == (
+        tmp_path / "two" / "truth.json"
+    ).read_bytes()
+    for k in range(2):
+        name = f"experiment-{k:03d}/tf.json.gz"
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
+    assert "wrote 2 experiments" in two.stdout
