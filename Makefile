@@ -22,11 +22,14 @@ $(EXT_STAMP): $(VENV)/bin/maturin pyproject.toml $(RUST_SOURCES)
 
 build: $(EXT_STAMP)
 
-# The main job on the bundled sample experiment (a PR2-like robot doing GRASPs).
+# The main job on the bundled simulated experiments (a Franka Panda grasping on an open
+# table, among clutter and in a shelf; examples/make_sim_data.py made them).
+SIM_DATA := examples/data/sim
 demo: build
-	$(VENV)/bin/robomem tasks examples/data/pr2-grasp/cram_log.owl --context GRASP
-	$(VENV)/bin/robomem ingest examples/data/pr2-grasp --task GRASP \
-	  --frame r_wrist_roll_link --reference base_link -o demo-output/episodes --mode overwrite
+	$(VENV)/bin/robomem tasks $(SIM_DATA)/experiment-open/cram_log.owl --context GRASP
+	$(VENV)/bin/robomem ingest $(SIM_DATA)/experiment-open $(SIM_DATA)/experiment-cluttered \
+	  $(SIM_DATA)/experiment-shelf --task GRASP --frame panda_hand --reference panda_link0 \
+	  -o demo-output/episodes --mode overwrite
 	@echo "episodes written to demo-output/episodes (read them with robomem.read_episodes)"
 
 test: build lint test-rust test-python

@@ -67,8 +67,7 @@ NS = 1_000_000_000
 #: starts an hour after the previous one.
 EPOCH_S = 1_767_225_600
 WORLD_FRAME = "map"
-#: pybullet computes kinematics in float32: differences below these are rounding.
-MOVE_TOLERANCE = 1e-7
+#: pybullet computes kinematics in float32: differences below this are rounding.
 FIXED_TOLERANCE = 1e-6
 BASE_FRAME = "panda_link0"
 
@@ -155,14 +154,10 @@ class _MotionLogger:
     def phase(self, world: World, phase: Phase, scene_base_z: float, *, dump_all: bool) -> None:
         n = len(phase.stamps)
         values = self._edge_values(world, phase, scene_base_z)
-        # Edges whose transform stays put through the phase (to the float32 precision of
-        # pybullet's kinematics) are logged only in the dumps.
-        moving = [
-            e
-            for e in self.edges
-            if np.abs(values[e][0] - values[e][0][0]).max() > MOVE_TOLERANCE
-            or np.abs(values[e][1] - values[e][1][0]).max() > MOVE_TOLERANCE
-        ]
+        # An edge moves in a phase when its joint does (the base edge with the base);
+        # comparing the transforms instead would mistake pybullet's float32 rounding for
+        # motion.
+        moving = [e for e in self.edges if _joint_moves(e[1], phase)]
         for k in range(n):
             stamp = int(phase.stamps[k])
             dump = (dump_all and k == 0) or stamp % NS == 0
@@ -213,6 +208,20 @@ class _MotionLogger:
 
     def log(self) -> MotionLog:
         return MotionLog(static=tuple(self.static), messages=tuple(self.messages))
+
+
+def _joint_moves(child: str, phase: Phase) -> bool:
+    """Whether the joint that moves ``child`` changes during the phase."""
+    if child == BASE_FRAME:
+        column = phase.base
+    elif child.startswith("panda_link") and child[len("panda_link") :].isdigit():
+        k = int(child[len("panda_link") :])
+        column = phase.arm[:, k - 1 : k] if 1 <= k <= phase.arm.shape[1] else phase.arm[:, :0]
+    elif child.endswith("finger"):
+        column = phase.fingers[:, None]
+    else:
+        return True  # a joint we do not know: log it whenever anything moves
+    return bool(column.size) and bool(np.any(column != column[:1]))
 
 
 def _edges_of(world: World) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
