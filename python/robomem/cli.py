@@ -451,6 +451,12 @@ def simulate(
         int | None, typer.Option(help="Processes (default: one a core).", min=1)
     ] = None,
     bags: Annotated[bool, typer.Option(help="Also write each motion as .mcap and .bag.")] = True,
+    noise: Annotated[
+        float, typer.Option(help="Std. dev. (m) of noise on logged translations.", min=0)
+    ] = 0.0,
+    jitter: Annotated[
+        int, typer.Option(help="Logged stamps up to this many ms off their tick.", min=0, max=9)
+    ] = 0,
 ) -> None:
     """Simulate GRASP episodes of a Franka Panda and log them as a CRAM robot would.
 
@@ -476,6 +482,8 @@ def simulate(
                 per_experiment=per_experiment,
                 workers=workers,
                 bags=bags,
+                noise=noise,
+                jitter_ms=jitter,
                 progress=lambda n: bar.advance(job, n),
             )
         table = Table("strategy", "outcome", "episodes", title=f"simulated ({scene.value})")

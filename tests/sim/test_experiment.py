@@ -116,3 +116,28 @@ def test_the_command_spreads_experiments_over_processes(tmp_path):
         name = f"experiment-{k:03d}/tf.json.gz"
         assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes()
     assert "wrote 2 experiments" in two.stdout
+
+
+def test_noise_and_jitter_disturb_the_log_not_the_record(experiment, tmp_path):
+    noisy = simulate_experiment(
+        tmp_path / "noisy",
+        scene="cluttered",
+        episodes=4,
+        seed=5,
+        bags=False,
+        noise=0.002,
+        jitter_ms=5,
+    )
+    buffer, skipped = load_buffer([noisy.folder / "tf.json.gz"])
+    assert not skipped  # stamps still run forward on every edge
+    errors = []
+    for ep, clean in zip(noisy.episodes, experiment.episodes, strict=True):
+        np.testing.assert_array_equal(ep.record["positions"], clean.record["positions"])
+        stamps = np.asarray(ep.record["stamps"])
+        lo, hi = buffer.time_range()
+        inside = stamps[(stamps > lo * 1e9 + 1e7) & (stamps < hi * 1e9 - 1e7)]
+        got = buffer.lookup_many_ns("panda_hand", "panda_link0", inside)
+        rows = np.searchsorted(stamps, inside)
+        errors.append(np.linalg.norm(got[:, :3] - ep.record["positions"][rows], axis=1))
+    error = np.concatenate(errors)
+    assert 1e-4 < np.median(error) < 0.02  # a few mm of noise through an 8-link chain

@@ -140,7 +140,22 @@ def _relative(
 class _MotionLogger:
     """Turns phases into /tf messages: moving edges at every tick, a dump every second."""
 
-    def __init__(self, edges: Sequence[tuple[str, str]], fixed: Sequence[tuple[str, str]]):
+    def __init__(
+        self,
+        edges: Sequence[tuple[str, str]],
+        fixed: Sequence[tuple[str, str]],
+        *,
+        noise: float = 0.0,
+        jitter_ms: int = 0,
+        rng: np.random.Generator | None = None,
+    ):
+        if not 0 <= jitter_ms <= 9:
+            raise UsageError(f"jitter must be 0 to 9 ms (ticks are 20 ms apart), got {jitter_ms}")
+        if not (math.isfinite(noise) and noise >= 0):
+            raise UsageError(f"noise must be a standard deviation >= 0 m, got {noise}")
+        self.noise = noise
+        self.jitter_ms = jitter_ms
+        self.rng = rng or np.random.default_rng(0)
         self.edges = list(edges)  # dynamic, (parent, child), the base edge first
         self.fixed = list(fixed)
         self.static: list[TransformSample] = []
@@ -164,16 +179,31 @@ class _MotionLogger:
             chosen = self.edges if dump else moving
             if not chosen:
                 continue
-            items = tuple(self._sample(e, values[e][0][k], values[e][1][k]) for e in chosen)
-            self.messages.append((stamp, items))
+            items = tuple(
+                self._sample(e, self._noisy(values[e][0][k]), values[e][1][k]) for e in chosen
+            )
+            self.messages.append((self._jittered(stamp), items))
         self.current = {e: (values[e][0][-1], values[e][1][-1]) for e in self.edges}
         self.last_stamp = int(phase.stamps[-1])
+
+    def _noisy(self, translation: FloatArray) -> FloatArray:
+        """A logged translation: the true one, plus sensor-like noise if asked for."""
+        if self.noise == 0:
+            return translation
+        out: FloatArray = translation + self.rng.normal(0.0, self.noise, 3)
+        return out
+
+    def _jittered(self, stamp: int) -> int:
+        """A logged stamp: the tick's, or up to ``jitter_ms`` off it (whole ms)."""
+        if self.jitter_ms == 0:
+            return stamp
+        return stamp + int(self.rng.integers(-self.jitter_ms, self.jitter_ms + 1)) * 1_000_000
 
     def finish(self) -> None:
         """Makes the last message a complete dump, so every edge covers the whole log."""
         full = tuple(self._sample(e, *self.current[e]) for e in self.edges)
-        if self.messages[-1][0] == self.last_stamp:
-            self.messages[-1] = (self.last_stamp, full)
+        if self.messages[-1][0] >= self.last_stamp - self.jitter_ms * 1_000_000:
+            self.messages[-1] = (self.messages[-1][0], full)
         else:
             self.messages.append((self.last_stamp, full))
 
@@ -431,6 +461,8 @@ def simulate_experiment(
     start_s: int = EPOCH_S,
     config: EpisodeConfig | None = None,
     bags: bool = True,
+    noise: float = 0.0,
+    jitter_ms: int = 0,
 ) -> ExperimentResult:
     """Simulate ``episodes`` episodes in one experiment and write its folder.
 
@@ -447,6 +479,12 @@ def simulate_experiment(
     config : EpisodeConfig, optional
     bags : bool
         Also write ``bags/motion.mcap`` and ``bags/motion.bag``.
+    noise : float
+        Standard deviation (m) of Gaussian noise added to every logged translation of a
+        moving edge, like a real robot's state estimate; the record stays noise-free.
+    jitter_ms : int
+        Logged stamps are off their 50 Hz tick by up to this many milliseconds (0–9),
+        like a real logger's timing.
 
     Returns
     -------
@@ -471,7 +509,13 @@ def simulate_experiment(
         with World(sc) as world:
             if logger is None:
                 dynamic, fixed = _edges_of(world)
-                logger = _MotionLogger(dynamic, fixed)
+                logger = _MotionLogger(
+                    dynamic,
+                    fixed,
+                    noise=noise,
+                    jitter_ms=jitter_ms,
+                    rng=np.random.default_rng([seed, 1]),
+                )
             ep = run_episode(
                 world, index=index, start_ns=t, previous_base=previous, rng=rng, config=config
             )
@@ -537,10 +581,19 @@ def _episode_truth(ep: SimulatedEpisode, grasp: LoggedTask) -> dict[str, Any]:
 # --- many experiments in parallel ----------------------------------------------------------
 
 
-def _run_one(args: tuple[str, str, int, int, int, bool]) -> tuple[str, int, dict[str, int]]:
-    folder, scene, episodes, seed, start_s, bags = args
+def _run_one(
+    args: tuple[str, str, int, int, int, bool, float, int],
+) -> tuple[str, int, dict[str, int]]:
+    folder, scene, episodes, seed, start_s, bags, noise, jitter_ms = args
     result = simulate_experiment(
-        folder, scene=scene, episodes=episodes, seed=seed, start_s=start_s, bags=bags
+        folder,
+        scene=scene,
+        episodes=episodes,
+        seed=seed,
+        start_s=start_s,
+        bags=bags,
+        noise=noise,
+        jitter_ms=jitter_ms,
     )
     counts: dict[str, int] = {}
     for ep in result.episodes:
@@ -558,13 +611,16 @@ def simulate(
     per_experiment: int = 10,
     workers: int | None = None,
     bags: bool = True,
+    noise: float = 0.0,
+    jitter_ms: int = 0,
     progress: Callable[[int], None] | None = None,
 ) -> list[tuple[str, int, dict[str, int]]]:
     """Simulate ``episodes`` episodes as experiments of ``per_experiment`` each, in parallel.
 
     Experiment ``k`` is written to ``out/experiment-<k>`` with seed
     ``SeedSequence(seed).spawn`` ``k``, so the result does not depend on ``workers``.
-    ``progress`` is called with the number of episodes of each finished experiment.
+    ``progress`` is called with the number of episodes of each finished experiment;
+    ``noise`` and ``jitter_ms`` are as in :func:`simulate_experiment`.
 
     Returns
     -------
@@ -580,7 +636,16 @@ def simulate(
     for k in range(n_exp):
         count = min(per_experiment, episodes - k * per_experiment)
         jobs.append(
-            (str(root / f"experiment-{k:03d}"), scene, count, seeds[k], EPOCH_S + 3600 * k, bags)
+            (
+                str(root / f"experiment-{k:03d}"),
+                scene,
+                count,
+                seeds[k],
+                EPOCH_S + 3600 * k,
+                bags,
+                noise,
+                jitter_ms,
+            )
         )
     workers = workers or os.cpu_count() or 1
     results: list[tuple[str, int, dict[str, int]]] = []
