@@ -3,8 +3,10 @@
 //! - [`se3`]: rigid transforms with quaternions;
 //! - [`records`]: transforms as read, validated, in stream order;
 //! - [`tf`]: the time-indexed transform tree and lookups through it;
-//! - [`tfjson`]: the reader of mongoexport `tf.json` logs.
+//! - [`tfjson`]: the reader of mongoexport `tf.json` logs;
+//! - [`dtw`]: exact dynamic time warping of multivariate series.
 
+pub mod dtw;
 pub mod error;
 pub mod records;
 pub mod se3;
