@@ -68,6 +68,7 @@ import numpy as np
 import numpy.typing as npt
 
 from robomem.errors import UsageError
+from robomem.io.writers import OWL_HEADER as _OWL_HEADER
 
 __all__ = [
     "APPROACH_FAMILIES",
@@ -893,30 +894,6 @@ def _gzip(data: bytes) -> bytes:
     return buffer.getvalue()
 
 
-_OWL_HEADER = """<?xml version="1.0" encoding="utf-8"?>
-
-<!DOCTYPE rdf:RDF [
-    <!ENTITY owl "http://www.w3.org/2002/07/owl#" >
-    <!ENTITY xsd "http://www.w3.org/2001/XMLSchema#" >
-    <!ENTITY knowrob "http://knowrob.org/kb/knowrob.owl#" >
-    <!ENTITY rdfs "http://www.w3.org/2000/01/rdf-schema#" >
-    <!ENTITY rdf "http://www.w3.org/1999/02/22-rdf-syntax-ns#" >
-    <!ENTITY log "http://knowrob.org/kb/cram_log.owl#" >
-]>
-
-<rdf:RDF xmlns="http://knowrob.org/kb/cram_log.owl#"
-     xml:base="http://knowrob.org/kb/cram_log.owl"
-     xmlns:owl="http://www.w3.org/2002/07/owl#"
-     xmlns:xsd="http://www.w3.org/2001/XMLSchema#"
-     xmlns:knowrob="http://knowrob.org/kb/knowrob.owl#"
-     xmlns:rdfs="http://www.w3.org/2000/01/rdf-schema#"
-     xmlns:rdf="http://www.w3.org/1999/02/22-rdf-syntax-ns#"
-     xmlns:log="http://knowrob.org/kb/cram_log.owl#">
-
-    <owl:Ontology rdf:about="http://knowrob.org/kb/cram_log.owl">
-        <owl:imports rdf:resource="knowrob.owl"/>
-    </owl:Ontology>
-"""
 
 _OWL_PROPERTIES = (
     "startTime",

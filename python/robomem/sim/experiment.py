@@ -38,15 +38,7 @@ import numpy as np
 import numpy.typing as npt
 
 from robomem.errors import UsageError
-from robomem.sim.episode import (
-    FINGERS_OPEN,
-    HOME,
-    EpisodeConfig,
-    Phase,
-    SimulatedEpisode,
-    run_episode,
-)
-from robomem.sim.logs import (
+from robomem.io.writers import (
     LoggedFailure,
     LoggedTask,
     MotionLog,
@@ -56,6 +48,14 @@ from robomem.sim.logs import (
     write_owl,
     write_tfjson,
     write_truth,
+)
+from robomem.sim.episode import (
+    FINGERS_OPEN,
+    HOME,
+    EpisodeConfig,
+    Phase,
+    SimulatedEpisode,
+    run_episode,
 )
 from robomem.sim.world import SCENE_KINDS, Pose, World, make_scene
 

@@ -77,6 +77,7 @@ if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
 __all__ = [
+    "OWL_HEADER",
     "BagKind",
     "LoggedFailure",
     "LoggedTask",
@@ -835,7 +836,9 @@ class _Timepoints:
         return f"&log;{_timepoint_ms(ms)}"
 
 
-_OWL_HEADER = """<?xml version="1.0" encoding="utf-8"?>
+#: The head of a cram_log.owl, as CRAM writes it: the entity block, the namespaces and
+#: the ontology element.
+OWL_HEADER = """<?xml version="1.0" encoding="utf-8"?>
 
 <!DOCTYPE rdf:RDF [
     <!ENTITY owl "http://www.w3.org/2002/07/owl#" >
@@ -976,7 +979,7 @@ def _owl_lines(top: LoggedTask, epoch_note: str | None) -> Iterator[str]:
     perceptions = [t.perception for t in tasks if t.perception is not None]
     failures = [f for t in tasks for f in t.failures_raised]
 
-    yield _OWL_HEADER
+    yield OWL_HEADER
     if epoch_note is not None:
         if "--" in epoch_note or epoch_note.endswith("-"):
             raise ValueError(f"epoch_note {epoch_note!r}: an XML comment cannot hold '--'")

@@ -22,7 +22,7 @@ from robomem.io.bags import read_bag_tf
 from robomem.io.knowrob import read_tasks
 from robomem.io.motion import load_buffer
 from robomem.io.tfjson import read_tfjson
-from robomem.sim.logs import (
+from robomem.io.writers import (
     LoggedFailure,
     LoggedTask,
     MotionLog,
