@@ -5,7 +5,18 @@ from typing import final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["TransformBuffer", "TransformRecords", "__version__", "read_tfjson"]
+__all__ = [
+    "TransformBuffer",
+    "TransformRecords",
+    "__version__",
+    "cdist_dtw",
+    "cdist_dtw_scalar",
+    "dtw_distance",
+    "dtw_lower_bounds",
+    "dtw_neighbors",
+    "dtw_path",
+    "read_tfjson",
+]
 
 __version__: str
 
@@ -79,3 +90,59 @@ class TransformBuffer:
     def chain_stamps(
         self, frame: str, reference: str, start_ns: int, end_ns: int
     ) -> npt.NDArray[np.int64]: ...
+
+# --- DTW (crates/robomem-py/src/dtw.rs); series are C-contiguous float64 (len, dim) ---
+
+def dtw_distance(
+    x: npt.NDArray[np.float64],
+    y: npt.NDArray[np.float64],
+    *,
+    band: int | None = None,
+    weights: list[float] | None = None,
+    squared: bool = False,
+) -> float: ...
+def dtw_path(
+    x: npt.NDArray[np.float64],
+    y: npt.NDArray[np.float64],
+    *,
+    band: int | None = None,
+    weights: list[float] | None = None,
+    squared: bool = False,
+) -> tuple[list[tuple[int, int]], float]: ...
+def dtw_lower_bounds(
+    x: npt.NDArray[np.float64],
+    y: npt.NDArray[np.float64],
+    *,
+    band: int | None = None,
+    weights: list[float] | None = None,
+) -> tuple[float, float, float]: ...
+def cdist_dtw(
+    xs: list[npt.NDArray[np.float64]],
+    ys: list[npt.NDArray[np.float64]] | None = None,
+    *,
+    band: int | None = None,
+    weights: list[float] | None = None,
+    squared: bool = False,
+    threads: int = 0,
+) -> npt.NDArray[np.float64]: ...
+def cdist_dtw_scalar(
+    xs: list[npt.NDArray[np.float64]],
+    ys: list[npt.NDArray[np.float64]] | None = None,
+    *,
+    band: int | None = None,
+    weights: list[float] | None = None,
+    squared: bool = False,
+    threads: int = 0,
+) -> npt.NDArray[np.float64]: ...
+def dtw_neighbors(
+    xs: list[npt.NDArray[np.float64]],
+    eps: float,
+    *,
+    band: int | None = None,
+    weights: list[float] | None = None,
+    squared: bool = False,
+    threads: int = 0,
+    symmetric: bool = True,
+) -> tuple[
+    npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64], dict[str, int]
+]: ...

@@ -10,7 +10,22 @@
 //! For unequal lengths the band is widened by the length difference so that a path from
 //! `(0, 0)` to `(n−1, m−1)` always exists, as tslearn defines it: for `n ≤ m`, row `i`
 //! may use columns `max(0, i − r) ..= min(m − 1, i + (m − n) + r)`; for `n > m`, row `i`
-//! may use columns `max(0, i − (n − m) − r) ..= min(m − 1, i + r)`.
+//! may use columns `max(0, i − (n − m) − r) ..= min(m − 1, i + r)`. The band is
+//! symmetric: cell `(i, j)` is allowed for `a` × `b` exactly when `(j, i)` is for `b` × `a`.
+//! From one row to the next both limits grow by 0 or 1, which the kernels rely on.
+//!
+//! **Summation order.** Every kernel here and in [`crate::bounds`] sums the local cost
+//! over `k = 0, 1, …, d−1` as `s += w_k · δ_k · δ_k` and accumulates along the path from
+//! `(0, 0)`; that common order is what makes the lower bounds hold in floating point too,
+//! not just in exact arithmetic (see `docs/dtw.md`).
+//!
+//! ```
+//! use robomem_core::dtw::{dtw, DtwConfig, Series};
+//! let a = [0.0, 1.0, 2.0];
+//! let b = [0.0, 2.0];
+//! let cfg = DtwConfig::new().squared(true);
+//! assert_eq!(dtw(Series::new(&a, 1), Series::new(&b, 1), &cfg), 1.0);
+//! ```
 
 /// One series: `len` points of `dim` coordinates, row-major.
 #[derive(Debug, Clone, Copy)]
@@ -104,17 +119,91 @@ pub fn band_limits(i: usize, n: usize, m: usize, radius: Option<usize>) -> (usiz
     }
 }
 
-/// The local cost `Σ_k w_k (a_k − b_k)²`.
+/// The local cost `Σ_k w_k (a_k − b_k)²`, summed over `k` in order.
 #[inline]
 pub fn local_cost(a: &[f64], b: &[f64], weights: Option<&[f64]>) -> f64 {
     match weights {
-        None => a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum(),
-        Some(w) => a
-            .iter()
-            .zip(b)
-            .zip(w)
-            .map(|((x, y), w)| w * (x - y) * (x - y))
-            .sum(),
+        None => unit_cost(a, b),
+        Some(w) => weighted_cost(a, b, w),
+    }
+}
+
+#[inline(always)]
+fn unit_cost(a: &[f64], b: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        let t = x - y;
+        s += t * t;
+    }
+    s
+}
+
+#[inline(always)]
+fn weighted_cost(a: &[f64], b: &[f64], w: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for ((x, y), w) in a.iter().zip(b).zip(w) {
+        let t = x - y;
+        s += w * t * t;
+    }
+    s
+}
+
+#[inline(always)]
+fn unit_cost3(a: &[f64], b: &[f64]) -> f64 {
+    let (t0, t1, t2) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    let mut s = 0.0;
+    s += t0 * t0;
+    s += t1 * t1;
+    s += t2 * t2;
+    s
+}
+
+/// Calls `$body` with `$cost` bound to the local cost specialised for the dimension and
+/// weights of `$cfg`, so that the kernels are monomorphised once per case and the inner
+/// loop holds no branch on the configuration.
+macro_rules! with_cost {
+    ($cfg:expr, $dim:expr, |$cost:ident, $d:ident| $body:expr) => {
+        match ($cfg.weights.as_deref(), $dim) {
+            (None, 3) => {
+                // A literal dimension: the point loop unrolls and its bounds checks go.
+                let ($cost, $d) = (unit_cost3, 3);
+                $body
+            }
+            (None, $d) => {
+                let $cost = unit_cost;
+                $body
+            }
+            (Some(w), $d) => {
+                let $cost = |x: &[f64], y: &[f64]| weighted_cost(x, y, w);
+                $body
+            }
+        }
+    };
+}
+
+/// `min` for values that are never NaN (costs of finite data, or infinity): one
+/// instruction, where `f64::min` also handles NaN. Exact, like any minimum.
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// Reusable working memory of the row kernel: two rows of `m + 1` cells (a sentinel
+/// column in front), so a range query allocates once per thread, not once per pair.
+#[derive(Debug, Default, Clone)]
+pub struct Rows {
+    prev: Vec<f64>,
+    curr: Vec<f64>,
+}
+
+impl Rows {
+    /// Empty working memory; it grows to the longest series it meets.
+    pub fn new() -> Self {
+        Self::default()
     }
 }
 
@@ -125,44 +214,93 @@ pub fn local_cost(a: &[f64], b: &[f64], weights: Option<&[f64]>) -> f64 {
 /// # Panics
 /// If a series is empty or the dimensions differ.
 pub fn dtw_cost(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig, cutoff: f64) -> f64 {
+    dtw_cost_with(a, b, cfg, cutoff, None, &mut Rows::new())
+}
+
+/// [`dtw_cost`] with working memory `rows` and, optionally, a `tail` of lower bounds:
+/// `tail[i]` must not exceed the cost any warping path accrues in rows `i..n` of `a`
+/// (`tail.len() == n + 1`, `tail[n] == 0`), so that the kernel abandons after row `i` as
+/// soon as every cell's `D(i, j) + tail[i + 1]` exceeds `cutoff`. The cost returned
+/// when not abandoned is the same, bit for bit, as without a tail.
+///
+/// # Panics
+/// If a series is empty, the dimensions differ, or `tail` has the wrong length.
+pub fn dtw_cost_with(
+    a: Series<'_>,
+    b: Series<'_>,
+    cfg: &DtwConfig,
+    cutoff: f64,
+    tail: Option<&[f64]>,
+    rows: &mut Rows,
+) -> f64 {
     assert!(a.len > 0 && b.len > 0, "series must not be empty");
     assert_eq!(a.dim, b.dim, "series must have the same dimension");
+    if let Some(t) = tail {
+        assert_eq!(t.len(), a.len + 1, "tail must have n + 1 entries");
+    }
+    with_cost!(cfg, a.dim, |cost, d| kernel(
+        a, b, d, cfg.band, cutoff, tail, rows, cost
+    ))
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn kernel<C: Fn(&[f64], &[f64]) -> f64>(
+    a: Series<'_>,
+    b: Series<'_>,
+    d: usize,
+    band: Option<usize>,
+    cutoff: f64,
+    tail: Option<&[f64]>,
+    rows: &mut Rows,
+    cost: C,
+) -> f64 {
     let (n, m) = (a.len, b.len);
-    let w = cfg.weights.as_deref();
-    let mut prev = vec![f64::INFINITY; m];
-    let mut curr = vec![f64::INFINITY; m];
+    // Cell j of a row lives at index j + 1; index j of the previous row, read as the
+    // diagonal predecessor, is then always in range. Only the cells a row can read are
+    // kept meaningful: the row's own band plus an infinite sentinel on each side, which
+    // covers the next row's reads because the band limits grow by at most 1 per row.
+    let Rows { prev, curr } = rows;
+    prev.clear();
+    prev.resize(m + 1, f64::INFINITY);
+    curr.clear();
+    curr.resize(m + 1, f64::INFINITY);
+    prev[0] = 0.0; // the virtual D(−1, −1), so that D(0, 0) = c(0, 0)
     for i in 0..n {
-        let (lo, hi) = band_limits(i, n, m, cfg.band);
-        let ai = a.point(i);
-        let mut row_min = f64::INFINITY;
-        // Cells outside this row's band stay infinite.
-        if i > 0 {
-            let (plo, phi) = band_limits(i - 1, n, m, cfg.band);
-            for v in &mut curr[plo..=phi] {
-                *v = f64::INFINITY;
-            }
-        }
+        let (lo, hi) = band_limits(i, n, m, band);
+        let ai = &a.data[i * d..(i + 1) * d];
+        let bj = &b.data[lo * d..(hi + 1) * d];
+        let up = &prev[lo..hi + 2];
+        let out = &mut curr[lo..hi + 2];
+        out[0] = f64::INFINITY;
         let mut left = f64::INFINITY;
-        for j in lo..=hi {
-            let c = local_cost(ai, b.point(j), w);
-            let best = if i == 0 && j == 0 {
-                0.0
-            } else {
-                let up = prev[j];
-                let diag = if j > 0 { prev[j - 1] } else { f64::INFINITY };
-                up.min(left).min(diag)
-            };
-            let d = c + best;
-            curr[j] = d;
-            left = d;
-            row_min = row_min.min(d);
+        let mut row_min = f64::INFINITY;
+        // Per cell: w[0] is D(i−1, j−1), w[1] is D(i−1, j). Their minimum does not
+        // depend on the cell to the left, so only one min and one add are on the
+        // dependency chain along the row.
+        let cells = out[1..]
+            .iter_mut()
+            .zip(up.windows(2))
+            .zip(bj.chunks_exact(d));
+        for ((o, w), p) in cells {
+            let v = cost(ai, p) + fmin(fmin(w[0], w[1]), left);
+            *o = v;
+            left = v;
+            row_min = fmin(row_min, v);
         }
-        if row_min > cutoff {
+        if hi + 2 <= m {
+            curr[hi + 2] = f64::INFINITY;
+        }
+        let rest = match tail {
+            Some(t) => t[i + 1],
+            None => 0.0,
+        };
+        if row_min + rest > cutoff {
             return f64::INFINITY;
         }
-        std::mem::swap(&mut prev, &mut curr);
+        std::mem::swap(prev, curr);
     }
-    prev[m - 1]
+    prev[m]
 }
 
 /// The DTW distance of `a` and `b` (see the module docs).
@@ -170,8 +308,93 @@ pub fn dtw(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> f64 {
     cfg.finish(dtw_cost(a, b, cfg, f64::INFINITY))
 }
 
+/// An optimal warping path of `a` and `b` from `(0, 0)` to `(n−1, m−1)` and its
+/// accumulated cost `D(n−1, m−1)` (always the raw cost; apply [`DtwConfig::finish`]).
+///
+/// The accumulated costs of every cell in the band are kept (`O(n · band width)`
+/// memory), then the path is traced back from `(n−1, m−1)`: from `(i, j)` it steps to
+/// the predecessor of least accumulated cost, preferring on ties the diagonal
+/// `(i−1, j−1)`, then `(i−1, j)`, then `(i, j−1)` — tslearn's rule. On the first row or
+/// column there is only one predecessor.
+///
+/// # Panics
+/// If a series is empty or the dimensions differ.
+pub fn dtw_path(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> (Vec<(usize, usize)>, f64) {
+    assert!(a.len > 0 && b.len > 0, "series must not be empty");
+    assert_eq!(a.dim, b.dim, "series must have the same dimension");
+    let (n, m) = (a.len, b.len);
+    let limits: Vec<(usize, usize)> = (0..n).map(|i| band_limits(i, n, m, cfg.band)).collect();
+    let mut offsets = Vec::with_capacity(n + 1);
+    offsets.push(0usize);
+    for &(lo, hi) in &limits {
+        offsets.push(offsets.last().copied().unwrap_or(0) + hi - lo + 1);
+    }
+    let mut acc = vec![f64::INFINITY; offsets[n]];
+    // D(i, j), infinite outside the band.
+    let at = |acc: &[f64], i: usize, j: usize| -> f64 {
+        let (lo, hi) = limits[i];
+        if j < lo || j > hi {
+            f64::INFINITY
+        } else {
+            acc[offsets[i] + j - lo]
+        }
+    };
+    with_cost!(cfg, a.dim, |cost, _d| {
+        for i in 0..n {
+            let (lo, hi) = limits[i];
+            let ai = a.point(i);
+            let mut left = f64::INFINITY;
+            for j in lo..=hi {
+                let best = if i == 0 {
+                    if j == 0 {
+                        0.0
+                    } else {
+                        left
+                    }
+                } else {
+                    let up = at(&acc, i - 1, j);
+                    let diag = if j > 0 {
+                        at(&acc, i - 1, j - 1)
+                    } else {
+                        f64::INFINITY
+                    };
+                    up.min(left).min(diag)
+                };
+                let v = cost(ai, b.point(j)) + best;
+                acc[offsets[i] + j - lo] = v;
+                left = v;
+            }
+        }
+    });
+    let total = at(&acc, n - 1, m - 1);
+    let mut path = Vec::with_capacity(n + m - 1);
+    let (mut i, mut j) = (n - 1, m - 1);
+    path.push((i, j));
+    while (i, j) != (0, 0) {
+        (i, j) = if i == 0 {
+            (0, j - 1)
+        } else if j == 0 {
+            (i - 1, 0)
+        } else {
+            let diag = at(&acc, i - 1, j - 1);
+            let up = at(&acc, i - 1, j);
+            let left = at(&acc, i, j - 1);
+            if diag <= up && diag <= left {
+                (i - 1, j - 1)
+            } else if up <= left {
+                (i - 1, j)
+            } else {
+                (i, j - 1)
+            }
+        };
+        path.push((i, j));
+    }
+    path.reverse();
+    (path, total)
+}
+
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// The textbook O(nm) recurrence over a full matrix with a mask.
@@ -192,7 +415,7 @@ mod tests {
         acc[n][m].sqrt()
     }
 
-    fn series(seed: u64, len: usize, d: usize) -> Vec<f64> {
+    pub(crate) fn series(seed: u64, len: usize, d: usize) -> Vec<f64> {
         let mut x = seed
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
@@ -248,6 +471,94 @@ mod tests {
             full
         );
         assert!(dtw_cost(Series::new(&a, 2), Series::new(&b, 2), &cfg, full * 0.5).is_infinite());
+    }
+
+    #[test]
+    fn kernel_with_scratch_and_weights_matches_naive() {
+        let mut rows = Rows::new();
+        for (k, &(n, m)) in [(3, 17), (17, 3), (8, 8), (1, 5), (5, 1)]
+            .iter()
+            .enumerate()
+        {
+            for band in [None, Some(0), Some(1), Some(3)] {
+                for d in [1, 2, 3, 4] {
+                    let a = series(7 * k as u64 + d as u64, n, d);
+                    let b = series(7 * k as u64 + 50, m, d);
+                    let cfg = DtwConfig::new().with_band_opt(band).squared(true);
+                    let got = dtw_cost_with(
+                        Series::new(&a, d),
+                        Series::new(&b, d),
+                        &cfg,
+                        f64::INFINITY,
+                        None,
+                        &mut rows,
+                    );
+                    let want = naive(&a, &b, d, band).powi(2);
+                    assert!((got - want).abs() <= 1e-12 * want.max(1.0));
+                    // Unit weights are the unweighted cost, bit for bit.
+                    let w = cfg.clone().with_weights(vec![1.0; d]);
+                    assert_eq!(dtw(Series::new(&a, d), Series::new(&b, d), &w), got);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn path_is_optimal_monotone_and_contiguous() {
+        for (k, &(n, m)) in [(1, 1), (1, 6), (6, 1), (9, 14), (14, 9), (10, 10)]
+            .iter()
+            .enumerate()
+        {
+            for band in [None, Some(0), Some(2)] {
+                let a = series(k as u64 + 11, n, 3);
+                let b = series(k as u64 + 99, m, 3);
+                let cfg = DtwConfig::new().with_band_opt(band);
+                let (sa, sb) = (Series::new(&a, 3), Series::new(&b, 3));
+                let (path, cost) = dtw_path(sa, sb, &cfg);
+                assert_eq!(cost, dtw_cost(sa, sb, &cfg, f64::INFINITY));
+                assert_eq!(path[0], (0, 0));
+                assert_eq!(*path.last().unwrap(), (n - 1, m - 1));
+                let mut along = 0.0;
+                for (s, &(i, j)) in path.iter().enumerate() {
+                    let (lo, hi) = band_limits(i, n, m, band);
+                    assert!(lo <= j && j <= hi);
+                    along += local_cost(sa.point(i), sb.point(j), None);
+                    if s > 0 {
+                        let (pi, pj) = path[s - 1];
+                        assert!((i - pi, j - pj) != (0, 0) && i - pi <= 1 && j - pj <= 1);
+                    }
+                }
+                assert!((along - cost).abs() <= 1e-12 * cost.max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn path_breaks_ties_diagonal_first() {
+        // Constant series: every path costs 0, so the tie rule alone decides.
+        let (a, b) = ([1.0; 3], [1.0; 5]);
+        let (path, cost) = dtw_path(Series::new(&a, 1), Series::new(&b, 1), &DtwConfig::new());
+        assert_eq!(cost, 0.0);
+        assert_eq!(path, vec![(0, 0), (0, 1), (0, 2), (1, 3), (2, 4)]);
+    }
+
+    #[test]
+    fn tail_bound_abandons_without_changing_the_cost() {
+        let a = series(3, 30, 3);
+        let b = series(4, 40, 3);
+        let cfg = DtwConfig::new();
+        let (sa, sb) = (Series::new(&a, 3), Series::new(&b, 3));
+        let full = dtw_cost(sa, sb, &cfg, f64::INFINITY);
+        let zero = vec![0.0; 31];
+        let mut rows = Rows::new();
+        assert_eq!(
+            dtw_cost_with(sa, sb, &cfg, full, Some(&zero), &mut rows),
+            full
+        );
+        let big = vec![f64::INFINITY; 31];
+        let mut big = big;
+        big[30] = 0.0;
+        assert!(dtw_cost_with(sa, sb, &cfg, full, Some(&big), &mut rows).is_infinite());
     }
 
     impl DtwConfig {

@@ -6,8 +6,12 @@
 //! - [`tfjson`]: the reader of mongoexport `tf.json` logs;
 //! - [`dtw`]: exact dynamic time warping of multivariate series.
 
+pub mod bounds;
+pub mod cdist;
 pub mod dtw;
+pub mod dtw_lanes;
 pub mod error;
+pub mod neighbors;
 pub mod records;
 pub mod se3;
 pub mod tf;

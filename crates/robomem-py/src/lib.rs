@@ -3,6 +3,7 @@
 
 use pyo3::prelude::*;
 
+mod dtw;
 mod errors;
 mod tf;
 
@@ -12,5 +13,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<tf::PyRecords>()?;
     m.add_class::<tf::PyBuffer>()?;
     m.add_function(wrap_pyfunction!(tf::read_tfjson, m)?)?;
+    m.add_function(wrap_pyfunction!(dtw::dtw_distance, m)?)?;
+    m.add_function(wrap_pyfunction!(dtw::dtw_path, m)?)?;
+    m.add_function(wrap_pyfunction!(dtw::dtw_lower_bounds, m)?)?;
+    m.add_function(wrap_pyfunction!(dtw::cdist_dtw, m)?)?;
+    m.add_function(wrap_pyfunction!(dtw::cdist_dtw_scalar, m)?)?;
+    m.add_function(wrap_pyfunction!(dtw::dtw_neighbors, m)?)?;
     Ok(())
 }

@@ -1,0 +1,236 @@
+"""The full DTW matrix, and the ε-graph: robomem against dtaidistance and tslearn.
+
+Matrix: 300 random walks in 3-D (``numpy.random.default_rng(0)``: lengths
+``rng.integers(150, 301, 300)``, each series the cumulative sum of
+``rng.standard_normal((length, 3))``), all pairs, no band, on one core:
+
+robomem:     ``robomem.metrics.cdist_dtw(X, n_jobs=1)`` (the lane kernels of
+             ``robomem_core::cdist``: AVX-512, AVX2 or baseline, chosen at run time);
+dtaidistance ``dtw_ndim.distance_matrix_fast(X, parallel=False)`` (its C library; the
+             bench stops if only the Python fallback is installed);
+tslearn      ``tslearn.metrics.cdist_dtw(X, n_jobs=1)`` (numba, compiled before timing).
+
+All three compute the same thing: the square root of the summed squared Euclidean
+local costs along the best path, no band; the bench prints their largest relative
+difference. Throughput is in *cells per second*, ``Σ_{i<j} len_i · len_j`` over the
+time of the matrix (each peer is timed on the same pairs as robomem in the same run),
+so the figure does not depend on whether a library fills the symmetric half. Then
+robomem on two threads (the process unpinned to two CPUs) against one.
+
+ε-graph: 2,000 random walks of lengths 100–300 (``default_rng(1)``), ``eps`` at the 5th
+percentile of their pairwise distances (estimated from a random sample of pairs):
+``robomem.metrics.dtw_neighbors`` against ``cdist_dtw`` of the same series, one core.
+
+Targets (from the issue): ≥ 1.5e9 cells/s on one core; ≥ 10× dtaidistance; ≥ 25×
+tslearn; two threads ≥ 1.8× one; the ε-graph ≥ 5× faster than the full matrix. The
+exit status is 1 when one is missed. ``--quick``: fewer series (100 for the matrix,
+400 for the ε-graph), one timing each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from _common import best_of, machine, pin_to_one_core
+
+FloatArray = npt.NDArray[np.float64]
+
+MATRIX_SERIES = 300
+QUICK_MATRIX_SERIES = 100
+GRAPH_SERIES = 2_000
+QUICK_GRAPH_SERIES = 400
+GRAPH_SAMPLE_PAIRS = 2_000
+PERCENTILE = 5.0
+
+TARGET_RATE = 1.5e9
+TARGET_DTAIDISTANCE = 10.0
+TARGET_TSLEARN = 25.0
+TARGET_THREADS = 1.8
+TARGET_GRAPH = 5.0
+
+
+def random_walks(seed: int, count: int, low: int, high: int) -> list[FloatArray]:
+    """``count`` random walks in 3-D with lengths in ``low ..= high``."""
+    rng = np.random.default_rng(seed)
+    lengths = rng.integers(low, high + 1, count)
+    return [np.cumsum(rng.standard_normal((int(n), 3)), axis=0) for n in lengths]
+
+
+def pair_cells(series: Sequence[FloatArray]) -> float:
+    """``Σ_{i<j} len_i · len_j``: the DP cells of every pair."""
+    lengths = np.array([len(s) for s in series], dtype=np.float64)
+    return float((lengths.sum() ** 2 - (lengths**2).sum()) / 2)
+
+
+def max_relative_difference(a: FloatArray, b: FloatArray) -> float:
+    """The largest ``|a − b| / |b|`` off the diagonal."""
+    off = ~np.eye(a.shape[0], dtype=bool)
+    return float(np.max(np.abs(a[off] - b[off]) / np.abs(b[off])))
+
+
+def set_cpus(cpus: set[int]) -> None:
+    """Run this thread, and the threads it starts from now on, on ``cpus``."""
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, cpus)
+
+
+def rate_line(name: str, cells: float, seconds: float, ratio: str = "") -> str:
+    return f"{name:<44} {seconds:>9.3f} {cells / seconds:>12.3e} {ratio:>8}"
+
+
+def check(name: str, value: float, target: float, failures: list[str]) -> str:
+    ok = value >= target
+    if not ok:
+        failures.append(f"{name}: {value:.3g} < {target:.3g}")
+    return "ok" if ok else "MISSED"
+
+
+def matrix_bench(
+    count: int, repeats: int, all_cpus: set[int], pinned: set[int], failures: list[str]
+) -> None:
+    from dtaidistance import dtw as dtai_dtw
+    from dtaidistance import dtw_ndim
+    from tslearn.metrics import cdist_dtw as tslearn_cdist
+
+    from robomem.metrics import cdist_dtw
+
+    if not dtai_dtw.try_import_c(verbose=False):
+        raise SystemExit("dtaidistance's C library is not available: the peer would be Python")
+    series = random_walks(0, MATRIX_SERIES, 150, 300)[:count]
+    cells = pair_cells(series)
+    print(
+        f"\nmatrix: {count} random walks in 3-D, lengths "
+        f"{min(map(len, series))}–{max(map(len, series))}, {count * (count - 1) // 2:,} pairs, "
+        f"{cells:.4g} cells; dtaidistance C library: yes"
+    )
+
+    cdist_dtw(series[:8], n_jobs=1)
+    t_ours, ours = best_of(repeats, lambda: cdist_dtw(series, n_jobs=1))
+    t_dtai, dtai = best_of(
+        repeats, lambda: np.asarray(dtw_ndim.distance_matrix_fast(series, parallel=False))
+    )
+    tslearn_cdist(series[:3], n_jobs=1)  # numba compiles here, not in the timing
+    t_tsl, tsl = best_of(1, lambda: np.asarray(tslearn_cdist(series, n_jobs=1)))
+
+    set_cpus(all_cpus)
+    threads = min(2, len(all_cpus))
+    cdist_dtw(series[:8], n_jobs=threads)
+    cpu_before, wall_before = time.process_time(), time.perf_counter()
+    t_two, two = best_of(repeats, lambda: cdist_dtw(series, n_jobs=threads))
+    # CPU seconds per wall second of the threaded runs: below `threads` when other
+    # processes hold the CPUs (the ratio then says more about the machine than the code).
+    busy = (time.process_time() - cpu_before) / (time.perf_counter() - wall_before)
+    set_cpus(pinned)
+
+    header = f"{'matrix, one core unless said':<44} {'seconds':>9} {'cells/s':>12} {'ratio':>8}"
+    print(header)
+    print("-" * len(header))
+    print(rate_line("robomem cdist_dtw", cells, t_ours))
+    print(
+        rate_line("dtaidistance distance_matrix_fast (C)", cells, t_dtai, f"{t_dtai / t_ours:.1f}x")
+    )
+    print(rate_line("tslearn cdist_dtw (numba)", cells, t_tsl, f"{t_tsl / t_ours:.1f}x"))
+    print(
+        rate_line(f"robomem cdist_dtw, {threads} threads", cells, t_two, f"{t_ours / t_two:.2f}x")
+    )
+    print("ratio = peer seconds / robomem seconds (threads: one-thread seconds / these)")
+    print(
+        f"{threads} threads kept {busy:.2f} CPUs busy on average (at most {threads}: "
+        "a lower figure means other processes held the CPUs)"
+    )
+
+    print(
+        f"agreement: max relative difference {max_relative_difference(ours, dtai):.2e} "
+        f"vs dtaidistance, {max_relative_difference(ours, tsl):.2e} vs tslearn, "
+        f"{max_relative_difference(two, ours):.2e} two threads vs one"
+    )
+    print(
+        f"target ≥ {TARGET_RATE:.2g} cells/s/core: "
+        f"{check('cells/s', cells / t_ours, TARGET_RATE, failures)}; "
+        f"≥ {TARGET_DTAIDISTANCE:g}x dtaidistance: "
+        f"{check('vs dtaidistance', t_dtai / t_ours, TARGET_DTAIDISTANCE, failures)}; "
+        f"≥ {TARGET_TSLEARN:g}x tslearn: "
+        f"{check('vs tslearn', t_tsl / t_ours, TARGET_TSLEARN, failures)}; "
+        f"{threads} threads ≥ {TARGET_THREADS:g}x: "
+        f"{check('threads', t_ours / t_two, TARGET_THREADS, failures)}"
+    )
+
+
+def graph_bench(count: int, repeats: int, failures: list[str]) -> None:
+    from robomem import metrics
+
+    neighbors: Callable[..., Any] | None = getattr(metrics, "dtw_neighbors", None)
+    if neighbors is None:
+        print("\nε-graph: skipped (robomem.metrics.dtw_neighbors does not exist yet)")
+        return
+    series = random_walks(1, GRAPH_SERIES, 100, 300)[:count]
+    rng = np.random.default_rng(2)
+    first = rng.integers(0, count, GRAPH_SAMPLE_PAIRS)
+    second = (first + rng.integers(1, count, GRAPH_SAMPLE_PAIRS)) % count
+    sample = [metrics.dtw(series[i], series[j]) for i, j in zip(first, second, strict=True)]
+    eps = float(np.percentile(sample, PERCENTILE))
+    print(
+        f"\nε-graph: {count} random walks in 3-D, lengths 100–300, eps = {eps:.4g} "
+        f"(the {PERCENTILE:g}th percentile of {GRAPH_SAMPLE_PAIRS:,} sampled pairs), one core"
+    )
+    t_graph, (graph, stats) = best_of(
+        repeats, lambda: neighbors(series, eps, n_jobs=1, return_stats=True)
+    )
+    t_full, full = best_of(1, lambda: metrics.cdist_dtw(series, n_jobs=1))
+    want = int(np.count_nonzero(full <= eps))
+    ratio = t_full / t_graph
+    print(f"dtw_neighbors {t_graph:9.3f} s   cdist_dtw {t_full:9.3f} s   ratio {ratio:.1f}x")
+    same = "equal" if graph.nnz == want else "DIFFERENT"
+    print(f"edges {graph.nnz:,} (cdist_dtw <= eps: {want:,}, {same}); {stats}")
+    if graph.nnz != want:
+        failures.append("ε-graph differs from cdist_dtw <= eps")
+    print(
+        f"target ≥ {TARGET_GRAPH:g}x: {check('ε-graph', t_full / t_graph, TARGET_GRAPH, failures)}"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer series, one timing each")
+    parser.add_argument("--repeats", type=int, default=None, help="best of N timings")
+    args = parser.parse_args(argv)
+
+    all_cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else {0}
+    pinning = pin_to_one_core()
+    pinned = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else {0}
+    repeats = args.repeats or (1 if args.quick else 3)
+
+    import dtaidistance
+    import tslearn
+
+    info = machine()
+    print("bench_dtw: the full DTW matrix and the ε-graph")
+    print(
+        f"machine: {info.get('Model name', '?')}, {info.get('CPU(s)', '?')} CPUs, "
+        f"{info['Memory']}; Python {info['Python']}, numpy {np.__version__}, "
+        f"dtaidistance {dtaidistance.__version__}, tslearn {tslearn.__version__}, "
+        f"{info['rustc']}"
+    )
+    print(f"one core: {pinning}; best of {repeats}")
+
+    failures: list[str] = []
+    matrix_bench(
+        QUICK_MATRIX_SERIES if args.quick else MATRIX_SERIES, repeats, all_cpus, pinned, failures
+    )
+    graph_bench(QUICK_GRAPH_SERIES if args.quick else GRAPH_SERIES, 1, failures)
+    if failures:
+        print("\nmissed: " + "; ".join(failures))
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,556 @@
+//! DTW of many pairs at once, one pair per SIMD lane.
+//!
+//! A *lane group* holds `L` pairs `(a_k, b_k)`, `k < L`. Their points are gathered into
+//! interleaved buffers `[point][dim][lane]`, so that one step of the recurrence of
+//! [`crate::dtw`] loads `L` contiguous values and computes the same cell `(i, j)` of all
+//! `L` dynamic programmes with the same sequence of operations: no data-dependent branch
+//! in the inner loop, and per lane exactly the operations of [`crate::dtw::dtw_cost`]
+//! (`Σ_k w_k (a_ik − b_jk)²` summed left to right, `(w·δ)·δ` with weights, then
+//! `c + min(up, left, diag)`). Rust never contracts `a * b + c` into a fused multiply-add,
+//! and `min` is exact whatever the order of its operands, so every lane returns the
+//! scalar kernel's value bit for bit (on finite inputs).
+//!
+//! **Unequal lengths without padding.** `D(i, j)` depends only on `a[..=i]` and `b[..=j]`,
+//! so lanes of different lengths `(n_k, m_k)` can share one sweep over the
+//! `max n_k × max m_k` rectangle: lane `k`'s distance is read at cell `(n_k − 1, m_k − 1)`
+//! when the sweep passes row `n_k − 1`, and whatever its lane holds beyond its own ends
+//! (zeros) never reaches that cell. The only price is the cells swept outside a lane's
+//! own rectangle; [`crate::cdist`] keeps it small by packing pairs sorted by length.
+//! With a Sakoe-Chiba band the band depends on `(n_k, m_k)`: the sweep covers the union
+//! of the lanes' bands and a per-lane mask (a compare and a blend, still branch-free)
+//! keeps cells outside lane `k`'s own band infinite, exactly as in the scalar kernel.
+//! When all lanes have the same lengths the mask is not needed and not computed.
+//!
+//! **Vectorisation and `unsafe`.** The kernel is written once, generically over the
+//! lane count `L` (`[f64; L]` arrays and plain loops, which LLVM turns into vector
+//! instructions), and compiled three times: as is (the baseline target, SSE2 on x86-64,
+//! NEON on aarch64), and inlined into `#[target_feature(enable = "avx2")]` and
+//! `#[target_feature(enable = "avx512f")]` wrappers, chosen at run time with
+//! `is_x86_feature_detected!`. Since Rust 1.86 a `#[target_feature]` function is a safe
+//! function, but calling it from code not compiled with those features still needs an
+//! `unsafe` block (the compiler cannot know the CPU has them); neither the standard
+//! library nor a dependency-free idiom offers a fully safe run-time dispatch (the
+//! `multiversion` crate hides the same `unsafe` in its macro expansion). So this module,
+//! and only this module, allows `unsafe_code` (the workspace denies it); the two calls
+//! in [`run`] are the only `unsafe` blocks, each right after the run-time check that
+//! makes it sound.
+#![allow(unsafe_code)]
+
+use crate::dtw::{band_limits, Series};
+
+/// Lanes of the AVX-512 kernel: one 8 × f64 register per step. Measured on the
+/// benchmark's Xeon, 16 lanes (two registers) were no faster (the vector ALUs, not the
+/// `left` → `min` → `add` latency, bound a step) and sweep more padding cells.
+pub const LANES_AVX512: usize = 8;
+/// Lanes of the AVX2 kernel: two 4 × f64 registers per step, so that two independent
+/// `left` → `min` → `add` dependency chains hide each other's latency.
+pub const LANES_AVX2: usize = 8;
+/// Lanes of the baseline kernel (SSE2 on x86-64, NEON on aarch64).
+pub const LANES_BASELINE: usize = 4;
+
+/// Which compiled form of the lane kernel [`run`] uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Isa {
+    /// The baseline target of the build.
+    Baseline,
+    /// AVX2 (4 × f64 registers).
+    Avx2,
+    /// AVX-512F (8 × f64 registers).
+    Avx512,
+}
+
+impl Isa {
+    /// The best kernel this CPU can run.
+    pub fn detect() -> Self {
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                return Isa::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return Isa::Avx2;
+            }
+        }
+        Isa::Baseline
+    }
+
+    /// Whether this CPU can run the kernel.
+    pub fn available(self) -> bool {
+        match self {
+            Isa::Baseline => true,
+            #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+            Isa::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
+            #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+            _ => false,
+        }
+    }
+
+    /// Pairs per lane group.
+    pub fn lanes(self) -> usize {
+        match self {
+            Isa::Baseline => LANES_BASELINE,
+            Isa::Avx2 => LANES_AVX2,
+            Isa::Avx512 => LANES_AVX512,
+        }
+    }
+}
+
+/// Reusable buffers of one worker: the interleaved series and the DP row.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    a: Vec<f64>,
+    b: Vec<f64>,
+    row: Vec<f64>,
+}
+
+impl Scratch {
+    /// Empty buffers; they grow to the largest group seen.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// The accumulated costs `D(n_k − 1, m_k − 1)` of the pairs `(a[k], b[k])`, the same
+/// values as [`crate::dtw::dtw_cost`] with no cutoff, computed `isa.lanes()` at a time.
+/// `band` and `weights` are those of [`crate::dtw::DtwConfig`].
+///
+/// # Panics
+/// If `a` and `b` differ in length or hold more than `isa.lanes()` pairs, if a series
+/// is empty, if dimensions differ, or if `isa` is not [`Isa::available`].
+pub fn run(
+    isa: Isa,
+    a: &[Series<'_>],
+    b: &[Series<'_>],
+    band: Option<usize>,
+    weights: Option<&[f64]>,
+    scratch: &mut Scratch,
+    out: &mut [f64],
+) {
+    assert!(isa.available(), "{isa:?} is not available on this CPU");
+    match isa {
+        Isa::Baseline => group::<LANES_BASELINE>(a, b, band, weights, scratch, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX2.
+        Isa::Avx2 => unsafe { x86::avx2(a, b, band, weights, scratch, out) },
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX-512F.
+        Isa::Avx512 => unsafe { x86::avx512(a, b, band, weights, scratch, out) },
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => unreachable!("only the baseline kernel exists on this target"),
+    }
+}
+
+#[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+mod x86 {
+    use super::{group, Scratch, LANES_AVX2, LANES_AVX512};
+    use crate::dtw::Series;
+
+    /// The generic kernel compiled for AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn avx2(
+        a: &[Series<'_>],
+        b: &[Series<'_>],
+        band: Option<usize>,
+        weights: Option<&[f64]>,
+        scratch: &mut Scratch,
+        out: &mut [f64],
+    ) {
+        group::<LANES_AVX2>(a, b, band, weights, scratch, out);
+    }
+
+    /// The generic kernel compiled for AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn avx512(
+        a: &[Series<'_>],
+        b: &[Series<'_>],
+        band: Option<usize>,
+        weights: Option<&[f64]>,
+        scratch: &mut Scratch,
+        out: &mut [f64],
+    ) {
+        group::<LANES_AVX512>(a, b, band, weights, scratch, out);
+    }
+}
+
+/// Gather a group into `scratch` and dispatch on the dimension, weights and mask, so that
+/// each combination gets its own straight-line inner loop.
+#[inline(always)]
+fn group<const L: usize>(
+    a: &[Series<'_>],
+    b: &[Series<'_>],
+    band: Option<usize>,
+    weights: Option<&[f64]>,
+    scratch: &mut Scratch,
+    out: &mut [f64],
+) {
+    let count = a.len();
+    assert_eq!(count, b.len(), "as many left as right series");
+    assert!(count <= L, "at most {L} pairs per group");
+    assert_eq!(out.len(), count, "one output per pair");
+    if count == 0 {
+        return;
+    }
+    let dim = a[0].dim;
+    for s in a.iter().chain(b) {
+        assert!(s.len > 0, "series must not be empty");
+        assert_eq!(s.dim, dim, "series must have the same dimension");
+    }
+    if let Some(w) = weights {
+        assert_eq!(w.len(), dim, "one weight per dimension");
+    }
+    let mut ns = [0usize; L];
+    let mut ms = [0usize; L];
+    // Unused lanes repeat pair 0: their lengths stay within the rectangle.
+    for k in 0..L {
+        let p = if k < count { k } else { 0 };
+        ns[k] = a[p].len;
+        ms[k] = b[p].len;
+    }
+    let n = ns.iter().copied().max().unwrap_or(1);
+    let m = ms.iter().copied().max().unwrap_or(1);
+    interleave::<L>(a, n, dim, &mut scratch.a);
+    interleave::<L>(b, m, dim, &mut scratch.b);
+    let uniform = ns.iter().all(|&x| x == ns[0]) && ms.iter().all(|&x| x == ms[0]);
+    let mask = band.is_some() && !uniform;
+    let w = weights.unwrap_or(&[]);
+    let mut res = [0.0f64; L];
+    let sa = &scratch.a;
+    let sb = &scratch.b;
+    let row = &mut scratch.row;
+    macro_rules! go {
+        ($d:literal) => {
+            match (weights.is_some(), mask) {
+                (false, false) => {
+                    sweep::<L, $d, false, false>(sa, sb, dim, &ns, &ms, band, w, row, &mut res)
+                }
+                (false, true) => {
+                    sweep::<L, $d, false, true>(sa, sb, dim, &ns, &ms, band, w, row, &mut res)
+                }
+                (true, false) => {
+                    sweep::<L, $d, true, false>(sa, sb, dim, &ns, &ms, band, w, row, &mut res)
+                }
+                (true, true) => {
+                    sweep::<L, $d, true, true>(sa, sb, dim, &ns, &ms, band, w, row, &mut res)
+                }
+            }
+        };
+    }
+    match dim {
+        1 => go!(1),
+        2 => go!(2),
+        3 => go!(3),
+        _ => go!(0),
+    }
+    out.copy_from_slice(&res[..count]);
+}
+
+/// `[point][dim][lane]` of up to `L` series over `len` points; lanes past a series' end,
+/// and lanes past the last series, hold zeros (never read into a lane's own result).
+#[inline(always)]
+fn interleave<const L: usize>(series: &[Series<'_>], len: usize, dim: usize, buf: &mut Vec<f64>) {
+    buf.clear();
+    buf.resize(len * dim * L, 0.0);
+    for (k, s) in series.iter().enumerate() {
+        for (p, point) in s.data.chunks_exact(dim).enumerate() {
+            for (d, &v) in point.iter().enumerate() {
+                buf[(p * dim + d) * L + k] = v;
+            }
+        }
+    }
+}
+
+/// `a < b ? a : b`: the same value as `f64::min` on non-NaN operands, and a single
+/// `minpd` on x86 (`f64::min`'s NaN rules cost a compare and a blend more).
+#[inline(always)]
+fn min<const L: usize>(a: [f64; L], b: [f64; L]) -> [f64; L] {
+    let mut r = [0.0; L];
+    for k in 0..L {
+        r[k] = if a[k] < b[k] { a[k] } else { b[k] };
+    }
+    r
+}
+
+/// The local costs of `L` cells: `Σ_d w_d (a_d − b_d)²`, summed as
+/// [`crate::dtw::local_cost`] does (left to right; `(w·δ)·δ` with weights). `ai` holds
+/// the row's point, one `[f64; L]` per dimension; `bj` the column's, `[dim][lane]`.
+#[inline(always)]
+fn cost<const L: usize, const W: bool>(ai: &[[f64; L]], bj: &[f64], w: &[f64]) -> [f64; L] {
+    let mut c = [0.0; L];
+    for (d, (x, y)) in ai.iter().zip(bj.chunks_exact(L)).enumerate() {
+        for k in 0..L {
+            let delta = x[k] - y[k];
+            let t = if W {
+                w[d] * delta * delta
+            } else {
+                delta * delta
+            };
+            c[k] = if d == 0 { t } else { c[k] + t };
+        }
+    }
+    c
+}
+
+/// The per-lane band limits of row `i`, as `f64` for a branch-free compare; lanes whose
+/// rows are over accept everything (their result is already read).
+#[inline(always)]
+fn lane_limits<const L: usize>(
+    i: usize,
+    ns: &[usize; L],
+    ms: &[usize; L],
+    r: Option<usize>,
+) -> ([f64; L], [f64; L]) {
+    let mut lo = [0.0; L];
+    let mut hi = [f64::INFINITY; L];
+    for k in 0..L {
+        if i < ns[k] {
+            let (l, h) = band_limits(i, ns[k], ms[k], r);
+            lo[k] = l as f64;
+            hi[k] = h as f64;
+        }
+    }
+    (lo, hi)
+}
+
+/// The sweep over the `max n × max m` rectangle (see the module docs). `D` is the
+/// dimension, or 0 for "read `dim`"; `W` says weights are used; `MASK` that the lanes'
+/// bands differ. The DP row is kept in place: `row[j]` holds `D(i−1, j)` until cell
+/// `(i, j)` overwrites it.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool>(
+    a: &[f64],
+    b: &[f64],
+    dim: usize,
+    ns: &[usize; L],
+    ms: &[usize; L],
+    band: Option<usize>,
+    w: &[f64],
+    row: &mut Vec<f64>,
+    res: &mut [f64; L],
+) {
+    let dims = if D == 0 { dim } else { D };
+    let stride = dims * L;
+    let n = a.len() / stride;
+    let m = b.len() / stride;
+    // The union of the lanes' bands: limits of the same shape as `band_limits`
+    // (lo = max(0, i − s), hi = min(m − 1, i + t)), which the in-place row relies on.
+    let (s, t) = match band {
+        None => (n, m),
+        Some(r) => {
+            let mut s = 0;
+            let mut t = 0;
+            for k in 0..L {
+                let (nk, mk) = (ns[k], ms[k]);
+                let (sk, tk) = if nk <= mk {
+                    (r, (mk - nk) + r)
+                } else {
+                    ((nk - mk) + r, r)
+                };
+                s = s.max(sk);
+                t = t.max(tk);
+            }
+            (s, t)
+        }
+    };
+    row.clear();
+    row.resize(m * L, f64::INFINITY);
+    let inf = [f64::INFINITY; L];
+    let mut ai = vec![[0.0; L]; dims];
+    let mut prev_lo = 0;
+    for i in 0..n {
+        let (lo, hi) = (i.saturating_sub(s), (i + t).min(m - 1));
+        for (x, v) in ai
+            .iter_mut()
+            .zip(a[i * stride..(i + 1) * stride].chunks_exact(L))
+        {
+            x.copy_from_slice(v);
+        }
+        let (llo, lhi) = if MASK {
+            lane_limits(i, ns, ms, band)
+        } else {
+            (inf, inf)
+        };
+        // D(i−1, lo−1) before the cells left of this row's band become infinite.
+        let diag: [f64; L] = if i > 0 && lo > 0 {
+            row[(lo - 1) * L..lo * L].try_into().expect("L values")
+        } else {
+            inf
+        };
+        row[prev_lo * L..lo * L].fill(f64::INFINITY);
+        prev_lo = lo;
+        let cols = b[lo * stride..(hi + 1) * stride].chunks_exact(stride);
+        let cells = row[lo * L..(hi + 1) * L].chunks_exact_mut(L);
+        if i == 0 {
+            // No row above: D(0, 0) = c(0, 0), then D(0, j) = c(0, j) + D(0, j − 1),
+            // which is the scalar kernel's min(∞, left, ∞) = left bit for bit.
+            let mut left = [0.0; L];
+            for (j, (bj, cell)) in (lo..).zip(cols.zip(cells)) {
+                let c = cost::<L, W>(&ai, bj, w);
+                let mut d = [0.0; L];
+                for k in 0..L {
+                    d[k] = c[k] + left[k];
+                }
+                if MASK {
+                    mask(&mut d, j, &llo, &lhi);
+                }
+                cell.copy_from_slice(&d);
+                left = d;
+            }
+        } else {
+            let mut diag = diag;
+            let mut left = inf;
+            for (j, (bj, cell)) in (lo..).zip(cols.zip(cells)) {
+                let c = cost::<L, W>(&ai, bj, w);
+                let up: [f64; L] = (&*cell).try_into().expect("L values");
+                // min(up, diag) does not wait for `left`: the loop-carried chain is one
+                // min and one add.
+                let best = min(min(up, diag), left);
+                let mut d = [0.0; L];
+                for k in 0..L {
+                    d[k] = c[k] + best[k];
+                }
+                if MASK {
+                    mask(&mut d, j, &llo, &lhi);
+                }
+                cell.copy_from_slice(&d);
+                diag = up;
+                left = d;
+            }
+        }
+        for k in 0..L {
+            if ns[k] == i + 1 {
+                res[k] = row[(ms[k] - 1) * L + k];
+            }
+        }
+    }
+}
+
+/// Cells outside lane `k`'s own band `lo[k] ..= hi[k]` become infinite.
+#[inline(always)]
+fn mask<const L: usize>(d: &mut [f64; L], j: usize, lo: &[f64; L], hi: &[f64; L]) {
+    let jf = j as f64;
+    for k in 0..L {
+        let inside = jf >= lo[k] && jf <= hi[k];
+        d[k] = if inside { d[k] } else { f64::INFINITY };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dtw::{dtw_cost, DtwConfig};
+
+    fn random(seed: u64, len: usize, d: usize) -> Vec<f64> {
+        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut acc = vec![0.0; d];
+        let mut out = Vec::with_capacity(len * d);
+        for _ in 0..len {
+            for a in acc.iter_mut() {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                *a += (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                out.push(*a);
+            }
+        }
+        out
+    }
+
+    fn check(isa: Isa, dim: usize, band: Option<usize>, weights: Option<Vec<f64>>, seed: u64) {
+        let lanes = isa.lanes();
+        for count in [1, lanes / 2 + 1, lanes] {
+            let lens: Vec<(usize, usize)> = (0..count)
+                .map(|k| {
+                    let h = (seed as usize + 7 * k) * 2_654_435_761 % 1000;
+                    (1 + h % 37, 1 + (h / 37) % 29)
+                })
+                .collect();
+            let da: Vec<Vec<f64>> = lens
+                .iter()
+                .enumerate()
+                .map(|(k, &(n, _))| random(seed * 1000 + k as u64, n, dim))
+                .collect();
+            let db: Vec<Vec<f64>> = lens
+                .iter()
+                .enumerate()
+                .map(|(k, &(_, m))| random(seed * 1000 + 500 + k as u64, m, dim))
+                .collect();
+            let sa: Vec<Series> = da.iter().map(|v| Series::new(v, dim)).collect();
+            let sb: Vec<Series> = db.iter().map(|v| Series::new(v, dim)).collect();
+            let mut out = vec![0.0; count];
+            run(
+                isa,
+                &sa,
+                &sb,
+                band,
+                weights.as_deref(),
+                &mut Scratch::new(),
+                &mut out,
+            );
+            let cfg = DtwConfig {
+                band,
+                weights: weights.clone(),
+                squared: true,
+            };
+            for k in 0..count {
+                let want = dtw_cost(sa[k], sb[k], &cfg, f64::INFINITY);
+                assert!(
+                    (out[k] - want).abs() <= 1e-12 * want.abs().max(f64::MIN_POSITIVE),
+                    "{isa:?} d={dim} {band:?} lane {k} {:?}: {} vs {want}",
+                    lens[k],
+                    out[k]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn lanes_equal_the_scalar_kernel() {
+        for isa in [Isa::Baseline, Isa::Avx2, Isa::Avx512] {
+            if !isa.available() {
+                continue;
+            }
+            for dim in [1, 2, 3, 5] {
+                for band in [None, Some(0), Some(1), Some(4), Some(100)] {
+                    for weights in [None, Some((0..dim).map(|k| 0.5 + k as f64).collect())] {
+                        for seed in 1..4 {
+                            check(isa, dim, band, weights.clone(), seed);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn equal_lengths_use_no_mask_and_still_match() {
+        let dim = 3;
+        let da: Vec<Vec<f64>> = (0..16).map(|k| random(k + 1, 20, dim)).collect();
+        let db: Vec<Vec<f64>> = (0..16).map(|k| random(k + 100, 13, dim)).collect();
+        let sa: Vec<Series> = da.iter().map(|v| Series::new(v, dim)).collect();
+        let sb: Vec<Series> = db.iter().map(|v| Series::new(v, dim)).collect();
+        let isa = Isa::detect();
+        let l = isa.lanes();
+        for band in [None, Some(2)] {
+            let mut out = vec![0.0; l];
+            run(
+                isa,
+                &sa[..l],
+                &sb[..l],
+                band,
+                None,
+                &mut Scratch::new(),
+                &mut out,
+            );
+            let cfg = DtwConfig {
+                band,
+                ..DtwConfig::default()
+            };
+            for k in 0..l {
+                assert_eq!(out[k], dtw_cost(sa[k], sb[k], &cfg, f64::INFINITY));
+            }
+        }
+    }
+}

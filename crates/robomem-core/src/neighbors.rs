@@ -1,0 +1,434 @@
+//! The ε-graph of a set of series under DTW: every pair at distance `≤ ε`, found
+//! exactly but without computing most distances.
+//!
+//! Each pair `i < j` goes through a cascade, cheapest first; a stage discards the pair
+//! as soon as a lower bound of the accumulated cost exceeds the threshold `T`, the
+//! largest cost whose distance ([`DtwConfig::finish`]) is `≤ ε`:
+//!
+//! 1. LB_Kim on the first and last points ([`crate::bounds::lb_kim`]);
+//! 2. the envelope bound `LB(a, b)` ([`crate::bounds::Envelope`]);
+//! 3. optionally the reverse envelope bound `LB(b, a)` (the two together are the
+//!    symmetric bound);
+//! 4. DTW abandoned early ([`crate::dtw::dtw_cost_with`]) when every cell of a row plus
+//!    the envelope bound of the rows still to come exceeds `T`;
+//! 5. the pairs that survive have their exact cost, compared with `T`.
+//!
+//! Stages 1–3 and the row test of stage 4 are exact in floating point (see
+//! [`crate::bounds`]); the remaining-rows term of stage 4 is shrunk by a relative
+//! 2⁻³⁰ to absorb the rounding of its reordered sum, which is far more than the
+//! rounding of sums of fewer than a million terms. So the graph equals the full
+//! distance matrix thresholded at `ε`, entry for entry, and the distances in it are
+//! bit-identical to [`crate::dtw::dtw`]'s.
+//!
+//! Only the pairs `i < j` are examined, in parallel over rows; the result is mirrored
+//! into a symmetric CSR matrix with the diagonal stored explicitly as 0. Nothing of size
+//! `N × N` is ever held.
+//!
+//! ```
+//! use robomem_core::dtw::{DtwConfig, Series};
+//! use robomem_core::neighbors::eps_graph;
+//! let data = [vec![0.0, 1.0, 2.0], vec![0.0, 1.0, 2.5], vec![5.0, 5.0]];
+//! let series: Vec<Series> = data.iter().map(|s| Series::new(s, 1)).collect();
+//! let g = eps_graph(&series, 1.0, &DtwConfig::new(), true, 1).unwrap();
+//! assert_eq!(g.indptr, vec![0, 2, 4, 5]);
+//! assert_eq!(g.indices, vec![0, 1, 0, 1, 2]);
+//! assert_eq!(g.distances, vec![0.0, 0.5, 0.5, 0.0, 0.0]);
+//! assert_eq!(g.stats.accepted, 1);
+//! ```
+
+use rayon::prelude::*;
+
+use crate::bounds::{lb_kim, Envelope};
+use crate::dtw::{dtw_cost_with, DtwConfig, Rows, Series};
+use crate::error::{Error, Result};
+
+/// How many pairs each stage of the cascade settled.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PruneStats {
+    /// Pairs `i < j` examined.
+    pub pairs: u64,
+    /// Discarded by LB_Kim.
+    pub kim: u64,
+    /// Discarded by the envelope bound `LB(a, b)`.
+    pub envelope: u64,
+    /// Discarded by the reverse envelope bound `LB(b, a)`.
+    pub envelope_reverse: u64,
+    /// Discarded by early abandoning of DTW.
+    pub abandoned: u64,
+    /// DTW computed in full and above the threshold.
+    pub rejected: u64,
+    /// DTW computed in full and within the threshold: the edges `i < j`.
+    pub accepted: u64,
+}
+
+impl PruneStats {
+    fn add(&mut self, other: &Self) {
+        self.pairs += other.pairs;
+        self.kim += other.kim;
+        self.envelope += other.envelope;
+        self.envelope_reverse += other.envelope_reverse;
+        self.abandoned += other.abandoned;
+        self.rejected += other.rejected;
+        self.accepted += other.accepted;
+    }
+}
+
+/// What the cascade decided for one pair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Outcome {
+    /// LB_Kim exceeds the threshold.
+    Kim,
+    /// The envelope bound exceeds the threshold.
+    Envelope,
+    /// The reverse envelope bound exceeds the threshold.
+    EnvelopeReverse,
+    /// DTW was abandoned.
+    Abandoned,
+    /// The full cost, above the threshold.
+    Rejected(f64),
+    /// The full cost, within the threshold.
+    Accepted(f64),
+}
+
+/// Working memory of the cascade, one per thread.
+#[derive(Debug, Default, Clone)]
+pub struct Scratch {
+    env: Envelope,
+    terms: Vec<f64>,
+    reverse: Vec<f64>,
+    tail: Vec<f64>,
+    rows: Rows,
+}
+
+impl Scratch {
+    /// Empty working memory.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// The largest accumulated cost `T` whose reported distance is `≤ eps`: `eps` itself
+/// with `squared`, otherwise the largest `T` with `√T ≤ eps` (`eps²` nudged by an ulp or
+/// two, so that the test `cost ≤ T` is exactly `√cost ≤ eps`).
+pub fn cost_threshold(eps: f64, cfg: &DtwConfig) -> f64 {
+    if cfg.squared || !eps.is_finite() || eps < 0.0 {
+        return if eps < 0.0 { -1.0 } else { eps };
+    }
+    let up = |t: f64| f64::from_bits(t.to_bits() + 1);
+    let down = |t: f64| f64::from_bits(t.to_bits() - 1);
+    let mut t = eps * eps;
+    while t > 0.0 && t.sqrt() > eps {
+        t = down(t);
+    }
+    while up(t).is_finite() && up(t).sqrt() <= eps {
+        t = up(t);
+    }
+    t
+}
+
+/// Runs the cascade on one pair against the cost threshold `threshold` (see
+/// [`cost_threshold`]); with `symmetric`, stage 3 runs too.
+///
+/// # Panics
+/// If a series is empty or the dimensions differ.
+pub fn range_test(
+    a: Series<'_>,
+    b: Series<'_>,
+    cfg: &DtwConfig,
+    threshold: f64,
+    symmetric: bool,
+    s: &mut Scratch,
+) -> Outcome {
+    if lb_kim(a, b, cfg) > threshold {
+        return Outcome::Kim;
+    }
+    s.env.compute(b, a.len, cfg.band);
+    if s.env.bound_rows(a, cfg, &mut s.terms) > threshold {
+        return Outcome::Envelope;
+    }
+    if symmetric {
+        s.env.compute(a, b.len, cfg.band);
+        if s.env.bound_rows(b, cfg, &mut s.reverse) > threshold {
+            return Outcome::EnvelopeReverse;
+        }
+    }
+    // The envelope terms of the rows after i bound what the path still has to pay.
+    let shrink = 1.0 - f64::powi(2.0, -30);
+    s.tail.clear();
+    s.tail.resize(a.len + 1, 0.0);
+    for i in (0..a.len).rev() {
+        s.tail[i] = s.tail[i + 1] + s.terms[i];
+    }
+    for t in &mut s.tail {
+        *t *= shrink;
+    }
+    let cost = dtw_cost_with(a, b, cfg, threshold, Some(&s.tail), &mut s.rows);
+    if cost.is_infinite() {
+        Outcome::Abandoned
+    } else if cost <= threshold {
+        Outcome::Accepted(cost)
+    } else {
+        Outcome::Rejected(cost)
+    }
+}
+
+/// A symmetric sparse graph in CSR form, rows sorted by column.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpsGraph {
+    /// Row `i` is `indices[indptr[i]..indptr[i + 1]]`; `N + 1` entries.
+    pub indptr: Vec<usize>,
+    /// Column of each stored entry.
+    pub indices: Vec<usize>,
+    /// Distance of each stored entry (as [`DtwConfig::finish`] reports it; 0 on the
+    /// diagonal).
+    pub distances: Vec<f64>,
+    /// What the cascade did.
+    pub stats: PruneStats,
+}
+
+/// Checks that `series` is non-empty, each series non-empty, all of one dimension.
+pub(crate) fn check_series(series: &[Series<'_>], what: &str) -> Result<usize> {
+    let Some(first) = series.first() else {
+        return Err(Error::InvalidArgument(format!("{what}: no series given")));
+    };
+    for (i, s) in series.iter().enumerate() {
+        if s.len == 0 {
+            return Err(Error::InvalidArgument(format!("{what}[{i}]: empty series")));
+        }
+        if s.dim != first.dim {
+            return Err(Error::InvalidArgument(format!(
+                "{what}[{i}]: {} dimensions, but {what}[0] has {}",
+                s.dim, first.dim
+            )));
+        }
+    }
+    Ok(first.dim)
+}
+
+/// A thread pool of `threads` threads (0 for one per core).
+pub fn thread_pool(threads: usize) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::InvalidArgument(format!("cannot start {threads} threads: {e}")))
+}
+
+/// The ε-graph of `series`: all pairs with DTW distance `≤ eps` (inclusive), the
+/// diagonal included as 0, computed on `threads` threads (0 for one per core).
+///
+/// # Errors
+/// [`Error::InvalidArgument`] for no series, an empty series, mixed dimensions, weights
+/// of the wrong length or negative, or a negative or NaN `eps`.
+pub fn eps_graph(
+    series: &[Series<'_>],
+    eps: f64,
+    cfg: &DtwConfig,
+    symmetric: bool,
+    threads: usize,
+) -> Result<EpsGraph> {
+    let dim = check_series(series, "series")?;
+    check_config(cfg, dim)?;
+    if eps.is_nan() || eps < 0.0 {
+        return Err(Error::InvalidArgument(format!(
+            "eps must be a number >= 0, not {eps}"
+        )));
+    }
+    let threshold = cost_threshold(eps, cfg);
+    let n = series.len();
+    let pool = thread_pool(threads)?;
+    let rows: Vec<(Vec<(usize, f64)>, PruneStats)> = pool.install(|| {
+        (0..n)
+            .into_par_iter()
+            .map_init(Scratch::new, |s, i| {
+                let mut found = Vec::new();
+                let mut st = PruneStats::default();
+                for j in i + 1..n {
+                    st.pairs += 1;
+                    match range_test(series[i], series[j], cfg, threshold, symmetric, s) {
+                        Outcome::Kim => st.kim += 1,
+                        Outcome::Envelope => st.envelope += 1,
+                        Outcome::EnvelopeReverse => st.envelope_reverse += 1,
+                        Outcome::Abandoned => st.abandoned += 1,
+                        Outcome::Rejected(_) => st.rejected += 1,
+                        Outcome::Accepted(c) => {
+                            st.accepted += 1;
+                            found.push((j, cfg.finish(c)));
+                        }
+                    }
+                }
+                (found, st)
+            })
+            .collect()
+    });
+    let mut stats = PruneStats::default();
+    let mut degree = vec![1usize; n];
+    for (i, (found, st)) in rows.iter().enumerate() {
+        stats.add(st);
+        degree[i] += found.len();
+        for &(j, _) in found {
+            degree[j] += 1;
+        }
+    }
+    let mut indptr = Vec::with_capacity(n + 1);
+    indptr.push(0);
+    for d in &degree {
+        indptr.push(indptr[indptr.len() - 1] + d);
+    }
+    let nnz = indptr[n];
+    let mut indices = vec![0usize; nnz];
+    let mut distances = vec![0.0; nnz];
+    let mut cursor = indptr[..n].to_vec();
+    // Row i's entries below the diagonal arrive from rows 0..i in order, before row i
+    // places its diagonal and the entries above it: each row ends up sorted.
+    for (i, (found, _)) in rows.iter().enumerate() {
+        indices[cursor[i]] = i;
+        distances[cursor[i]] = 0.0;
+        cursor[i] += 1;
+        for &(j, dist) in found {
+            indices[cursor[i]] = j;
+            distances[cursor[i]] = dist;
+            cursor[i] += 1;
+            indices[cursor[j]] = i;
+            distances[cursor[j]] = dist;
+            cursor[j] += 1;
+        }
+    }
+    Ok(EpsGraph {
+        indptr,
+        indices,
+        distances,
+        stats,
+    })
+}
+
+/// Checks the weights of `cfg` against the dimension.
+pub fn check_config(cfg: &DtwConfig, dim: usize) -> Result<()> {
+    if let Some(w) = &cfg.weights {
+        if w.len() != dim {
+            return Err(Error::InvalidArgument(format!(
+                "weights: {} values for {dim} dimensions",
+                w.len()
+            )));
+        }
+        if let Some(k) = w.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(Error::InvalidArgument(format!(
+                "weights[{k}]: must be finite and >= 0, not {}",
+                w[k]
+            )));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dtw::dtw;
+    use crate::dtw::tests::series;
+
+    fn random_walks(count: usize, d: usize) -> Vec<Vec<f64>> {
+        (0..count)
+            .map(|s| {
+                let len = 3 + (s * 7) % 17;
+                let steps = series(s as u64 + 5, len, d);
+                let mut acc = vec![0.0; d];
+                steps
+                    .chunks(d)
+                    .flat_map(|p| {
+                        for k in 0..d {
+                            acc[k] += p[k];
+                        }
+                        acc.clone()
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    fn check_against_full_matrix(data: &[Vec<f64>], d: usize, cfg: &DtwConfig, eps: f64) {
+        let series: Vec<Series> = data.iter().map(|s| Series::new(s, d)).collect();
+        for symmetric in [false, true] {
+            let g = eps_graph(&series, eps, cfg, symmetric, 2).unwrap();
+            let n = series.len();
+            let mut edges = 0;
+            for i in 0..n {
+                let row = &g.indices[g.indptr[i]..g.indptr[i + 1]];
+                let want: Vec<usize> = (0..n)
+                    .filter(|&j| j == i || dtw(series[i], series[j], cfg) <= eps)
+                    .collect();
+                assert_eq!(row, want.as_slice(), "row {i}, eps {eps}");
+                for (k, &j) in row.iter().enumerate() {
+                    let got = g.distances[g.indptr[i] + k];
+                    let exact = if i == j {
+                        0.0
+                    } else {
+                        dtw(series[i], series[j], cfg)
+                    };
+                    assert_eq!(got, exact);
+                }
+                edges += row.len() - 1;
+            }
+            assert_eq!(g.stats.accepted as usize * 2, edges);
+            let st = g.stats;
+            assert_eq!(st.pairs as usize, n * (n - 1) / 2);
+            assert_eq!(
+                st.kim
+                    + st.envelope
+                    + st.envelope_reverse
+                    + st.abandoned
+                    + st.rejected
+                    + st.accepted,
+                st.pairs
+            );
+        }
+    }
+
+    #[test]
+    fn graph_equals_the_thresholded_matrix() {
+        let d = 3;
+        let data = random_walks(40, d);
+        let series: Vec<Series> = data.iter().map(|s| Series::new(s, d)).collect();
+        for cfg in [
+            DtwConfig::new(),
+            DtwConfig::new().with_band(1),
+            DtwConfig::new()
+                .with_weights(vec![1.0, 0.0, 2.5])
+                .squared(true),
+        ] {
+            let mut all: Vec<f64> = (0..series.len())
+                .flat_map(|i| (i + 1..series.len()).map(move |j| (i, j)))
+                .map(|(i, j)| dtw(series[i], series[j], &cfg))
+                .collect();
+            all.sort_by(f64::total_cmp);
+            // Quantiles of the distances themselves: the boundary is inclusive.
+            for q in [0, 10, 100, 400, all.len() - 1] {
+                check_against_full_matrix(&data, d, &cfg, all[q]);
+            }
+            check_against_full_matrix(&data, d, &cfg, 0.0);
+        }
+    }
+
+    #[test]
+    fn threshold_is_exact_for_the_square_root() {
+        let cfg = DtwConfig::new();
+        for &eps in &[0.1, 0.3, 1.0, 2.0f64.sqrt(), 7.77, 1e-200, 1e150] {
+            let t = cost_threshold(eps, &cfg);
+            assert!(t.sqrt() <= eps);
+            assert!(f64::from_bits(t.to_bits() + 1).sqrt() > eps);
+        }
+        assert_eq!(cost_threshold(0.0, &cfg), 0.0);
+        assert_eq!(cost_threshold(2.5, &cfg.clone().squared(true)), 2.5);
+    }
+
+    #[test]
+    fn rejects_bad_input() {
+        let (a, b) = ([0.0, 1.0], [0.0, 1.0, 2.0]);
+        let mixed = [Series::new(&a, 2), Series::new(&b, 3)];
+        assert!(eps_graph(&mixed, 1.0, &DtwConfig::new(), true, 1).is_err());
+        assert!(eps_graph(&[], 1.0, &DtwConfig::new(), true, 1).is_err());
+        let one = [Series::new(&a, 2)];
+        assert!(eps_graph(&one, f64::NAN, &DtwConfig::new(), true, 1).is_err());
+        let w = DtwConfig::new().with_weights(vec![1.0, -1.0]);
+        assert!(eps_graph(&one, 1.0, &w, true, 1).is_err());
+    }
+}
