@@ -894,7 +894,6 @@ def _gzip(data: bytes) -> bytes:
     return buffer.getvalue()
 
 
-
 _OWL_PROPERTIES = (
     "startTime",
     "endTime",
