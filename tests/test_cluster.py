@@ -118,8 +118,12 @@ def test_labels_are_deterministic_and_independent_of_input_order(seed, n, min_sa
     back = np.empty_like(permuted)
     back[perm] = permuted  # back[i]: label of series i in the permuted run
     assert canonical(back) == canonical(first)
-    # Clusters are numbered by their smallest member.
-    firsts = [int(np.flatnonzero(first == c)[0]) for c in range(first.max() + 1)]
+    # Clusters are numbered by their smallest core member (borders may come earlier).
+    model = TrajectoryDBSCAN(eps=eps, min_samples=min_samples).fit(X)
+    core = np.zeros(n, dtype=bool)
+    core[model.core_sample_indices_] = True
+    labels = model.labels_
+    firsts = [int(np.flatnonzero((labels == c) & core)[0]) for c in range(labels.max() + 1)]
     assert firsts == sorted(firsts)
 
 
