@@ -352,6 +352,32 @@ def test_eps_graph_with_band_and_weights() -> None:
     assert np.array_equal(stored, want)
 
 
+@pytest.mark.parametrize("radius", [None, 0, 3])
+@pytest.mark.parametrize("weights", [None, [0.5, 2.0, 1.0]])
+def test_eps_graph_in_lane_groups_is_exact(radius: int | None, weights: list[float] | None) -> None:
+    # Enough series that rows hand many survivors to the abandoning lane kernel, in full
+    # and partial groups of mixed lengths; eps exactly on pair distances (inclusive).
+    rng = np.random.default_rng(13)
+    xs = [np.cumsum(rng.standard_normal((int(n), 3)), axis=0) for n in rng.integers(8, 40, 70)]
+    full = cdist_dtw(xs, sakoe_chiba_radius=radius, weights=weights)
+    off = np.sort(full[np.triu_indices(len(xs), 1)])
+    for q in (0.0, 0.05, 0.3, 1.0):
+        eps = float(off[int(q * (off.size - 1))])
+        graph, stats = dtw_neighbors(
+            xs, eps, sakoe_chiba_radius=radius, weights=weights, return_stats=True
+        )
+        want = full <= eps
+        np.fill_diagonal(want, True)
+        stored = np.zeros_like(want)
+        coo = graph.tocoo()
+        stored[coo.row, coo.col] = True
+        assert np.array_equal(stored, want)
+        for i, j, d in zip(coo.row, coo.col, coo.data, strict=True):
+            if i != j:
+                assert d == dtw(xs[i], xs[j], sakoe_chiba_radius=radius, weights=weights)
+        assert stats.pruned + stats.rejected + stats.accepted == stats.pairs
+
+
 # --- bad input --------------------------------------------------------------------------
 
 

@@ -72,7 +72,8 @@ class PruningStats:
     envelope : int
         Discarded by the envelope bound ``LB(a, b)``.
     envelope_reverse : int
-        Discarded by the reverse envelope bound ``LB(b, a)``.
+        Discarded by the reverse envelope bound ``LB(b, a)``, or by LB_Improved
+        (Lemire 2009) after it.
     abandoned : int
         DTW started and abandoned early.
     rejected : int

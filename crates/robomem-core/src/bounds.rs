@@ -173,6 +173,180 @@ impl Envelope {
     }
 }
 
+impl Envelope {
+    /// The envelope without a band for `n` rows, from the bounding box `lo`, `hi` of
+    /// `b` (per dimension; see [`bounding_box`]): what [`Envelope::compute`] gives with
+    /// `band = None`, without scanning `b`.
+    pub fn fill_box(&mut self, lo: &[f64], hi: &[f64], n: usize) {
+        self.lower.clear();
+        self.upper.clear();
+        for _ in 0..n {
+            self.lower.extend_from_slice(lo);
+            self.upper.extend_from_slice(hi);
+        }
+    }
+
+    /// `a` projected onto the envelope last computed (for `a.len` rows): each
+    /// coordinate clamped to `[L_ik, U_ik]`, written to `out` (row-major, as `a`).
+    pub fn project(&self, a: Series<'_>, out: &mut Vec<f64>) {
+        assert_eq!(
+            self.lower.len(),
+            a.len * a.dim,
+            "envelope computed for another length"
+        );
+        out.clear();
+        out.extend(a.data.iter().zip(self.lower.iter().zip(&self.upper)).map(
+            |(&x, (&lo, &hi))| {
+                if x > hi {
+                    hi
+                } else if x < lo {
+                    lo
+                } else {
+                    x
+                }
+            },
+        ));
+    }
+}
+
+/// A bounding box, per-dimension minima and maxima.
+pub type BoxRef<'a> = (&'a [f64], &'a [f64]);
+
+/// The per-dimension minimum and maximum of `b`.
+pub fn bounding_box(b: Series<'_>) -> (Vec<f64>, Vec<f64>) {
+    let mut lo = vec![f64::INFINITY; b.dim];
+    let mut hi = vec![f64::NEG_INFINITY; b.dim];
+    for p in b.data.chunks_exact(b.dim) {
+        for k in 0..b.dim {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
+
+/// The envelope bound of `a` against one box `lo`, `hi` for every row (the envelope
+/// without a band, see [`bounding_box`]): the same terms, in the same order, as
+/// [`Envelope::bound_rows`] after [`Envelope::fill_box`]. Stops as soon as the running
+/// sum exceeds `limit` and returns it (a lower bound still, the terms being `≥ 0`);
+/// `rows`, if given, receives the terms (all of them when the sum is returned in full).
+pub fn box_bound_rows(
+    a: Series<'_>,
+    lo: &[f64],
+    hi: &[f64],
+    cfg: &DtwConfig,
+    limit: f64,
+    mut rows: Option<&mut Vec<f64>>,
+) -> f64 {
+    let d = a.dim;
+    assert!(lo.len() == d && hi.len() == d, "one interval per dimension");
+    if let Some(r) = rows.as_deref_mut() {
+        r.clear();
+    }
+    let mut total = 0.0;
+    // `max(x − U, 0) + min(x − L, 0)`: at most one operand is non-zero (L ≤ U) and adding
+    // 0 is exact, so this is the nearest-end difference of `bound_rows`, bit for bit,
+    // without branches.
+    let term = |x: f64, k: usize| (x - hi[k]).max(0.0) + (x - lo[k]).min(0.0);
+    macro_rules! rows_of {
+        ($cost:expr) => {
+            for ai in a.data.chunks_exact(d) {
+                let s = $cost(ai);
+                if let Some(r) = rows.as_deref_mut() {
+                    r.push(s);
+                }
+                total += s;
+                if total > limit {
+                    return total;
+                }
+            }
+        };
+    }
+    match (cfg.weights.as_deref(), d) {
+        (None, 3) => rows_of!(|ai: &[f64]| {
+            let (t0, t1, t2) = (term(ai[0], 0), term(ai[1], 1), term(ai[2], 2));
+            let mut s = 0.0;
+            s += t0 * t0;
+            s += t1 * t1;
+            s += t2 * t2;
+            s
+        }),
+        (None, _) => rows_of!(|ai: &[f64]| {
+            let mut s = 0.0;
+            for (k, &x) in ai.iter().enumerate() {
+                let t = term(x, k);
+                s += t * t;
+            }
+            s
+        }),
+        (Some(w), _) => rows_of!(|ai: &[f64]| {
+            let mut s = 0.0;
+            for (k, &x) in ai.iter().enumerate() {
+                let t = term(x, k);
+                s += w[k] * t * t;
+            }
+            s
+        }),
+    }
+    total
+}
+
+/// LB_Improved (Lemire 2009) for unequal lengths and any band, shrunk by a relative
+/// 2⁻³⁰ to absorb rounding (see `docs/dtw.md`): `LB(a, b) + LB(b, a′)`, `a′` the
+/// projection of `a` onto `b`'s envelope. `forward` must be `LB(a, b)` as
+/// [`Envelope::bound_rows`] computed it. `env` and `proj` are working memory; `boxes`,
+/// if given, are the [`bounding_box`]es of `a` and `b`, used when there is no band;
+/// `terms` receives the per-row terms of `LB(b, a′)` (one per point of `b`).
+///
+/// # Panics
+/// If a series is empty or the dimensions differ.
+#[allow(clippy::too_many_arguments)]
+pub fn lb_improved_with(
+    a: Series<'_>,
+    b: Series<'_>,
+    cfg: &DtwConfig,
+    forward: f64,
+    env: &mut Envelope,
+    proj: &mut Vec<f64>,
+    terms: &mut Vec<f64>,
+    boxes: Option<(BoxRef<'_>, BoxRef<'_>)>,
+) -> f64 {
+    let b_box = boxes;
+    let shrink = 1.0 - f64::powi(2.0, -30);
+    if let (Some(((alo, ahi), (blo, bhi))), None) = (b_box, cfg.band) {
+        // Without a band the envelope of a′ is its bounding box, and clamping is exact
+        // and monotone: the box of a′ is a's box clamped into b's, no projection needed.
+        let clamp = |x: f64, k: usize| {
+            if x > bhi[k] {
+                bhi[k]
+            } else if x < blo[k] {
+                blo[k]
+            } else {
+                x
+            }
+        };
+        let lo: Vec<f64> = alo.iter().enumerate().map(|(k, &x)| clamp(x, k)).collect();
+        let hi: Vec<f64> = ahi.iter().enumerate().map(|(k, &x)| clamp(x, k)).collect();
+        let second = box_bound_rows(b, &lo, &hi, cfg, f64::INFINITY, Some(terms));
+        return (forward + second) * shrink;
+    }
+    env.compute(b, a.len, cfg.band);
+    env.project(a, proj);
+    env.compute(Series::new(proj, a.dim), b.len, cfg.band);
+    let second = env.bound_rows(b, cfg, terms);
+    (forward + second) * shrink
+}
+
+/// [`lb_improved_with`] with fresh working memory.
+///
+/// # Panics
+/// If a series is empty or the dimensions differ.
+pub fn lb_improved(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> f64 {
+    let forward = lb_envelope(a, b, cfg);
+    let (mut env, mut proj, mut terms) = (Envelope::new(), Vec::new(), Vec::new());
+    lb_improved_with(a, b, cfg, forward, &mut env, &mut proj, &mut terms, None)
+}
+
 /// The envelope bound `LB(a, b)` (see the module docs). For repeated use, keep an
 /// [`Envelope`] and call [`Envelope::compute`] and [`Envelope::bound_rows`].
 ///
@@ -255,6 +429,8 @@ mod tests {
                     let cost = dtw_cost(sa, sb, &cfg, f64::INFINITY);
                     let kim = lb_kim(sa, sb, &cfg);
                     let env = lb_envelope_symmetric(sa, sb, &cfg);
+                    let imp = lb_improved(sa, sb, &cfg).max(lb_improved(sb, sa, &cfg));
+                    assert!(imp <= cost, "improved {imp} > {cost}");
                     // Exact in floating point, no tolerance.
                     assert!(kim <= cost, "kim {kim} > {cost}");
                     assert!(env <= cost, "envelope {env} > {cost}");

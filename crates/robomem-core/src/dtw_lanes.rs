@@ -130,7 +130,7 @@ pub fn run(
 ) {
     assert!(isa.available(), "{isa:?} is not available on this CPU");
     match isa {
-        Isa::Baseline => group::<LANES_BASELINE>(a, b, band, weights, scratch, out),
+        Isa::Baseline => group::<LANES_BASELINE, false>(a, b, band, weights, None, scratch, out),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         // SAFETY: `isa.available()` checked above that the CPU supports AVX2.
         Isa::Avx2 => unsafe { x86::avx2(a, b, band, weights, scratch, out) },
@@ -142,9 +142,59 @@ pub fn run(
     }
 }
 
+/// Early abandoning for [`run_abandoning`]: lane `k` stops as soon as, after some row
+/// `i` of `a[k]`, every cell of the row plus `tails[k][i + 1]` exceeds `cutoff`.
+#[derive(Debug, Clone, Copy)]
+pub struct Cutoff<'t> {
+    /// The cost above which a lane is abandoned.
+    pub cutoff: f64,
+    /// Per pair, `n_k + 1` lower bounds of what a path still pays in rows `i..n_k`
+    /// (`tails[k][n_k] == 0`), as for [`crate::dtw::dtw_cost_with`].
+    pub tails: &'t [&'t [f64]],
+}
+
+/// [`run`] with early abandoning, lane by lane, exactly as
+/// [`crate::dtw::dtw_cost_with`] abandons: `out[k]` is `f64::INFINITY` for an abandoned
+/// lane, else its cost, bit for bit the scalar kernel's. The sweep stops when every lane
+/// is abandoned or finished, and narrows to the rows and columns of the lanes still
+/// running. Sort the pairs of a group by their lower bound, so that they tend to be
+/// abandoned together.
+///
+/// # Panics
+/// As [`run`], and if `cut.tails` does not hold one tail of `n_k + 1` values per pair.
+#[allow(clippy::too_many_arguments)]
+pub fn run_abandoning(
+    isa: Isa,
+    a: &[Series<'_>],
+    b: &[Series<'_>],
+    band: Option<usize>,
+    weights: Option<&[f64]>,
+    cut: Cutoff<'_>,
+    scratch: &mut Scratch,
+    out: &mut [f64],
+) {
+    assert!(isa.available(), "{isa:?} is not available on this CPU");
+    assert_eq!(cut.tails.len(), a.len(), "one tail per pair");
+    for (t, s) in cut.tails.iter().zip(a) {
+        assert_eq!(t.len(), s.len + 1, "tail must have n + 1 entries");
+    }
+    let cut = Some(cut);
+    match isa {
+        Isa::Baseline => group::<LANES_BASELINE, true>(a, b, band, weights, cut, scratch, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX2.
+        Isa::Avx2 => unsafe { x86::avx2_abandoning(a, b, band, weights, cut, scratch, out) },
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX-512F.
+        Isa::Avx512 => unsafe { x86::avx512_abandoning(a, b, band, weights, cut, scratch, out) },
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => unreachable!("only the baseline kernel exists on this target"),
+    }
+}
+
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
 mod x86 {
-    use super::{group, Scratch, LANES_AVX2, LANES_AVX512};
+    use super::{group, Cutoff, Scratch, LANES_AVX2, LANES_AVX512};
     use crate::dtw::Series;
 
     /// The generic kernel compiled for AVX2.
@@ -157,7 +207,35 @@ mod x86 {
         scratch: &mut Scratch,
         out: &mut [f64],
     ) {
-        group::<LANES_AVX2>(a, b, band, weights, scratch, out);
+        group::<LANES_AVX2, false>(a, b, band, weights, None, scratch, out);
+    }
+
+    /// The abandoning kernel compiled for AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn avx2_abandoning(
+        a: &[Series<'_>],
+        b: &[Series<'_>],
+        band: Option<usize>,
+        weights: Option<&[f64]>,
+        cut: Option<Cutoff<'_>>,
+        scratch: &mut Scratch,
+        out: &mut [f64],
+    ) {
+        group::<LANES_AVX2, true>(a, b, band, weights, cut, scratch, out);
+    }
+
+    /// The abandoning kernel compiled for AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn avx512_abandoning(
+        a: &[Series<'_>],
+        b: &[Series<'_>],
+        band: Option<usize>,
+        weights: Option<&[f64]>,
+        cut: Option<Cutoff<'_>>,
+        scratch: &mut Scratch,
+        out: &mut [f64],
+    ) {
+        group::<LANES_AVX512, true>(a, b, band, weights, cut, scratch, out);
     }
 
     /// The generic kernel compiled for AVX-512F.
@@ -170,18 +248,19 @@ mod x86 {
         scratch: &mut Scratch,
         out: &mut [f64],
     ) {
-        group::<LANES_AVX512>(a, b, band, weights, scratch, out);
+        group::<LANES_AVX512, false>(a, b, band, weights, None, scratch, out);
     }
 }
 
 /// Gather a group into `scratch` and dispatch on the dimension, weights and mask, so that
 /// each combination gets its own straight-line inner loop.
 #[inline(always)]
-fn group<const L: usize>(
+fn group<const L: usize, const AB: bool>(
     a: &[Series<'_>],
     b: &[Series<'_>],
     band: Option<usize>,
     weights: Option<&[f64]>,
+    cut: Option<Cutoff<'_>>,
     scratch: &mut Scratch,
     out: &mut [f64],
 ) {
@@ -210,8 +289,35 @@ fn group<const L: usize>(
     }
     let n = ns.iter().copied().max().unwrap_or(1);
     let m = ms.iter().copied().max().unwrap_or(1);
-    interleave::<L>(a, n, dim, &mut scratch.a);
-    interleave::<L>(b, m, dim, &mut scratch.b);
+    interleave::<L>(a, n, dim, 0.0, &mut scratch.a);
+    // Abandoning takes each lane's row minimum over the whole swept row: infinite points
+    // past the end of b_k make the cells beyond lane k's own rectangle infinite (a_k's
+    // padding stays 0, so no ∞ − ∞), and they never reach the lane's own cells.
+    interleave::<L>(
+        b,
+        m,
+        dim,
+        if AB { f64::INFINITY } else { 0.0 },
+        &mut scratch.b,
+    );
+    // Lanes that still have rows to sweep; unused lanes never run.
+    let mut live = [false; L];
+    live[..count].fill(true);
+    let (cutoff, tails) = match cut {
+        Some(c) => (c.cutoff, c.tails),
+        None => (f64::INFINITY, &[][..]),
+    };
+    let mut lane_tails: [&[f64]; L] = [&[]; L];
+    if AB {
+        for k in 0..L {
+            lane_tails[k] = tails[if k < count { k } else { 0 }];
+        }
+    }
+    let ab = Abandon {
+        cutoff,
+        tails: &lane_tails,
+        live,
+    };
     let uniform = ns.iter().all(|&x| x == ns[0]) && ms.iter().all(|&x| x == ms[0]);
     let mask = band.is_some() && !uniform;
     let w = weights.unwrap_or(&[]);
@@ -222,18 +328,18 @@ fn group<const L: usize>(
     macro_rules! go {
         ($d:literal) => {
             match (weights.is_some(), mask) {
-                (false, false) => {
-                    sweep::<L, $d, false, false>(sa, sb, dim, &ns, &ms, band, w, row, &mut res)
-                }
-                (false, true) => {
-                    sweep::<L, $d, false, true>(sa, sb, dim, &ns, &ms, band, w, row, &mut res)
-                }
-                (true, false) => {
-                    sweep::<L, $d, true, false>(sa, sb, dim, &ns, &ms, band, w, row, &mut res)
-                }
-                (true, true) => {
-                    sweep::<L, $d, true, true>(sa, sb, dim, &ns, &ms, band, w, row, &mut res)
-                }
+                (false, false) => sweep::<L, $d, false, false, AB>(
+                    sa, sb, dim, &ns, &ms, band, w, &ab, row, &mut res,
+                ),
+                (false, true) => sweep::<L, $d, false, true, AB>(
+                    sa, sb, dim, &ns, &ms, band, w, &ab, row, &mut res,
+                ),
+                (true, false) => sweep::<L, $d, true, false, AB>(
+                    sa, sb, dim, &ns, &ms, band, w, &ab, row, &mut res,
+                ),
+                (true, true) => sweep::<L, $d, true, true, AB>(
+                    sa, sb, dim, &ns, &ms, band, w, &ab, row, &mut res,
+                ),
             }
         };
     }
@@ -247,11 +353,17 @@ fn group<const L: usize>(
 }
 
 /// `[point][dim][lane]` of up to `L` series over `len` points; lanes past a series' end,
-/// and lanes past the last series, hold zeros (never read into a lane's own result).
+/// and lanes past the last series, hold `pad` (never read into a lane's own result).
 #[inline(always)]
-fn interleave<const L: usize>(series: &[Series<'_>], len: usize, dim: usize, buf: &mut Vec<f64>) {
+fn interleave<const L: usize>(
+    series: &[Series<'_>],
+    len: usize,
+    dim: usize,
+    pad: f64,
+    buf: &mut Vec<f64>,
+) {
     buf.clear();
-    buf.resize(len * dim * L, 0.0);
+    buf.resize(len * dim * L, pad);
     for (k, s) in series.iter().enumerate() {
         for (p, point) in s.data.chunks_exact(dim).enumerate() {
             for (d, &v) in point.iter().enumerate() {
@@ -313,13 +425,21 @@ fn lane_limits<const L: usize>(
     (lo, hi)
 }
 
+/// What [`sweep`] needs to abandon lanes (unused when `AB` is false).
+struct Abandon<'t, const L: usize> {
+    cutoff: f64,
+    tails: &'t [&'t [f64]; L],
+    /// Lanes that take part; unused lanes of a partial group are not.
+    live: [bool; L],
+}
+
 /// The sweep over the `max n × max m` rectangle (see the module docs). `D` is the
 /// dimension, or 0 for "read `dim`"; `W` says weights are used; `MASK` that the lanes'
-/// bands differ. The DP row is kept in place: `row[j]` holds `D(i−1, j)` until cell
-/// `(i, j)` overwrites it.
+/// bands differ; `AB` that lanes are abandoned early (see [`run_abandoning`]). The DP
+/// row is kept in place: `row[j]` holds `D(i−1, j)` until cell `(i, j)` overwrites it.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool>(
+fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool, const AB: bool>(
     a: &[f64],
     b: &[f64],
     dim: usize,
@@ -327,6 +447,7 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool>(
     ms: &[usize; L],
     band: Option<usize>,
     w: &[f64],
+    ab: &Abandon<'_, L>,
     row: &mut Vec<f64>,
     res: &mut [f64; L],
 ) {
@@ -359,8 +480,15 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool>(
     let inf = [f64::INFINITY; L];
     let mut ai = vec![[0.0; L]; dims];
     let mut prev_lo = 0;
+    // With abandoning: the lanes still running, and the rows and columns they need.
+    // Narrowing the columns is safe: a running lane k only ever reads columns < m_k.
+    let mut live = ab.live;
+    let (mut n_end, mut m_end) = (n, m);
     for i in 0..n {
-        let (lo, hi) = (i.saturating_sub(s), (i + t).min(m - 1));
+        if AB && i >= n_end {
+            break;
+        }
+        let (lo, hi) = (i.saturating_sub(s), (i + t).min(m_end - 1));
         for (x, v) in ai
             .iter_mut()
             .zip(a[i * stride..(i + 1) * stride].chunks_exact(L))
@@ -382,6 +510,9 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool>(
         prev_lo = lo;
         let cols = b[lo * stride..(hi + 1) * stride].chunks_exact(stride);
         let cells = row[lo * L..(hi + 1) * L].chunks_exact_mut(L);
+        // The row minimum of each lane (all swept cells; see `group` for why cells past
+        // a lane's own columns do not lower it).
+        let mut row_min = inf;
         if i == 0 {
             // No row above: D(0, 0) = c(0, 0), then D(0, j) = c(0, j) + D(0, j − 1),
             // which is the scalar kernel's min(∞, left, ∞) = left bit for bit.
@@ -394,6 +525,9 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool>(
                 }
                 if MASK {
                     mask(&mut d, j, &llo, &lhi);
+                }
+                if AB {
+                    row_min = min(row_min, d);
                 }
                 cell.copy_from_slice(&d);
                 left = d;
@@ -414,14 +548,46 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool>(
                 if MASK {
                     mask(&mut d, j, &llo, &lhi);
                 }
+                if AB {
+                    row_min = min(row_min, d);
+                }
                 cell.copy_from_slice(&d);
                 diag = up;
                 left = d;
             }
         }
-        for k in 0..L {
-            if ns[k] == i + 1 {
-                res[k] = row[(ms[k] - 1) * L + k];
+        if AB {
+            let mut changed = false;
+            for k in 0..L {
+                if !live[k] {
+                    continue;
+                }
+                // The test of the scalar kernel, on the same values.
+                if row_min[k] + ab.tails[k][i + 1] > ab.cutoff {
+                    res[k] = f64::INFINITY;
+                    live[k] = false;
+                    changed = true;
+                } else if ns[k] == i + 1 {
+                    res[k] = row[(ms[k] - 1) * L + k];
+                    live[k] = false;
+                    changed = true;
+                }
+            }
+            if changed {
+                n_end = 0;
+                m_end = 0;
+                for k in 0..L {
+                    if live[k] {
+                        n_end = n_end.max(ns[k]);
+                        m_end = m_end.max(ms[k]);
+                    }
+                }
+            }
+        } else {
+            for k in 0..L {
+                if ns[k] == i + 1 {
+                    res[k] = row[(ms[k] - 1) * L + k];
+                }
             }
         }
     }
@@ -517,6 +683,79 @@ mod tests {
                     for weights in [None, Some((0..dim).map(|k| 0.5 + k as f64).collect())] {
                         for seed in 1..4 {
                             check(isa, dim, band, weights.clone(), seed);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn abandoning_lanes_equal_the_abandoning_scalar_kernel() {
+        use crate::bounds::Envelope;
+        use crate::dtw::{dtw_cost_with, Rows};
+        let dim = 3;
+        for isa in [Isa::Baseline, Isa::Avx2, Isa::Avx512] {
+            if !isa.available() {
+                continue;
+            }
+            let lanes = isa.lanes();
+            for band in [None, Some(0), Some(3)] {
+                for seed in 1..6u64 {
+                    let count = 1 + (seed as usize * 5) % lanes;
+                    let da: Vec<Vec<f64>> = (0..count)
+                        .map(|k| random(seed * 100 + k as u64, 5 + (k * 7 + 3) % 23, dim))
+                        .collect();
+                    let db: Vec<Vec<f64>> = (0..count)
+                        .map(|k| random(seed * 100 + 50 + k as u64, 5 + (k * 11) % 19, dim))
+                        .collect();
+                    let sa: Vec<Series> = da.iter().map(|v| Series::new(v, dim)).collect();
+                    let sb: Vec<Series> = db.iter().map(|v| Series::new(v, dim)).collect();
+                    let cfg = DtwConfig {
+                        band,
+                        ..DtwConfig::default()
+                    };
+                    // Envelope tails, as the ε-graph builds them.
+                    let tails: Vec<Vec<f64>> = (0..count)
+                        .map(|k| {
+                            let mut env = Envelope::new();
+                            env.compute(sb[k], sa[k].len, band);
+                            let mut terms = Vec::new();
+                            env.bound_rows(sa[k], &cfg, &mut terms);
+                            let mut t = vec![0.0; terms.len() + 1];
+                            for r in (0..terms.len()).rev() {
+                                t[r] = (t[r + 1] + terms[r]) * 0.5;
+                            }
+                            t
+                        })
+                        .collect();
+                    let tails: Vec<&[f64]> = tails.iter().map(Vec::as_slice).collect();
+                    let mut costs: Vec<f64> = (0..count)
+                        .map(|k| dtw_cost(sa[k], sb[k], &cfg, f64::INFINITY))
+                        .collect();
+                    costs.sort_by(f64::total_cmp);
+                    for cutoff in [0.0, costs[count / 2], costs[count - 1], f64::INFINITY] {
+                        let mut out = vec![0.0; count];
+                        let cut = Cutoff {
+                            cutoff,
+                            tails: &tails,
+                        };
+                        let mut scratch = Scratch::new();
+                        run_abandoning(isa, &sa, &sb, band, None, cut, &mut scratch, &mut out);
+                        for k in 0..count {
+                            let want = dtw_cost_with(
+                                sa[k],
+                                sb[k],
+                                &cfg,
+                                cutoff,
+                                Some(tails[k]),
+                                &mut Rows::new(),
+                            );
+                            assert_eq!(
+                                out[k].to_bits(),
+                                want.to_bits(),
+                                "{isa:?} {band:?} seed {seed} lane {k} cutoff {cutoff}"
+                            );
                         }
                     }
                 }

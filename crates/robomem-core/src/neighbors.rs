@@ -8,15 +8,22 @@
 //! 1. LB_Kim on the first and last points ([`crate::bounds::lb_kim`]);
 //! 2. the envelope bound `LB(a, b)` ([`crate::bounds::Envelope`]);
 //! 3. optionally the reverse envelope bound `LB(b, a)` (the two together are the
-//!    symmetric bound);
-//! 4. DTW abandoned early ([`crate::dtw::dtw_cost_with`]) when every cell of a row plus
-//!    the envelope bound of the rows still to come exceeds `T`;
+//!    symmetric bound), then LB_Improved ([`crate::bounds::lb_improved_with`]) of the
+//!    orientation with the larger bound;
+//! 4. DTW abandoned early when every cell of a row plus the envelope bound of the rows
+//!    still to come exceeds `T`, eight pairs at a time in the SIMD lane kernel
+//!    ([`crate::dtw_lanes::run_abandoning`]; `docs/dtw.md` describes the grouping);
 //! 5. the pairs that survive have their exact cost, compared with `T`.
+//!
+//! [`range_test`] runs the same cascade on one pair with the scalar kernel
+//! ([`crate::dtw::dtw_cost_with`]), without LB_Improved.
 //!
 //! Stages 1–3 and the row test of stage 4 are exact in floating point (see
 //! [`crate::bounds`]); the remaining-rows term of stage 4 is shrunk by a relative
 //! 2⁻³⁰ to absorb the rounding of its reordered sum, which is far more than the
-//! rounding of sums of fewer than a million terms. So the graph equals the full
+//! rounding of sums of fewer than a million terms (and, in the ε-graph, lowered by
+//! `(n + m + 1)·2⁻⁵²·T` for the rounding of the path's additions near `T`); LB_Improved
+//! is shrunk by 2⁻³⁰ too (`docs/dtw.md`). So the graph equals the full
 //! distance matrix thresholded at `ε`, entry for entry, and the distances in it are
 //! bit-identical to [`crate::dtw::dtw`]'s.
 //!
@@ -38,8 +45,9 @@
 
 use rayon::prelude::*;
 
-use crate::bounds::{lb_kim, Envelope};
+use crate::bounds::{bounding_box, box_bound_rows, lb_improved_with, lb_kim, Envelope};
 use crate::dtw::{dtw_cost_with, DtwConfig, Rows, Series};
+use crate::dtw_lanes::{self, Cutoff, Isa, Scratch as LaneScratch};
 use crate::error::{Error, Result};
 
 /// How many pairs each stage of the cascade settled.
@@ -51,7 +59,8 @@ pub struct PruneStats {
     pub kim: u64,
     /// Discarded by the envelope bound `LB(a, b)`.
     pub envelope: u64,
-    /// Discarded by the reverse envelope bound `LB(b, a)`.
+    /// Discarded by the reverse envelope bound `LB(b, a)` or, in [`eps_graph`], by
+    /// LB_Improved after it.
     pub envelope_reverse: u64,
     /// Discarded by early abandoning of DTW.
     pub abandoned: u64,
@@ -98,6 +107,8 @@ pub struct Scratch {
     reverse: Vec<f64>,
     tail: Vec<f64>,
     rows: Rows,
+    proj: Vec<f64>,
+    improved: Vec<f64>,
 }
 
 impl Scratch {
@@ -236,27 +247,21 @@ pub fn eps_graph(
     let threshold = cost_threshold(eps, cfg);
     let n = series.len();
     let pool = thread_pool(threads)?;
+    let isa = Isa::detect();
+    // Without a band every envelope is a bounding box: one per series, up front.
+    let boxes: Option<Vec<BoundingBox>> = cfg
+        .band
+        .is_none()
+        .then(|| series.iter().map(|&s| bounding_box(s)).collect());
+    let boxes = boxes.as_deref();
     let rows: Vec<(Vec<(usize, f64)>, PruneStats)> = pool.install(|| {
+        // Row i holds n − 1 − i pairs: one row per task, so that idle threads steal
+        // the short rows at the end.
         (0..n)
             .into_par_iter()
-            .map_init(Scratch::new, |s, i| {
-                let mut found = Vec::new();
-                let mut st = PruneStats::default();
-                for j in i + 1..n {
-                    st.pairs += 1;
-                    match range_test(series[i], series[j], cfg, threshold, symmetric, s) {
-                        Outcome::Kim => st.kim += 1,
-                        Outcome::Envelope => st.envelope += 1,
-                        Outcome::EnvelopeReverse => st.envelope_reverse += 1,
-                        Outcome::Abandoned => st.abandoned += 1,
-                        Outcome::Rejected(_) => st.rejected += 1,
-                        Outcome::Accepted(c) => {
-                            st.accepted += 1;
-                            found.push((j, cfg.finish(c)));
-                        }
-                    }
-                }
-                (found, st)
+            .with_max_len(1)
+            .map_init(RowScratch::default, |s, i| {
+                row_neighbors(series, i, cfg, threshold, symmetric, isa, boxes, s)
             })
             .collect()
     });
@@ -299,6 +304,234 @@ pub fn eps_graph(
         distances,
         stats,
     })
+}
+
+/// Candidates are grouped by orientation and the length of series `j` in buckets of this
+/// many points, then sorted by bound: lanes of nearly equal lengths sweep few cells of
+/// padding.
+const BUCKET: usize = 1000;
+
+/// The per-dimension minimum and maximum of a series.
+type BoundingBox = (Vec<f64>, Vec<f64>);
+
+/// A pair of row `i` that survived the bounds, waiting for DTW.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    /// The other series.
+    j: usize,
+    /// Whether `j` goes first (its rows are swept; the tail is of its rows).
+    swapped: bool,
+    /// The larger envelope bound, for ordering.
+    bound: f64,
+    /// Where its tail starts in [`RowScratch::tails`].
+    tail: usize,
+}
+
+/// Working memory of one thread for [`row_neighbors`].
+#[derive(Debug, Default)]
+struct RowScratch {
+    pair: Scratch,
+    lanes: LaneScratch,
+    candidates: Vec<Candidate>,
+    tails: Vec<f64>,
+}
+
+/// The remaining-rows bounds of `terms` (see [`range_test`]) appended to `out`, each
+/// shrunk by a relative 2⁻³⁰ and lowered by `slack` (at least 0): see `docs/dtw.md`.
+fn push_tail(terms: &[f64], slack: f64, out: &mut Vec<f64>) {
+    let shrink = 1.0 - f64::powi(2.0, -30);
+    let start = out.len();
+    out.resize(start + terms.len() + 1, 0.0);
+    let tail = &mut out[start..];
+    for r in (0..terms.len()).rev() {
+        tail[r] = tail[r + 1] + terms[r];
+    }
+    for t in tail.iter_mut() {
+        *t = (*t * shrink - slack).max(0.0);
+    }
+}
+
+/// The pairs `(i, j > i)` within the threshold and what the cascade did with the rest.
+///
+/// Stages 1–3 run pair by pair; the survivors are sorted by their bound and their DTW
+/// computed [`Isa::lanes`] pairs at a time by the abandoning lane kernel
+/// ([`dtw_lanes::run_abandoning`]), pairs of similar bounds abandoning at about the same
+/// row; the last few go through the scalar kernel. Each pair is oriented so that the
+/// swept series is the one of the larger envelope bound, whose terms make the stronger
+/// tail. Both kernels return the same cost bit for bit, and abandon on the same test.
+#[allow(clippy::too_many_arguments)]
+fn row_neighbors(
+    series: &[Series<'_>],
+    i: usize,
+    cfg: &DtwConfig,
+    threshold: f64,
+    symmetric: bool,
+    isa: Isa,
+    boxes: Option<&[BoundingBox]>,
+    s: &mut RowScratch,
+) -> (Vec<(usize, f64)>, PruneStats) {
+    let mut st = PruneStats::default();
+    let RowScratch {
+        pair,
+        lanes,
+        candidates,
+        tails,
+    } = s;
+    candidates.clear();
+    tails.clear();
+    let a = series[i];
+    for (j, &b) in series.iter().enumerate().skip(i + 1) {
+        st.pairs += 1;
+        if lb_kim(a, b, cfg) > threshold {
+            st.kim += 1;
+            continue;
+        }
+        let forward = match boxes {
+            Some(bx) => {
+                box_bound_rows(a, &bx[j].0, &bx[j].1, cfg, threshold, Some(&mut pair.terms))
+            }
+            None => {
+                pair.env.compute(b, a.len, cfg.band);
+                pair.env.bound_rows(a, cfg, &mut pair.terms)
+            }
+        };
+        if forward > threshold {
+            st.envelope += 1;
+            continue;
+        }
+        let mut candidate = Candidate {
+            j,
+            swapped: false,
+            bound: forward,
+            tail: tails.len(),
+        };
+        if symmetric {
+            let reverse = match boxes {
+                Some(bx) => box_bound_rows(
+                    b,
+                    &bx[i].0,
+                    &bx[i].1,
+                    cfg,
+                    threshold,
+                    Some(&mut pair.reverse),
+                ),
+                None => {
+                    pair.env.compute(a, b.len, cfg.band);
+                    pair.env.bound_rows(b, cfg, &mut pair.reverse)
+                }
+            };
+            if reverse > threshold {
+                st.envelope_reverse += 1;
+                continue;
+            }
+            if reverse > forward {
+                candidate.swapped = true;
+                candidate.bound = reverse;
+            }
+            // LB_Improved of the stronger orientation (it reuses that bound).
+            let (x, y) = if candidate.swapped { (b, a) } else { (a, b) };
+            let improved = lb_improved_with(
+                x,
+                y,
+                cfg,
+                candidate.bound,
+                &mut pair.env,
+                &mut pair.proj,
+                &mut pair.improved,
+                boxes.map(|bx| {
+                    let (xi, yi) = if candidate.swapped { (j, i) } else { (i, j) };
+                    let r = |k: usize| (bx[k].0.as_slice(), bx[k].1.as_slice());
+                    (r(xi), r(yi))
+                }),
+            );
+            if improved > threshold {
+                st.envelope_reverse += 1;
+                continue;
+            }
+            candidate.bound = improved;
+        }
+        let (x, y) = if candidate.swapped { (b, a) } else { (a, b) };
+        let slack = (x.len + y.len + 1) as f64 * f64::EPSILON * threshold;
+        push_tail(
+            if candidate.swapped {
+                &pair.reverse
+            } else {
+                &pair.terms
+            },
+            slack,
+            tails,
+        );
+        candidates.push(candidate);
+    }
+    // Smallest bound first: lanes of similar bounds abandon together, and the scalar
+    // leftovers are the pairs of largest bound, the quickest to abandon.
+    let bucket = |c: &Candidate| {
+        // Series i is on one side of every pair: same orientation and a similar
+        // length of series j make both lengths of the lanes nearly equal.
+        (c.swapped, series[c.j].len / BUCKET)
+    };
+    candidates.sort_unstable_by(|x, y| {
+        bucket(x)
+            .cmp(&bucket(y))
+            .then(x.bound.total_cmp(&y.bound))
+            .then(x.j.cmp(&y.j))
+    });
+    let mut found = Vec::new();
+    let mut settle = |j: usize, cost: f64, st: &mut PruneStats| {
+        if cost.is_infinite() {
+            st.abandoned += 1;
+        } else if cost <= threshold {
+            st.accepted += 1;
+            found.push((j, cfg.finish(cost)));
+        } else {
+            st.rejected += 1;
+        }
+    };
+    let orient = |c: &Candidate| {
+        if c.swapped {
+            (series[c.j], a)
+        } else {
+            (a, series[c.j])
+        }
+    };
+    // Every group goes to the lane kernel, the last one partial: a group of even one
+    // pair costs less than the scalar kernel (about 10× slower per cell).
+    let width = isa.lanes();
+    let mut out = vec![0.0; width];
+    let mut xs = Vec::with_capacity(width);
+    let mut ys = Vec::with_capacity(width);
+    let mut ts: Vec<&[f64]> = Vec::with_capacity(width);
+    for chunk in candidates.chunks(width) {
+        xs.clear();
+        ys.clear();
+        ts.clear();
+        for c in chunk {
+            let (x, y) = orient(c);
+            xs.push(x);
+            ys.push(y);
+            ts.push(&tails[c.tail..c.tail + x.len + 1]);
+        }
+        let cut = Cutoff {
+            cutoff: threshold,
+            tails: &ts,
+        };
+        let out = &mut out[..chunk.len()];
+        dtw_lanes::run_abandoning(
+            isa,
+            &xs,
+            &ys,
+            cfg.band,
+            cfg.weights.as_deref(),
+            cut,
+            lanes,
+            out,
+        );
+        for (c, &cost) in chunk.iter().zip(out.iter()) {
+            settle(c.j, cost, &mut st);
+        }
+    }
+    found.sort_unstable_by_key(|&(j, _)| j);
+    (found, st)
 }
 
 /// Checks the weights of `cfg` against the dimension.
