@@ -400,7 +400,12 @@ def _finish(
     retreat: FloatArray | None = None,
     fingers: float = FINGERS_OPEN,
 ) -> SimulatedEpisode:
-    """Closes the episode: the GRASP window, the simulator's record, the way home."""
+    """Closes the episode: the GRASP window, the simulator's record, the way home.
+
+    The record is the gripper's pose relative to the base straight from pybullet's
+    forward kinematics, deliberately not from the edges the logger publishes, so that
+    reading the logs back can be checked against it.
+    """
     episode.failure = failure
     phases = episode.phases
     grasp_phases = [p for p in phases if p.name not in ("drive", "retreat")]
