@@ -13,9 +13,10 @@ be the series within DTW distance ``eps`` of series ``i``, itself included (the 
 graph of :func:`robomem.metrics.dtw_neighbors`; the full matrix is never formed).
 Series ``i`` is a *core* series when ``|N(i)| ≥ min_samples``. Clusters are the
 connected components of the graph restricted to core series, numbered ``0, 1, …`` in
-the order of their smallest core member's index (a border series may come before it). A non-core series with a core neighbour is a
-*border* series and joins the cluster of its **nearest** core neighbour (smallest DTW
-distance; on an exact tie, the smaller cluster label); every other series is noise.
+the order of their smallest core member's index (a border series may come before it).
+A non-core series with a core neighbour is a *border* series and joins the cluster of
+its **nearest** core neighbour (smallest DTW distance; on an exact tie, the smaller
+cluster label); every other series is noise.
 Unlike scikit-learn's DBSCAN, whose border series join whichever cluster reaches them
 first, the result does not depend on the input order (up to renumbering the clusters,
 and except for exact distance ties between cores of different clusters), and the same
