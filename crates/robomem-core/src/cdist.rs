@@ -233,22 +233,7 @@ fn plan(x: &[Series<'_>], y: Option<&[Series<'_>]>, lanes: usize) -> (Vec<Group>
 mod tests {
     use super::*;
     use crate::dtw::dtw;
-
-    fn walk(seed: u64, len: usize, d: usize) -> Vec<f64> {
-        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        let mut acc = vec![0.0; d];
-        let mut out = Vec::with_capacity(len * d);
-        for _ in 0..len {
-            for a in acc.iter_mut() {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                *a += (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-                out.push(*a);
-            }
-        }
-        out
-    }
+    use crate::dtw::tests::walk;
 
     fn data(count: usize, seed: u64, lo: usize, hi: usize, d: usize) -> Vec<Vec<f64>> {
         (0..count)

@@ -415,6 +415,24 @@ pub(crate) mod tests {
         acc[n][m].sqrt()
     }
 
+    /// A random walk: `len` points of `d` coordinates with uniform steps in ±0.5
+    /// (xorshift, deterministic per seed), shared by the DTW tests of several modules.
+    pub(crate) fn walk(seed: u64, len: usize, d: usize) -> Vec<f64> {
+        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut acc = vec![0.0; d];
+        let mut out = Vec::with_capacity(len * d);
+        for _ in 0..len {
+            for a in acc.iter_mut() {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                *a += (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+                out.push(*a);
+            }
+        }
+        out
+    }
+
     pub(crate) fn series(seed: u64, len: usize, d: usize) -> Vec<f64> {
         let mut x = seed
             .wrapping_mul(6364136223846793005)

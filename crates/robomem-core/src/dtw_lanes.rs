@@ -606,23 +606,8 @@ fn mask<const L: usize>(d: &mut [f64; L], j: usize, lo: &[f64; L], hi: &[f64; L]
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dtw::tests::walk as random;
     use crate::dtw::{dtw_cost, DtwConfig};
-
-    fn random(seed: u64, len: usize, d: usize) -> Vec<f64> {
-        let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        let mut acc = vec![0.0; d];
-        let mut out = Vec::with_capacity(len * d);
-        for _ in 0..len {
-            for a in acc.iter_mut() {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                *a += (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
-                out.push(*a);
-            }
-        }
-        out
-    }
 
     fn check(isa: Isa, dim: usize, band: Option<usize>, weights: Option<Vec<f64>>, seed: u64) {
         let lanes = isa.lanes();
