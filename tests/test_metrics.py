@@ -378,6 +378,40 @@ def test_eps_graph_in_lane_groups_is_exact(radius: int | None, weights: list[flo
         assert stats.pruned + stats.rejected + stats.accepted == stats.pairs
 
 
+@pytest.mark.parametrize("radius", [None, 2, 9])
+def test_eps_graph_with_cell_pruning_is_exact(radius: int | None) -> None:
+    # Long series at small eps: the lanes skip the cells whose cost plus the
+    # remaining-rows bound exceeds the threshold (PrunedDTW), inside the rows that are not
+    # abandoned; unequal lengths in a group make the per-lane band masks differ.
+    rng = np.random.default_rng(21)
+    xs = random_series(rng, 60, 3, 40, 120)
+    w = [0.5, 0.0, 2.5]
+    full = cdist_dtw(xs, sakoe_chiba_radius=radius, weights=w)
+    off = np.sort(full[np.triu_indices(len(xs), 1)])
+    for q in (0.01, 0.05, 0.2):
+        eps = float(off[int(q * (off.size - 1))])
+        for symmetric in (False, True):
+            graph, stats = dtw_neighbors(
+                xs,
+                eps,
+                sakoe_chiba_radius=radius,
+                weights=w,
+                symmetric_bound=symmetric,
+                return_stats=True,
+            )
+            want = full <= eps
+            np.fill_diagonal(want, True)
+            stored = np.zeros_like(want)
+            coo = graph.tocoo()
+            stored[coo.row, coo.col] = True
+            assert np.array_equal(stored, want)
+            for i, j, d in zip(coo.row, coo.col, coo.data, strict=True):
+                if i != j:
+                    assert d == dtw(xs[i], xs[j], sakoe_chiba_radius=radius, weights=w)
+            assert stats.pruned + stats.rejected + stats.accepted == stats.pairs
+            assert stats.abandoned > 0
+
+
 # --- bad input --------------------------------------------------------------------------
 
 

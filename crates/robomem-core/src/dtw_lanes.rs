@@ -142,8 +142,10 @@ pub fn run(
     }
 }
 
-/// Early abandoning for [`run_abandoning`]: lane `k` stops as soon as, after some row
-/// `i` of `a[k]`, every cell of the row plus `tails[k][i + 1]` exceeds `cutoff`.
+/// Early abandoning and cell pruning for [`run_abandoning`]: a cell `(i, j)` of lane `k`
+/// is dead when `D(i, j) + tails[k][i + 1]` exceeds `cutoff`, and the lane stops after
+/// the first row with no live cell. `tails[k][i]` must be a lower bound of what every
+/// path through a cell of row `i − 1` still pays, in floating point (see `docs/dtw.md`).
 #[derive(Debug, Clone, Copy)]
 pub struct Cutoff<'t> {
     /// The cost above which a lane is abandoned.
@@ -153,12 +155,20 @@ pub struct Cutoff<'t> {
     pub tails: &'t [&'t [f64]],
 }
 
-/// [`run`] with early abandoning, lane by lane, exactly as
-/// [`crate::dtw::dtw_cost_with`] abandons: `out[k]` is `f64::INFINITY` for an abandoned
-/// lane, else its cost, bit for bit the scalar kernel's. The sweep stops when every lane
-/// is abandoned or finished, and narrows to the rows and columns of the lanes still
-/// running. Sort the pairs of a group by their lower bound, so that they tend to be
-/// abandoned together.
+/// [`run`] with early abandoning, lane by lane, and PrunedDTW (Silva & Batista 2016)
+/// inside the rows: a cell `(i, j)` of lane `k` whose `D(i, j) + tails[k][i + 1]`
+/// exceeds `cutoff` is *dead* (no path through it ends within the cutoff); each row only
+/// sweeps the columns the running lanes' live cells of the row above can reach, and the
+/// cells not swept are `+∞`. A lane is abandoned (`out[k] = f64::INFINITY`) when a row
+/// has no live cell, the test of [`crate::dtw::dtw_cost_with`] on the swept cells.
+///
+/// The contract: if the pair's cost (as [`crate::dtw::dtw_cost`] computes it) is
+/// `≤ cutoff`, `out[k]` is that cost bit for bit, and the scalar abandoning kernel does
+/// not abandon it either; otherwise `out[k]` is some value `> cutoff` (`+∞` or a finite
+/// cost of paths through live cells, not necessarily the scalar kernel's). The sweep
+/// stops when every lane is abandoned or finished, and narrows to the rows of the lanes
+/// still running. Sort the pairs of a group by their lower bound, so that they tend to
+/// be abandoned together.
 ///
 /// # Panics
 /// As [`run`], and if `cut.tails` does not hold one tail of `n_k + 1` values per pair.
@@ -435,7 +445,8 @@ struct Abandon<'t, const L: usize> {
 
 /// The sweep over the `max n × max m` rectangle (see the module docs). `D` is the
 /// dimension, or 0 for "read `dim`"; `W` says weights are used; `MASK` that the lanes'
-/// bands differ; `AB` that lanes are abandoned early (see [`run_abandoning`]). The DP
+/// bands differ; `AB` that lanes are abandoned early and dead cells pruned, which
+/// [`sweep_pruned`] does (see [`run_abandoning`]). The DP
 /// row is kept in place: `row[j]` holds `D(i−1, j)` until cell `(i, j)` overwrites it.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
@@ -451,44 +462,23 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool, const 
     row: &mut Vec<f64>,
     res: &mut [f64; L],
 ) {
+    if AB {
+        return sweep_pruned::<L, D, W, MASK>(a, b, dim, ns, ms, band, w, ab, row, res);
+    }
     let dims = if D == 0 { dim } else { D };
     let stride = dims * L;
     let n = a.len() / stride;
     let m = b.len() / stride;
     // The union of the lanes' bands: limits of the same shape as `band_limits`
     // (lo = max(0, i − s), hi = min(m − 1, i + t)), which the in-place row relies on.
-    let (s, t) = match band {
-        None => (n, m),
-        Some(r) => {
-            let mut s = 0;
-            let mut t = 0;
-            for k in 0..L {
-                let (nk, mk) = (ns[k], ms[k]);
-                let (sk, tk) = if nk <= mk {
-                    (r, (mk - nk) + r)
-                } else {
-                    ((nk - mk) + r, r)
-                };
-                s = s.max(sk);
-                t = t.max(tk);
-            }
-            (s, t)
-        }
-    };
+    let (s, t) = union_band(n, m, ns, ms, band);
     row.clear();
     row.resize(m * L, f64::INFINITY);
     let inf = [f64::INFINITY; L];
     let mut ai = vec![[0.0; L]; dims];
     let mut prev_lo = 0;
-    // With abandoning: the lanes still running, and the rows and columns they need.
-    // Narrowing the columns is safe: a running lane k only ever reads columns < m_k.
-    let mut live = ab.live;
-    let (mut n_end, mut m_end) = (n, m);
     for i in 0..n {
-        if AB && i >= n_end {
-            break;
-        }
-        let (lo, hi) = (i.saturating_sub(s), (i + t).min(m_end - 1));
+        let (lo, hi) = (i.saturating_sub(s), (i + t).min(m - 1));
         for (x, v) in ai
             .iter_mut()
             .zip(a[i * stride..(i + 1) * stride].chunks_exact(L))
@@ -510,9 +500,6 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool, const 
         prev_lo = lo;
         let cols = b[lo * stride..(hi + 1) * stride].chunks_exact(stride);
         let cells = row[lo * L..(hi + 1) * L].chunks_exact_mut(L);
-        // The row minimum of each lane (all swept cells; see `group` for why cells past
-        // a lane's own columns do not lower it).
-        let mut row_min = inf;
         if i == 0 {
             // No row above: D(0, 0) = c(0, 0), then D(0, j) = c(0, j) + D(0, j − 1),
             // which is the scalar kernel's min(∞, left, ∞) = left bit for bit.
@@ -525,9 +512,6 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool, const 
                 }
                 if MASK {
                     mask(&mut d, j, &llo, &lhi);
-                }
-                if AB {
-                    row_min = min(row_min, d);
                 }
                 cell.copy_from_slice(&d);
                 left = d;
@@ -548,51 +532,243 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool, const 
                 if MASK {
                     mask(&mut d, j, &llo, &lhi);
                 }
-                if AB {
-                    row_min = min(row_min, d);
-                }
                 cell.copy_from_slice(&d);
                 diag = up;
                 left = d;
             }
         }
-        if AB {
-            let mut changed = false;
-            for k in 0..L {
-                if !live[k] {
-                    continue;
-                }
-                // The test of the scalar kernel, on the same values.
-                if row_min[k] + ab.tails[k][i + 1] > ab.cutoff {
-                    res[k] = f64::INFINITY;
-                    live[k] = false;
-                    changed = true;
-                } else if ns[k] == i + 1 {
-                    res[k] = row[(ms[k] - 1) * L + k];
-                    live[k] = false;
-                    changed = true;
-                }
-            }
-            if changed {
-                n_end = 0;
-                m_end = 0;
-                for k in 0..L {
-                    if live[k] {
-                        n_end = n_end.max(ns[k]);
-                        m_end = m_end.max(ms[k]);
-                    }
-                }
-            }
-        } else {
-            for k in 0..L {
-                if ns[k] == i + 1 {
-                    res[k] = row[(ms[k] - 1) * L + k];
-                }
+        for k in 0..L {
+            if ns[k] == i + 1 {
+                res[k] = row[(ms[k] - 1) * L + k];
             }
         }
     }
 }
 
+/// The shape `(s, t)` of the union of the lanes' bands: row `i` sweeps columns
+/// `max(0, i − s) ..= min(m − 1, i + t)`, limits of the same shape as `band_limits`.
+#[inline(always)]
+fn union_band<const L: usize>(
+    n: usize,
+    m: usize,
+    ns: &[usize; L],
+    ms: &[usize; L],
+    band: Option<usize>,
+) -> (usize, usize) {
+    match band {
+        None => (n, m),
+        Some(r) => {
+            let mut s = 0;
+            let mut t = 0;
+            for k in 0..L {
+                let (nk, mk) = (ns[k], ms[k]);
+                let (sk, tk) = if nk <= mk {
+                    (r, (mk - nk) + r)
+                } else {
+                    ((nk - mk) + r, r)
+                };
+                s = s.max(sk);
+                t = t.max(tk);
+            }
+            (s, t)
+        }
+    }
+}
+
+/// One cell of all lanes: `D(i, j) = c(i, j) + min(up, diag, left)` (the scalar
+/// kernel's operations), masked to lane `k`'s own band with `MASK`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn step<const L: usize, const W: bool, const MASK: bool>(
+    ai: &[[f64; L]],
+    bj: &[f64],
+    w: &[f64],
+    up: [f64; L],
+    diag: [f64; L],
+    left: [f64; L],
+    j: usize,
+    llo: &[f64; L],
+    lhi: &[f64; L],
+) -> [f64; L] {
+    let c = cost::<L, W>(ai, bj, w);
+    let best = min(min(up, diag), left);
+    let mut d = [0.0; L];
+    for k in 0..L {
+        d[k] = c[k] + best[k];
+    }
+    if MASK {
+        mask(&mut d, j, llo, lhi);
+    }
+    d
+}
+
+/// The abandoning sweep with PrunedDTW (Silva & Batista 2016): a cell `(i, j)` of lane
+/// `k` is *live* when `D(i, j) + tails[k][i + 1] ≤ cutoff`. Row `i + 1` only sweeps from
+/// the first live column of row `i` (over the running lanes) to one past its last,
+/// and further only while some running lane's cell stays live; every other cell is
+/// `+∞`. A lane with no live cell in a row is abandoned. See `docs/dtw.md` for why a
+/// lane whose cost is `≤ cutoff` still returns the scalar kernel's value bit for bit.
+/// `row[j]` holds `D(i, j)` for every `j` after row `i` (`+∞` where not swept).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn sweep_pruned<const L: usize, const D: usize, const W: bool, const MASK: bool>(
+    a: &[f64],
+    b: &[f64],
+    dim: usize,
+    ns: &[usize; L],
+    ms: &[usize; L],
+    band: Option<usize>,
+    w: &[f64],
+    ab: &Abandon<'_, L>,
+    row: &mut Vec<f64>,
+    res: &mut [f64; L],
+) {
+    let dims = if D == 0 { dim } else { D };
+    let stride = dims * L;
+    let n = a.len() / stride;
+    let m = b.len() / stride;
+    let (s, t) = union_band(n, m, ns, ms, band);
+    row.clear();
+    row.resize(m * L, f64::INFINITY);
+    let inf = [f64::INFINITY; L];
+    let cutoff = ab.cutoff;
+    let mut ai = vec![[0.0; L]; dims];
+    let mut live = ab.live;
+    let mut n_end = n;
+    let mut m_end = m;
+    // The swept columns of the previous row, `prev_lo .. prev_stop` (all else is +∞),
+    // and the columns row i must sweep: from `first` to at least `reach`.
+    let (mut prev_lo, mut prev_stop) = (0usize, 0usize);
+    let (mut first, mut reach) = (0usize, 0usize);
+    for i in 0..n {
+        if i >= n_end {
+            break;
+        }
+        let hi = (i + t).min(m_end - 1);
+        let lo = i.saturating_sub(s).max(first);
+        for (x, v) in ai
+            .iter_mut()
+            .zip(a[i * stride..(i + 1) * stride].chunks_exact(L))
+        {
+            x.copy_from_slice(v);
+        }
+        let (llo, lhi) = if MASK {
+            lane_limits(i, ns, ms, band)
+        } else {
+            (inf, inf)
+        };
+        let mut next = [0.0; L];
+        for k in 0..L {
+            next[k] = if live[k] {
+                ab.tails[k][i + 1]
+            } else {
+                f64::INFINITY
+            };
+        }
+        // D(i−1, lo−1) before the cells left of this row's sweep become infinite; the
+        // virtual D(−1, −1) = 0 makes D(0, 0) = c(0, 0) + 0 = c(0, 0).
+        let mut diag: [f64; L] = if i == 0 {
+            [0.0; L]
+        } else if lo > 0 {
+            row[(lo - 1) * L..lo * L].try_into().expect("L values")
+        } else {
+            inf
+        };
+        row[(prev_lo * L).min(m * L)..(lo * L).min(m * L)].fill(f64::INFINITY);
+        prev_lo = lo;
+        let run: [bool; L] = live;
+        let alive = |d: &[f64]| any_live(d, &run, &next, cutoff);
+        let mut row_min = inf;
+        let mut left = inf;
+        let mut stop = lo;
+        if lo <= hi {
+            let main_hi = reach.min(hi).max(lo);
+            let cols = b[lo * stride..(main_hi + 1) * stride].chunks_exact(stride);
+            let cells = row[lo * L..(main_hi + 1) * L].chunks_exact_mut(L);
+            for (j, (bj, cell)) in (lo..).zip(cols.zip(cells)) {
+                let up: [f64; L] = (&*cell).try_into().expect("L values");
+                let d = step::<L, W, MASK>(&ai, bj, w, up, diag, left, j, &llo, &lhi);
+                cell.copy_from_slice(&d);
+                row_min = min(row_min, d);
+                diag = up;
+                left = d;
+            }
+            stop = main_hi + 1;
+            // Past `reach` a cell is reached only from its left neighbour: go on while
+            // some running lane's cell is live.
+            let mut going = alive(&left);
+            while going && stop <= hi {
+                let j = stop;
+                let bj = &b[j * stride..(j + 1) * stride];
+                let cell = &mut row[j * L..(j + 1) * L];
+                let up: [f64; L] = (&*cell).try_into().expect("L values");
+                let d = step::<L, W, MASK>(&ai, bj, w, up, diag, left, j, &llo, &lhi);
+                cell.copy_from_slice(&d);
+                row_min = min(row_min, d);
+                going = alive(&d);
+                diag = up;
+                left = d;
+                stop += 1;
+            }
+        }
+        // Columns this row did not sweep are +∞ (those past `prev_stop` already are).
+        if stop < prev_stop {
+            row[stop * L..prev_stop * L].fill(f64::INFINITY);
+        }
+        prev_stop = stop;
+        let mut changed = false;
+        for k in 0..L {
+            if !live[k] {
+                continue;
+            }
+            // The scalar kernel's test: no live cell in this row.
+            if row_min[k] + next[k] > cutoff {
+                res[k] = f64::INFINITY;
+                live[k] = false;
+                changed = true;
+            } else if ns[k] == i + 1 {
+                res[k] = row[(ms[k] - 1) * L + k];
+                live[k] = false;
+                changed = true;
+            }
+        }
+        if changed {
+            n_end = 0;
+            m_end = 0;
+            for k in 0..L {
+                if live[k] {
+                    n_end = n_end.max(ns[k]);
+                    m_end = m_end.max(ms[k]);
+                }
+            }
+            if n_end == 0 {
+                break;
+            }
+        }
+        // The next row's columns: from the first live column of a running lane to one
+        // past the last (some running lane has one, or it would have been abandoned).
+        let mut j = lo;
+        while j < stop && !any_live(&row[j * L..(j + 1) * L], &live, &next, cutoff) {
+            j += 1;
+        }
+        first = j;
+        let mut j = stop;
+        while j > first && !any_live(&row[(j - 1) * L..j * L], &live, &next, cutoff) {
+            j -= 1;
+        }
+        reach = j.max(first);
+    }
+}
+
+/// Whether cell `d` is live (`d[k] + next[k] ≤ cutoff`) in some lane `k` of `run`.
+#[inline(always)]
+fn any_live<const L: usize>(d: &[f64], run: &[bool; L], next: &[f64; L], cutoff: f64) -> bool {
+    let mut any = false;
+    for k in 0..L {
+        any |= run[k] & (d[k] + next[k] <= cutoff);
+    }
+    any
+}
 /// Cells outside lane `k`'s own band `lo[k] ..= hi[k]` become infinite.
 #[inline(always)]
 fn mask<const L: usize>(d: &mut [f64; L], j: usize, lo: &[f64; L], hi: &[f64; L]) {
@@ -675,77 +851,107 @@ mod tests {
         }
     }
 
+    /// Lanes that finish within the cutoff return the scalar cost bit for bit (pruned
+    /// cells never lie on the optimal path); the others return a value above the
+    /// cutoff or `+∞`; the scalar abandoning kernel's lanes within the cutoff are never
+    /// lost. Cutoffs at every quantile of the costs, with and without bands and
+    /// weights, make the cell pruning trigger.
     #[test]
     fn abandoning_lanes_equal_the_abandoning_scalar_kernel() {
         use crate::bounds::Envelope;
         use crate::dtw::{dtw_cost_with, Rows};
         let dim = 3;
+        let mut pruned_finite = 0;
         for isa in [Isa::Baseline, Isa::Avx2, Isa::Avx512] {
             if !isa.available() {
                 continue;
             }
             let lanes = isa.lanes();
-            for band in [None, Some(0), Some(3)] {
-                for seed in 1..6u64 {
-                    let count = 1 + (seed as usize * 5) % lanes;
-                    let da: Vec<Vec<f64>> = (0..count)
-                        .map(|k| random(seed * 100 + k as u64, 5 + (k * 7 + 3) % 23, dim))
-                        .collect();
-                    let db: Vec<Vec<f64>> = (0..count)
-                        .map(|k| random(seed * 100 + 50 + k as u64, 5 + (k * 11) % 19, dim))
-                        .collect();
-                    let sa: Vec<Series> = da.iter().map(|v| Series::new(v, dim)).collect();
-                    let sb: Vec<Series> = db.iter().map(|v| Series::new(v, dim)).collect();
-                    let cfg = DtwConfig {
-                        band,
-                        ..DtwConfig::default()
-                    };
-                    // Envelope tails, as the ε-graph builds them.
-                    let tails: Vec<Vec<f64>> = (0..count)
-                        .map(|k| {
-                            let mut env = Envelope::new();
-                            env.compute(sb[k], sa[k].len, band);
-                            let mut terms = Vec::new();
-                            env.bound_rows(sa[k], &cfg, &mut terms);
-                            let mut t = vec![0.0; terms.len() + 1];
-                            for r in (0..terms.len()).rev() {
-                                t[r] = (t[r + 1] + terms[r]) * 0.5;
-                            }
-                            t
-                        })
-                        .collect();
-                    let tails: Vec<&[f64]> = tails.iter().map(Vec::as_slice).collect();
-                    let mut costs: Vec<f64> = (0..count)
-                        .map(|k| dtw_cost(sa[k], sb[k], &cfg, f64::INFINITY))
-                        .collect();
-                    costs.sort_by(f64::total_cmp);
-                    for cutoff in [0.0, costs[count / 2], costs[count - 1], f64::INFINITY] {
-                        let mut out = vec![0.0; count];
-                        let cut = Cutoff {
-                            cutoff,
-                            tails: &tails,
+            for band in [None, Some(0), Some(3), Some(9)] {
+                for weights in [None, Some(vec![0.5, 0.0, 2.0])] {
+                    for seed in 1..8u64 {
+                        let count = 1 + (seed as usize * 5) % lanes;
+                        let long = if seed % 2 == 0 { 40 } else { 0 };
+                        let da: Vec<Vec<f64>> = (0..count)
+                            .map(|k| {
+                                random(seed * 100 + k as u64, 5 + long + (k * 7 + 3) % 23, dim)
+                            })
+                            .collect();
+                        let db: Vec<Vec<f64>> = (0..count)
+                            .map(|k| {
+                                random(seed * 100 + 50 + k as u64, 5 + long + (k * 11) % 19, dim)
+                            })
+                            .collect();
+                        let sa: Vec<Series> = da.iter().map(|v| Series::new(v, dim)).collect();
+                        let sb: Vec<Series> = db.iter().map(|v| Series::new(v, dim)).collect();
+                        let cfg = DtwConfig {
+                            band,
+                            weights: weights.clone(),
+                            ..DtwConfig::default()
                         };
-                        let mut scratch = Scratch::new();
-                        run_abandoning(isa, &sa, &sb, band, None, cut, &mut scratch, &mut out);
-                        for k in 0..count {
-                            let want = dtw_cost_with(
-                                sa[k],
-                                sb[k],
-                                &cfg,
+                        // Envelope tails, as the ε-graph builds them.
+                        let tails: Vec<Vec<f64>> = (0..count)
+                            .map(|k| {
+                                let mut env = Envelope::new();
+                                env.compute(sb[k], sa[k].len, band);
+                                let mut terms = Vec::new();
+                                env.bound_rows(sa[k], &cfg, &mut terms);
+                                let mut t = vec![0.0; terms.len() + 1];
+                                for r in (0..terms.len()).rev() {
+                                    t[r] = (t[r + 1] + terms[r]) * 0.5;
+                                }
+                                t
+                            })
+                            .collect();
+                        let tails: Vec<&[f64]> = tails.iter().map(Vec::as_slice).collect();
+                        let exact: Vec<f64> = (0..count)
+                            .map(|k| dtw_cost(sa[k], sb[k], &cfg, f64::INFINITY))
+                            .collect();
+                        let mut costs = exact.clone();
+                        costs.sort_by(f64::total_cmp);
+                        let mut cutoffs = vec![0.0, f64::INFINITY];
+                        for &c in &costs {
+                            cutoffs.extend([c, c * 0.9, c * 1.1]);
+                        }
+                        for cutoff in cutoffs {
+                            let mut out = vec![0.0; count];
+                            let cut = Cutoff {
                                 cutoff,
-                                Some(tails[k]),
-                                &mut Rows::new(),
-                            );
-                            assert_eq!(
-                                out[k].to_bits(),
-                                want.to_bits(),
-                                "{isa:?} {band:?} seed {seed} lane {k} cutoff {cutoff}"
-                            );
+                                tails: &tails,
+                            };
+                            let mut scratch = Scratch::new();
+                            let w = weights.as_deref();
+                            run_abandoning(isa, &sa, &sb, band, w, cut, &mut scratch, &mut out);
+                            for k in 0..count {
+                                let scalar = dtw_cost_with(
+                                    sa[k],
+                                    sb[k],
+                                    &cfg,
+                                    cutoff,
+                                    Some(tails[k]),
+                                    &mut Rows::new(),
+                                );
+                                let what = format!(
+                                    "{isa:?} {band:?} {weights:?} seed {seed} lane {k} \
+                                     cutoff {cutoff}"
+                                );
+                                if exact[k] <= cutoff {
+                                    assert_eq!(out[k].to_bits(), exact[k].to_bits(), "{what}");
+                                    assert_eq!(scalar.to_bits(), exact[k].to_bits(), "{what}");
+                                } else {
+                                    assert!(out[k] > cutoff, "{what}: {}", out[k]);
+                                    if out[k].is_finite() && out[k] != scalar {
+                                        pruned_finite += 1;
+                                    }
+                                }
+                            }
                         }
                     }
                 }
             }
         }
+        // Pruning changed some finishing lane's value above the cutoff: it triggered.
+        assert!(pruned_finite > 0);
     }
 
     #[test]

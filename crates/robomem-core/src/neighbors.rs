@@ -12,7 +12,8 @@
 //!    orientation with the larger bound;
 //! 4. DTW abandoned early when every cell of a row plus the envelope bound of the rows
 //!    still to come exceeds `T`, eight pairs at a time in the SIMD lane kernel
-//!    ([`crate::dtw_lanes::run_abandoning`]; `docs/dtw.md` describes the grouping);
+//!    ([`crate::dtw_lanes::run_abandoning`]; `docs/dtw.md` describes the grouping),
+//!    which also skips the cells that fail the same test (PrunedDTW);
 //! 5. the pairs that survive have their exact cost, compared with `T`.
 //!
 //! [`range_test`] runs the same cascade on one pair with the scalar kernel
@@ -64,7 +65,8 @@ pub struct PruneStats {
     pub envelope_reverse: u64,
     /// Discarded by early abandoning of DTW.
     pub abandoned: u64,
-    /// DTW computed in full and above the threshold.
+    /// DTW computed to the last cell and above the threshold (in [`eps_graph`] the
+    /// cost of the live cells only, which is then also above it).
     pub rejected: u64,
     /// DTW computed in full and within the threshold: the edges `i < j`.
     pub accepted: u64,
@@ -358,7 +360,10 @@ fn push_tail(terms: &[f64], slack: f64, out: &mut Vec<f64>) {
 /// ([`dtw_lanes::run_abandoning`]), pairs of similar bounds abandoning at about the same
 /// row; the last few go through the scalar kernel. Each pair is oriented so that the
 /// swept series is the one of the larger envelope bound, whose terms make the stronger
-/// tail. Both kernels return the same cost bit for bit, and abandon on the same test.
+/// tail. A pair of cost `≤ T` gets the scalar kernel's cost bit for bit; any other
+/// pair a value `> T` (`+∞` when abandoned), so [`range_test`] and this agree on every
+/// edge and distance, though a pair above `T` may count as abandoned in one and
+/// rejected in the other.
 #[allow(clippy::too_many_arguments)]
 fn row_neighbors(
     series: &[Series<'_>],
