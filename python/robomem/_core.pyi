@@ -11,6 +11,7 @@ __all__ = [
     "__version__",
     "cdist_dtw",
     "cdist_dtw_scalar",
+    "dba",
     "dtw_distance",
     "dtw_lower_bounds",
     "dtw_neighbors",
@@ -145,4 +146,22 @@ def dtw_neighbors(
     symmetric: bool = True,
 ) -> tuple[
     npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64], dict[str, int]
+]: ...
+
+# --- DTW barycenter averaging (crates/robomem-py/src/average.rs) ---
+
+def dba(
+    members: list[npt.NDArray[np.float64]],
+    init: npt.NDArray[np.float64],
+    *,
+    weights: npt.NDArray[np.float64] | list[float] | None = None,
+    band: int | None = None,
+    dim_weights: list[float] | None = None,
+    max_iter: int = 30,
+    tol: float = 1e-5,
+    anchor_start: list[float] | None = None,
+    anchor_end: list[float] | None = None,
+    n_jobs: int = 0,
+) -> tuple[
+    npt.NDArray[np.float64], npt.NDArray[np.float64], int, bool, list[npt.NDArray[np.int64]]
 ]: ...

@@ -322,6 +322,9 @@ pub fn dtw(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> f64 {
 pub fn dtw_path(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> (Vec<(usize, usize)>, f64) {
     assert!(a.len > 0 && b.len > 0, "series must not be empty");
     assert_eq!(a.dim, b.dim, "series must have the same dimension");
+    if cfg.band.is_none() {
+        return full_path(a, b, cfg);
+    }
     let (n, m) = (a.len, b.len);
     let limits: Vec<(usize, usize)> = (0..n).map(|i| band_limits(i, n, m, cfg.band)).collect();
     let mut offsets = Vec::with_capacity(n + 1);
@@ -366,7 +369,124 @@ pub fn dtw_path(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> (Vec<(usize, u
             }
         }
     });
-    let total = at(&acc, n - 1, m - 1);
+    backtrack(n, m, |i, j| at(&acc, i, j))
+}
+
+/// [`dtw_path`] without a band: the same values and tie rule on a matrix padded with a
+/// row and a column of `+∞` (and `D(−1, −1) = 0`), so that no cell needs a branch.
+fn full_path(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> (Vec<(usize, usize)>, f64) {
+    let (n, m) = (a.len, b.len);
+    let w = m + 1;
+    let mut acc = vec![f64::INFINITY; (n + 1) * w];
+    acc[0] = 0.0;
+    with_cost!(cfg, a.dim, |cost, _d| {
+        for i in 0..n {
+            let ai = a.point(i);
+            let (above, here) = acc[i * w..(i + 2) * w].split_at_mut(w);
+            let mut left = here[0];
+            for j in 0..m {
+                // The minimum of up, left and diag: exact in any order, so `left`, the
+                // one on the critical path, comes last.
+                let best = fmin(left, fmin(above[j + 1], above[j]));
+                let v = cost(ai, b.point(j)) + best;
+                here[j + 1] = v;
+                left = v;
+            }
+        }
+    });
+    // D(i, j) is acc[(i + 1) * w + j + 1].
+    backtrack(n, m, |i, j| acc[(i + 1) * w + j + 1])
+}
+
+/// Series aligned at once by [`dtw_paths`].
+const GROUP: usize = 4;
+
+/// Above this many cells per matrix, [`dtw_paths`] aligns one series at a time.
+const GROUP_CELLS: usize = 1 << 22;
+
+/// [`dtw_path`] of `a` against each series of `bs`, in order: the same paths and costs,
+/// bit for bit. Without a band, [`GROUP`] series share one sweep over the rows of `a`,
+/// their cells side by side, so that the additions and minima of independent matrices
+/// overlap instead of waiting on one another (the recurrence of one matrix is a chain
+/// of dependent operations).
+///
+/// # Panics
+/// If a series is empty or the dimensions differ.
+pub fn dtw_paths(
+    a: Series<'_>,
+    bs: &[Series<'_>],
+    cfg: &DtwConfig,
+) -> Vec<(Vec<(usize, usize)>, f64)> {
+    let longest = bs.iter().map(|b| b.len).max().unwrap_or(0);
+    if cfg.band.is_some() || (a.len + 1) * (longest + 1) > GROUP_CELLS {
+        return bs.iter().map(|&b| dtw_path(a, b, cfg)).collect();
+    }
+    let mut out = Vec::with_capacity(bs.len());
+    for chunk in bs.chunks(GROUP) {
+        group_paths(a, chunk, cfg, &mut out);
+    }
+    out
+}
+
+/// [`dtw_paths`] of up to [`GROUP`] series, appended to `out`.
+fn group_paths(
+    a: Series<'_>,
+    bs: &[Series<'_>],
+    cfg: &DtwConfig,
+    out: &mut Vec<(Vec<(usize, usize)>, f64)>,
+) {
+    assert!(a.len > 0, "series must not be empty");
+    for b in bs {
+        assert!(b.len > 0, "series must not be empty");
+        assert_eq!(a.dim, b.dim, "series must have the same dimension");
+    }
+    let (n, d) = (a.len, a.dim);
+    let m = bs.iter().map(|b| b.len).max().unwrap_or(0);
+    // Unit weights make `(1·t)·t`, which is `t·t` exactly: one expression serves both.
+    let weights: Vec<f64> = cfg.weights.clone().unwrap_or_else(|| vec![1.0; d]);
+    // The points of the series side by side, padded with 0 past each one's end: the
+    // cells of lane l right of its last column are never read for its own path (cells
+    // only feed cells to their right and below), so their values do not matter.
+    let mut pts = vec![[0.0; GROUP]; m * d];
+    for (l, b) in bs.iter().enumerate() {
+        for (k, &v) in b.data.iter().enumerate() {
+            pts[k][l] = v;
+        }
+    }
+    let w = m + 1;
+    let mut acc = vec![[f64::INFINITY; GROUP]; (n + 1) * w];
+    acc[0] = [0.0; GROUP];
+    for i in 0..n {
+        let ai = a.point(i);
+        let (above, here) = acc[i * w..(i + 2) * w].split_at_mut(w);
+        let mut left = here[0];
+        for j in 0..m {
+            let x = &pts[j * d..(j + 1) * d];
+            let mut c = [0.0; GROUP];
+            for ((xk, &ak), &wk) in x.iter().zip(ai).zip(&weights) {
+                for l in 0..GROUP {
+                    let t = ak - xk[l];
+                    c[l] += wk * t * t;
+                }
+            }
+            let mut v = [0.0; GROUP];
+            for l in 0..GROUP {
+                v[l] = c[l] + fmin(left[l], fmin(above[j + 1][l], above[j][l]));
+            }
+            here[j + 1] = v;
+            left = v;
+        }
+    }
+    for (l, b) in bs.iter().enumerate() {
+        let at = |i: usize, j: usize| acc[(i + 1) * w + j + 1][l];
+        out.push(backtrack(n, b.len, at));
+    }
+}
+
+/// The path ending at `(n − 1, m − 1)` of the matrix `at`, by [`dtw_path`]'s tie rule
+/// (diagonal, then up, then left), and its cost.
+fn backtrack(n: usize, m: usize, at: impl Fn(usize, usize) -> f64) -> (Vec<(usize, usize)>, f64) {
+    let total = at(n - 1, m - 1);
     let mut path = Vec::with_capacity(n + m - 1);
     let (mut i, mut j) = (n - 1, m - 1);
     path.push((i, j));
@@ -376,9 +496,9 @@ pub fn dtw_path(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> (Vec<(usize, u
         } else if j == 0 {
             (i - 1, 0)
         } else {
-            let diag = at(&acc, i - 1, j - 1);
-            let up = at(&acc, i - 1, j);
-            let left = at(&acc, i, j - 1);
+            let diag = at(i - 1, j - 1);
+            let up = at(i - 1, j);
+            let left = at(i, j - 1);
             if diag <= up && diag <= left {
                 (i - 1, j - 1)
             } else if up <= left {
@@ -547,6 +667,76 @@ pub(crate) mod tests {
                     }
                 }
                 assert!((along - cost).abs() <= 1e-12 * cost.max(1.0));
+            }
+        }
+    }
+
+    #[test]
+    fn unbanded_path_equals_the_banded_sweep_over_the_whole_matrix() {
+        // A radius past both lengths allows every cell: the banded implementation then
+        // computes the unbanded problem, and both must agree bit for bit, ties included.
+        for (k, &(n, m, d)) in [(1, 1, 1), (1, 7, 2), (7, 1, 3), (13, 21, 3), (30, 30, 5)]
+            .iter()
+            .enumerate()
+        {
+            let a = series(k as u64 + 5, n, d);
+            let mut b = series(k as u64 + 50, m, d);
+            b[..d].copy_from_slice(&a[..d]); // some exact ties
+            let (sa, sb) = (Series::new(&a, d), Series::new(&b, d));
+            for weights in [None, Some((0..d).map(|c| 1.0 + c as f64).collect())] {
+                let full = DtwConfig {
+                    band: None,
+                    weights: weights.clone(),
+                    squared: false,
+                };
+                let wide = DtwConfig {
+                    band: Some(n + m),
+                    weights,
+                    squared: false,
+                };
+                let (p1, c1) = dtw_path(sa, sb, &full);
+                let (p2, c2) = dtw_path(sa, sb, &wide);
+                assert_eq!(p1, p2);
+                assert_eq!(c1.to_bits(), c2.to_bits());
+            }
+        }
+        let flat = [0.0; 12];
+        let (p1, _) = dtw_path(
+            Series::new(&flat[..4], 1),
+            Series::new(&flat, 1),
+            &DtwConfig::new(),
+        );
+        let wide = DtwConfig::new().with_band_opt(Some(100));
+        let (p2, _) = dtw_path(Series::new(&flat[..4], 1), Series::new(&flat, 1), &wide);
+        assert_eq!(p1, p2);
+    }
+
+    #[test]
+    fn grouped_paths_equal_one_at_a_time() {
+        // Mixed lengths (padding inside a group), a partial last group, ties, weights.
+        for d in [1, 2, 3, 5] {
+            let a = series(d as u64, 17, d);
+            let mut bs: Vec<Vec<f64>> = (0..7)
+                .map(|k| series(100 + k as u64 + d as u64, 3 + 5 * k, d))
+                .collect();
+            bs.push(vec![0.0; d]);
+            bs[1][..d].copy_from_slice(&a[..d]);
+            let views: Vec<Series<'_>> = bs.iter().map(|b| Series::new(b, d)).collect();
+            for weights in [None, Some((0..d).map(|c| 0.5 + c as f64).collect())] {
+                for band in [None, Some(2)] {
+                    let cfg = DtwConfig {
+                        band,
+                        weights: weights.clone(),
+                        squared: false,
+                    };
+                    let got = dtw_paths(Series::new(&a, d), &views, &cfg);
+                    assert_eq!(got.len(), views.len());
+                    for (g, &b) in got.iter().zip(&views) {
+                        let want = dtw_path(Series::new(&a, d), b, &cfg);
+                        assert_eq!(g.0, want.0);
+                        assert_eq!(g.1.to_bits(), want.1.to_bits());
+                    }
+                }
             }
         }
     }

@@ -4,10 +4,12 @@
 //! - [`records`]: transforms as read, validated, in stream order;
 //! - [`tf`]: the time-indexed transform tree and lookups through it;
 //! - [`tfjson`]: the reader of mongoexport `tf.json` logs;
-//! - [`dtw`]: exact dynamic time warping of multivariate series.
+//! - [`dtw`]: exact dynamic time warping of multivariate series;
+//! - [`dba`]: DTW barycenter averaging of a set of series.
 
 pub mod bounds;
 pub mod cdist;
+pub mod dba;
 pub mod dtw;
 pub mod dtw_lanes;
 pub mod error;

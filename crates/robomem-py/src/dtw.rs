@@ -13,13 +13,13 @@ use robomem_core::Error;
 
 use crate::errors::IntoPy;
 
-type Array<'py> = PyReadonlyArray2<'py, f64>;
+pub(crate) type Array<'py> = PyReadonlyArray2<'py, f64>;
 
 /// A way of computing the full matrix, row-major.
 type MatrixKernel =
     fn(&[Series<'_>], Option<&[Series<'_>]>, &DtwConfig, usize) -> Result<Vec<f64>, Error>;
 
-fn config(band: Option<usize>, weights: Option<Vec<f64>>, squared: bool) -> DtwConfig {
+pub(crate) fn config(band: Option<usize>, weights: Option<Vec<f64>>, squared: bool) -> DtwConfig {
     DtwConfig {
         band,
         weights,
@@ -28,14 +28,19 @@ fn config(band: Option<usize>, weights: Option<Vec<f64>>, squared: bool) -> DtwC
 }
 
 /// The series of `arrays`, checked: contiguous, non-empty, one dimension throughout.
-fn series<'a>(arrays: &'a [Array<'_>], what: &str) -> PyResult<Vec<Series<'a>>> {
+pub(crate) fn series<'a>(arrays: &'a [Array<'_>], what: &str) -> PyResult<Vec<Series<'a>>> {
     let mut out = Vec::with_capacity(arrays.len());
     for (i, a) in arrays.iter().enumerate() {
         let shape = a.shape();
         let (len, dim) = (shape[0], shape[1]);
-        let data = a.as_slice().map_err(|_| {
-            Error::InvalidArgument(format!("{what}[{i}]: the array must be C-contiguous"))
-        });
+        // `as_slice` also accepts a Fortran-ordered array, whose data is not row-major.
+        let data = a
+            .as_slice()
+            .ok()
+            .filter(|_| a.is_c_contiguous())
+            .ok_or_else(|| {
+                Error::InvalidArgument(format!("{what}[{i}]: the array must be C-contiguous"))
+            });
         let data = data.py()?;
         if len == 0 || dim == 0 {
             return Err(Error::InvalidArgument(format!(

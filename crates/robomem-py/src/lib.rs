@@ -3,6 +3,7 @@
 
 use pyo3::prelude::*;
 
+mod average;
 mod dtw;
 mod errors;
 mod tf;
@@ -19,5 +20,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dtw::cdist_dtw, m)?)?;
     m.add_function(wrap_pyfunction!(dtw::cdist_dtw_scalar, m)?)?;
     m.add_function(wrap_pyfunction!(dtw::dtw_neighbors, m)?)?;
+    m.add_function(wrap_pyfunction!(average::dba, m)?)?;
     Ok(())
 }
