@@ -62,9 +62,8 @@
 use rayon::prelude::*;
 
 use crate::dtw::{dtw_paths, DtwConfig, Series};
+use crate::dtw_lanes::Isa;
 
-/// Members per parallel task: a multiple of the group `dtw_paths` sweeps together.
-const ALIGN_GROUP: usize = 4;
 use crate::error::{Error, Result};
 use crate::neighbors::{check_config, thread_pool};
 
@@ -288,6 +287,8 @@ pub fn dba(
         (p == 0 && opts.anchor_start.is_some()) || (p == len - 1 && opts.anchor_end.is_some())
     };
 
+    // Members per task: as many as `dtw_paths` sweeps together.
+    let group = Isa::detect().lanes();
     let align_all = |b: &[f64]| -> (Vec<Alignment>, f64) {
         let bs = Series::new(b, d);
         let chunk_alignments = |chunk: &[Series<'_>]| -> Vec<Alignment> {
@@ -302,13 +303,10 @@ pub fn dba(
         // works on the caller's: handing every round to a pool costs more than small
         // alignments do.
         let aligned: Vec<Alignment> = match &pool {
-            None => members
-                .chunks(ALIGN_GROUP)
-                .flat_map(chunk_alignments)
-                .collect(),
+            None => members.chunks(group).flat_map(chunk_alignments).collect(),
             Some(pool) => pool.install(|| {
                 members
-                    .par_chunks(ALIGN_GROUP)
+                    .par_chunks(group)
                     .flat_map_iter(chunk_alignments)
                     .collect()
             }),

@@ -27,6 +27,8 @@
 //! assert_eq!(dtw(Series::new(&a, 1), Series::new(&b, 1), &cfg), 1.0);
 //! ```
 
+use crate::dtw_lanes::Isa;
+
 /// One series: `len` points of `dim` coordinates, row-major.
 #[derive(Debug, Clone, Copy)]
 pub struct Series<'a> {
@@ -398,17 +400,15 @@ fn full_path(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> (Vec<(usize, usiz
     backtrack(n, m, |i, j| acc[(i + 1) * w + j + 1])
 }
 
-/// Series aligned at once by [`dtw_paths`].
-const GROUP: usize = 4;
-
 /// Above this many cells per matrix, [`dtw_paths`] aligns one series at a time.
 const GROUP_CELLS: usize = 1 << 22;
 
 /// [`dtw_path`] of `a` against each series of `bs`, in order: the same paths and costs,
-/// bit for bit. Without a band, [`GROUP`] series share one sweep over the rows of `a`,
-/// their cells side by side, so that the additions and minima of independent matrices
-/// overlap instead of waiting on one another (the recurrence of one matrix is a chain
-/// of dependent operations).
+/// bit for bit. Without a band, the series share sweeps over the rows of `a`,
+/// [`Isa::lanes`] at a time in SIMD lanes ([`crate::dtw_lanes::paths`]), so that the
+/// additions and minima of independent matrices overlap instead of waiting on one
+/// another (the recurrence of one matrix is a chain of dependent operations). Memory is
+/// that many matrices of `(len(a) + 1) · (max len(b) + 1)` values.
 ///
 /// # Panics
 /// If a series is empty or the dimensions differ.
@@ -421,71 +421,21 @@ pub fn dtw_paths(
     if cfg.band.is_some() || (a.len + 1) * (longest + 1) > GROUP_CELLS {
         return bs.iter().map(|&b| dtw_path(a, b, cfg)).collect();
     }
+    let isa = Isa::detect();
     let mut out = Vec::with_capacity(bs.len());
-    for chunk in bs.chunks(GROUP) {
-        group_paths(a, chunk, cfg, &mut out);
+    for chunk in bs.chunks(isa.lanes()) {
+        crate::dtw_lanes::paths(isa, a, chunk, cfg.weights.as_deref(), &mut out);
     }
     out
 }
 
-/// [`dtw_paths`] of up to [`GROUP`] series, appended to `out`.
-fn group_paths(
-    a: Series<'_>,
-    bs: &[Series<'_>],
-    cfg: &DtwConfig,
-    out: &mut Vec<(Vec<(usize, usize)>, f64)>,
-) {
-    assert!(a.len > 0, "series must not be empty");
-    for b in bs {
-        assert!(b.len > 0, "series must not be empty");
-        assert_eq!(a.dim, b.dim, "series must have the same dimension");
-    }
-    let (n, d) = (a.len, a.dim);
-    let m = bs.iter().map(|b| b.len).max().unwrap_or(0);
-    // Unit weights make `(1·t)·t`, which is `t·t` exactly: one expression serves both.
-    let weights: Vec<f64> = cfg.weights.clone().unwrap_or_else(|| vec![1.0; d]);
-    // The points of the series side by side, padded with 0 past each one's end: the
-    // cells of lane l right of its last column are never read for its own path (cells
-    // only feed cells to their right and below), so their values do not matter.
-    let mut pts = vec![[0.0; GROUP]; m * d];
-    for (l, b) in bs.iter().enumerate() {
-        for (k, &v) in b.data.iter().enumerate() {
-            pts[k][l] = v;
-        }
-    }
-    let w = m + 1;
-    let mut acc = vec![[f64::INFINITY; GROUP]; (n + 1) * w];
-    acc[0] = [0.0; GROUP];
-    for i in 0..n {
-        let ai = a.point(i);
-        let (above, here) = acc[i * w..(i + 2) * w].split_at_mut(w);
-        let mut left = here[0];
-        for j in 0..m {
-            let x = &pts[j * d..(j + 1) * d];
-            let mut c = [0.0; GROUP];
-            for ((xk, &ak), &wk) in x.iter().zip(ai).zip(&weights) {
-                for l in 0..GROUP {
-                    let t = ak - xk[l];
-                    c[l] += wk * t * t;
-                }
-            }
-            let mut v = [0.0; GROUP];
-            for l in 0..GROUP {
-                v[l] = c[l] + fmin(left[l], fmin(above[j + 1][l], above[j][l]));
-            }
-            here[j + 1] = v;
-            left = v;
-        }
-    }
-    for (l, b) in bs.iter().enumerate() {
-        let at = |i: usize, j: usize| acc[(i + 1) * w + j + 1][l];
-        out.push(backtrack(n, b.len, at));
-    }
-}
-
 /// The path ending at `(n − 1, m − 1)` of the matrix `at`, by [`dtw_path`]'s tie rule
 /// (diagonal, then up, then left), and its cost.
-fn backtrack(n: usize, m: usize, at: impl Fn(usize, usize) -> f64) -> (Vec<(usize, usize)>, f64) {
+pub(crate) fn backtrack(
+    n: usize,
+    m: usize,
+    at: impl Fn(usize, usize) -> f64,
+) -> (Vec<(usize, usize)>, f64) {
     let total = at(n - 1, m - 1);
     let mut path = Vec::with_capacity(n + m - 1);
     let (mut i, mut j) = (n - 1, m - 1);

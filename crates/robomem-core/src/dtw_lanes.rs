@@ -36,7 +36,7 @@
 //! makes it sound.
 #![allow(unsafe_code)]
 
-use crate::dtw::{band_limits, Series};
+use crate::dtw::{backtrack, band_limits, Series};
 
 /// Lanes of the AVX-512 kernel: one 8 × f64 register per step. Measured on the
 /// benchmark's Xeon, 16 lanes (two registers) were no faster (the vector ALUs, not the
@@ -202,10 +202,131 @@ pub fn run_abandoning(
     }
 }
 
+/// [`crate::dtw::dtw_path`] without a band of the shared series `a` (rows) against each
+/// of `bs` (at most `isa.lanes()`), appended to `out` in order: the same paths and
+/// costs, bit for bit. The full matrices of all lanes are swept together, row by row,
+/// then each lane is traced back.
+///
+/// # Panics
+/// If `bs` holds more than `isa.lanes()` series, a series is empty, dimensions differ,
+/// or `isa` is not [`Isa::available`].
+pub fn paths(
+    isa: Isa,
+    a: Series<'_>,
+    bs: &[Series<'_>],
+    weights: Option<&[f64]>,
+    out: &mut Vec<(Vec<(usize, usize)>, f64)>,
+) {
+    assert!(bs.len() <= isa.lanes(), "more series than lanes");
+    assert!(isa.available(), "this CPU cannot run the {isa:?} kernel");
+    match isa {
+        Isa::Baseline => path_group::<LANES_BASELINE>(a, bs, weights, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX2.
+        Isa::Avx2 => unsafe { x86::avx2_paths(a, bs, weights, out) },
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX-512F.
+        Isa::Avx512 => unsafe { x86::avx512_paths(a, bs, weights, out) },
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => unreachable!("only the baseline kernel exists on this target"),
+    }
+}
+
+/// The kernel of [`paths`] for `L` lanes.
+#[inline(always)]
+fn path_group<const L: usize>(
+    a: Series<'_>,
+    bs: &[Series<'_>],
+    weights: Option<&[f64]>,
+    out: &mut Vec<(Vec<(usize, usize)>, f64)>,
+) {
+    assert!(a.len > 0, "series must not be empty");
+    for b in bs {
+        assert!(b.len > 0, "series must not be empty");
+        assert_eq!(a.dim, b.dim, "series must have the same dimension");
+    }
+    let (n, d) = (a.len, a.dim);
+    let m = bs.iter().map(|b| b.len).max().unwrap_or(0);
+    // The points side by side, padded with 0 past each one's end: the cells of lane l
+    // right of its last column only feed cells to their right and below, never its own
+    // path, so their values do not matter.
+    let mut pts = vec![[0.0; L]; m * d];
+    for (l, b) in bs.iter().enumerate() {
+        for (k, &v) in b.data.iter().enumerate() {
+            pts[k][l] = v;
+        }
+    }
+    let w = m + 1;
+    let mut cells = vec![[f64::INFINITY; L]; (n + 1) * w];
+    cells[0] = [0.0; L];
+    for i in 0..n {
+        let ai = a.point(i);
+        let (above, here) = cells[i * w..(i + 2) * w].split_at_mut(w);
+        let mut left = here[0];
+        for j in 0..m {
+            let x = &pts[j * d..(j + 1) * d];
+            let mut c = [0.0; L];
+            match weights {
+                None => {
+                    for (xk, &ak) in x.iter().zip(ai) {
+                        for l in 0..L {
+                            let t = ak - xk[l];
+                            c[l] += t * t;
+                        }
+                    }
+                }
+                Some(wd) => {
+                    for ((xk, &ak), &wk) in x.iter().zip(ai).zip(wd) {
+                        for l in 0..L {
+                            let t = ak - xk[l];
+                            c[l] += wk * t * t;
+                        }
+                    }
+                }
+            }
+            let (up, diag) = (above[j + 1], above[j]);
+            let mut v = [0.0; L];
+            for l in 0..L {
+                // The minimum of up, left and diag: exact in any order, so `left`, the
+                // one on the critical path, comes last.
+                let best = if diag[l] < up[l] { diag[l] } else { up[l] };
+                v[l] = c[l] + if left[l] < best { left[l] } else { best };
+            }
+            here[j + 1] = v;
+            left = v;
+        }
+    }
+    for (l, b) in bs.iter().enumerate() {
+        out.push(backtrack(n, b.len, |i, j| cells[(i + 1) * w + j + 1][l]));
+    }
+}
+
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
 mod x86 {
-    use super::{group, Cutoff, Scratch, LANES_AVX2, LANES_AVX512};
+    use super::{group, path_group, Cutoff, Scratch, LANES_AVX2, LANES_AVX512};
     use crate::dtw::Series;
+
+    /// The path kernel compiled for AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn avx2_paths(
+        a: Series<'_>,
+        bs: &[Series<'_>],
+        weights: Option<&[f64]>,
+        out: &mut Vec<(Vec<(usize, usize)>, f64)>,
+    ) {
+        path_group::<LANES_AVX2>(a, bs, weights, out);
+    }
+
+    /// The path kernel compiled for AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn avx512_paths(
+        a: Series<'_>,
+        bs: &[Series<'_>],
+        weights: Option<&[f64]>,
+        out: &mut Vec<(Vec<(usize, usize)>, f64)>,
+    ) {
+        path_group::<LANES_AVX512>(a, bs, weights, out);
+    }
 
     /// The generic kernel compiled for AVX2.
     #[target_feature(enable = "avx2")]
@@ -782,6 +903,7 @@ fn mask<const L: usize>(d: &mut [f64; L], j: usize, lo: &[f64; L], hi: &[f64; L]
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dtw::tests::series;
     use crate::dtw::tests::walk as random;
     use crate::dtw::{dtw_cost, DtwConfig};
 
@@ -829,6 +951,50 @@ mod tests {
                     lens[k],
                     out[k]
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn path_lanes_equal_dtw_path_on_every_isa() {
+        use crate::dtw::{dtw_path, DtwConfig};
+        for isa in [Isa::Baseline, Isa::Avx2, Isa::Avx512] {
+            if !isa.available() {
+                continue;
+            }
+            for d in [1, 3, 9] {
+                let a = series(7 + d as u64, 23, d);
+                let mut bs: Vec<Vec<f64>> = (0..isa.lanes())
+                    .map(|k| series(40 + k as u64, 2 + 7 * k, d))
+                    .collect();
+                bs[0][..d].copy_from_slice(&a[..d]); // an exact tie at (0, 0)
+                let views: Vec<Series<'_>> = bs.iter().map(|b| Series::new(b, d)).collect();
+                for weights in [
+                    None,
+                    Some((0..d).map(|c| 0.25 + c as f64).collect::<Vec<_>>()),
+                ] {
+                    let cfg = DtwConfig {
+                        band: None,
+                        weights: weights.clone(),
+                        squared: false,
+                    };
+                    for take in [1, views.len()] {
+                        let mut out = Vec::new();
+                        paths(
+                            isa,
+                            Series::new(&a, d),
+                            &views[..take],
+                            weights.as_deref(),
+                            &mut out,
+                        );
+                        assert_eq!(out.len(), take);
+                        for (got, &b) in out.iter().zip(&views) {
+                            let want = dtw_path(Series::new(&a, d), b, &cfg);
+                            assert_eq!(got.0, want.0, "{isa:?}, d = {d}");
+                            assert_eq!(got.1.to_bits(), want.1.to_bits(), "{isa:?}, d = {d}");
+                        }
+                    }
+                }
             }
         }
     }

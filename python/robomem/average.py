@@ -1,0 +1,948 @@
+"""Stereotypical motions: one representative trajectory for a cluster of trajectories.
+
+A cluster of similar motions (say the GRASPs of one cluster of
+:class:`~robomem.cluster.TrajectoryDBSCAN`) becomes something a robot can follow once it
+is averaged into one motion, its *stereotype*. :func:`stereotype` does it three ways:
+
+``"union"`` (the seed's method)
+    Every member's times are taken relative to its own start; the stereotype's times
+    are the union of all of them. At each of these times a member without a point there
+    is interpolated linearly between its neighbouring points, and past its end it holds
+    its last point; the stereotype is the (weighted) mean of the members, point by point.
+    All members are averaged at once, not pairwise. Times closer than a nanosecond
+    (relative to the duration, for motions longer than a second) count as one.
+``"stretch"`` (the seed's improvement)
+    First each member's times are scaled to one duration,
+    ``t_new = t_first + (t_old − t_first) · L / (t_last − t_first)``, with ``L`` the
+    duration of the longest member (``stretch_to="longest"``), the shortest
+    (``"shortest"``) or the mean (``"mean"``); then as ``"union"``. Shortening a motion
+    asks the robot for higher speeds, which it may not reach: ``"longest"`` is the
+    default for that reason.
+``"dba"`` (DTW barycenter averaging, Petitjean et al. 2011; the kernel is in the Rust
+core)
+    Starting from the cluster's medoid (the member of least weighted sum of DTW costs to
+    the others), every member is aligned to the current average by DTW and each point of
+    the average is replaced by the weighted mean of the member points aligned to it,
+    until the objective, the weighted sum of the DTW costs, improves by less than
+    ``tol`` (relative) or after ``max_iter`` rounds. It never increases from one round
+    to the next. ``length`` chooses the number of points ("medoid", "mean", "longest" or
+    a number; the medoid resampled linearly). With ``anchor_ends=True`` (the default)
+    the first and last points are held at the weighted means of the members' first and
+    last points, where the seed's average puts them: plain DBA lets every member point
+    aligned to the first or last point pull it, and its ends drift into the motion. The
+    times of a point are the weighted mean of the times of the member points aligned
+    to it (relative to each member's start); consecutive points that end up at the same
+    time (members that stay on one point for two points of the average) are merged.
+    A DBA barycenter is jagged where the members lie apart: neighbouring points average
+    different subsets of member points, and the path it traces can be several times
+    longer than any member's.
+``"warp"`` (DBA's alignment, the seed's averaging)
+    DBA as above gives, for every member, its *clock*: at each point of the
+    barycenter, the mean time of the member points aligned to it, from 0 to the
+    member's duration. The common clock is the weighted mean of the members' clocks.
+    Each member is re-timed through its own clock onto the common one (a piecewise
+    linear, non-decreasing map of its times), then averaged as ``"union"`` does, at the
+    common clock's times: a non-linear ``"stretch"`` chosen by DTW. Every member is
+    interpolated along its own path, so the average is as smooth as the members are;
+    it starts and ends at the members' mean start and end.
+
+Which is the default was decided by the evaluation in ``benches/bench_average.py``
+(``docs/benchmarks.md``): see :data:`DEFAULT_METHOD`.
+
+Besides positions, a :class:`Stereotype` carries the mean orientation at each point
+(the geodesic mean of the members' unit quaternions, aligned as the positions are), the
+spread of the members about it, its start, end and ``delta = |end − start|``, the
+member ids, the parameters that made it and its members' success rate.
+
+Post-processing, on stereotypes or trajectories: :func:`smooth` (a smoothing spline per
+coordinate) and :func:`simplify` (Ramer-Douglas-Peucker in 3-D, or keeping the timing),
+each reporting how far it moved the motion.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from types import MappingProxyType
+from typing import Any, Literal, TypeAlias, overload
+
+import numpy as np
+import numpy.typing as npt
+from scipy.interpolate import make_smoothing_spline
+from scipy.spatial.transform import Rotation, Slerp
+
+from robomem import _core
+from robomem.errors import UsageError
+from robomem.model import Trajectory
+
+__all__ = [
+    "DEFAULT_METHOD",
+    "Member",
+    "Stereotype",
+    "quaternion_mean",
+    "simplify",
+    "smooth",
+    "stereotype",
+]
+
+FloatArray = npt.NDArray[np.float64]
+Method: TypeAlias = Literal["union", "stretch", "dba", "warp"]
+Member: TypeAlias = "Trajectory | npt.ArrayLike"
+"""A member: a :class:`~robomem.model.Trajectory`, or an array ``(n_points, d)``."""
+
+DEFAULT_METHOD: Method = "warp"
+"""The method :func:`stereotype` uses unless told otherwise: ``"warp"``.
+
+Chosen by ``benches/bench_average.py`` (figures in ``docs/benchmarks.md``): of the
+methods here it was the closest to its members on the simulated GRASPs (4.9 % closer
+than ``"union"``, where DBA's barycenter was 6.5 % farther and tslearn's 7.9 % farther),
+within 0.3 % of the best on ArticularyWordRecognition and LIBRAS, and it starts and
+ends exactly where ``"union"`` does, at the members' mean start and end. Its path is
+as smooth as its members' (a DBA barycenter traced paths 2–4× longer than its members'
+on the simulated GRASPs, a jagged motion no robot should follow).
+"""
+
+_METHODS = ("union", "stretch", "dba", "warp")
+_STRETCH = ("longest", "shortest", "mean")
+_SUCCESS = "succeeded"
+
+
+@dataclass(frozen=True, eq=False)
+class Stereotype:
+    """A stereotypical motion: the average of a cluster of members.
+
+    Attributes
+    ----------
+    times : ndarray of shape (n,)
+        Seconds from the start, strictly increasing, ``times[0] == 0`` for "union" and
+        "stretch".
+    positions : ndarray of shape (n, d)
+        The average motion (``d = 3`` for trajectories).
+    orientations : ndarray of shape (n, 4) or None
+        Mean unit quaternions ``(x, y, z, w)``, signs consistent from point to point;
+        ``None`` unless every member has orientations.
+    std : ndarray of shape (n, d)
+        The members' (weighted) standard deviation about the mean, per coordinate.
+    tube_radius : ndarray of shape (n,)
+        At each point, the least radius within which members of total weight at least
+        ``coverage`` of all lie (each member represented by its point at that time, or
+        in DBA by the mean of its points aligned to it).
+    coverage : float
+        The fraction ``tube_radius`` covers.
+    member_ids : tuple of str
+        Each member's ``meta["task_id"]``, or its index for arrays.
+    method : str
+        ``"union"``, ``"stretch"``, ``"dba"`` or ``"warp"``.
+    params : mapping
+        The parameters that produced it (and, for DBA, ``iterations``, ``converged`` and
+        the objective ``history``).
+    success_rate : float or None
+        The (unweighted) fraction of members whose ``meta["outcome"]`` is
+        ``"succeeded"``, among members that have an outcome; ``None`` if none has.
+    frame, reference : str
+        The members' frames, if they all agree (else ``""``).
+    processing : tuple of mapping
+        What :func:`smooth` and :func:`simplify` did to it, in order.
+    """
+
+    times: FloatArray
+    positions: FloatArray
+    orientations: FloatArray | None
+    std: FloatArray
+    tube_radius: FloatArray
+    coverage: float
+    member_ids: tuple[str, ...]
+    method: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    success_rate: float | None = None
+    frame: str = ""
+    reference: str = ""
+    processing: tuple[Mapping[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        n = self.times.shape[0]
+        for name in ("positions", "std", "tube_radius", "orientations"):
+            value = getattr(self, name)
+            if value is not None and value.shape[0] != n:
+                raise UsageError(f"{name} has {value.shape[0]} points, times has {n}")
+        if n > 1 and not np.all(np.diff(self.times) > 0):
+            raise UsageError("a stereotype's times must be strictly increasing")
+        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+
+    def __len__(self) -> int:
+        return int(self.times.shape[0])
+
+    @property
+    def start(self) -> FloatArray:
+        """The first point."""
+        return np.asarray(self.positions[0], dtype=np.float64)
+
+    @property
+    def end(self) -> FloatArray:
+        """The last point."""
+        return np.asarray(self.positions[-1], dtype=np.float64)
+
+    @property
+    def delta(self) -> float:
+        """``|end − start|``: how far the motion goes, start to end."""
+        return float(np.linalg.norm(self.end - self.start))
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first point to the last."""
+        return float(self.times[-1] - self.times[0])
+
+    def as_trajectory(self) -> Trajectory:
+        """The stereotype as a :class:`~robomem.model.Trajectory` (3-D positions only)."""
+        if self.positions.shape[1] != 3:
+            raise UsageError(
+                f"a Trajectory is 3-D, this stereotype has {self.positions.shape[1]} dimensions"
+            )
+        return Trajectory(
+            self.times,
+            self.positions,
+            self.orientations,
+            frame=self.frame,
+            reference=self.reference,
+            meta={
+                "stereotype": self.method,
+                "members": list(self.member_ids),
+                "success_rate": self.success_rate,
+            },
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Stereotype({self.method}, {len(self)} points, {self.duration:.3f} s, "
+            f"delta {self.delta:.3f}, {len(self.member_ids)} members)"
+        )
+
+
+# --- members ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Members:
+    times: list[FloatArray]  # relative to each member's start
+    positions: list[FloatArray]
+    orientations: list[FloatArray] | None
+    weights: FloatArray
+    ids: tuple[str, ...]
+    success_rate: float | None
+    frame: str
+    reference: str
+
+
+def _members(
+    members: Sequence[Member],
+    times: Sequence[npt.ArrayLike] | None,
+    weights: npt.ArrayLike | None,
+) -> _Members:
+    if isinstance(members, Trajectory) or len(members) == 0:
+        raise UsageError("members must be a non-empty sequence of trajectories or arrays")
+    if times is not None and len(times) != len(members):
+        raise UsageError(f"times has {len(times)} entries for {len(members)} members")
+    ts: list[FloatArray] = []
+    ps: list[FloatArray] = []
+    qs: list[FloatArray] | None = []
+    ids: list[str] = []
+    outcomes: list[bool] = []
+    frames: set[str] = set()
+    references: set[str] = set()
+    for i, m in enumerate(members):
+        if isinstance(m, Trajectory):
+            if times is not None:
+                raise UsageError(f"member {i} is a Trajectory: it has its own times")
+            t, p = m.times, m.positions
+            q = m.orientations
+            ids.append(str(m.meta.get("task_id", i)))
+            if "outcome" in m.meta:
+                outcomes.append(m.meta["outcome"] == _SUCCESS)
+            frames.add(m.frame)
+            references.add(m.reference)
+        else:
+            try:
+                p = np.asarray(m, dtype=np.float64)
+            except (TypeError, ValueError) as err:
+                raise UsageError(f"member {i} is not an array of numbers: {err}") from None
+            if p.ndim == 1:
+                p = p[:, np.newaxis]
+            if p.ndim != 2 or p.shape[0] == 0 or p.shape[1] == 0:
+                raise UsageError(f"member {i} must have shape (n_points, d), got {p.shape}")
+            if not np.all(np.isfinite(p)):
+                raise UsageError(f"member {i} contains NaN or infinity")
+            if times is None:
+                t = np.arange(p.shape[0], dtype=np.float64)
+            else:
+                t = np.asarray(times[i], dtype=np.float64)
+                if t.shape != (p.shape[0],):
+                    raise UsageError(
+                        f"times[{i}] has shape {t.shape}, member {i} has {p.shape[0]} points"
+                    )
+                if not np.all(np.isfinite(t)) or (t.size > 1 and not np.all(np.diff(t) > 0)):
+                    raise UsageError(f"times[{i}] must be finite and strictly increasing")
+            q = None
+            ids.append(str(i))
+            frames.add("")
+            references.add("")
+        if ps and p.shape[1] != ps[0].shape[1]:
+            raise UsageError(
+                f"member {i} has {p.shape[1]} dimensions, member 0 has {ps[0].shape[1]}"
+            )
+        ts.append(np.asarray(t - t[0], dtype=np.float64))
+        ps.append(np.ascontiguousarray(p, dtype=np.float64))
+        if q is None:
+            qs = None
+        elif qs is not None:
+            qs.append(np.asarray(q, dtype=np.float64))
+    if weights is None:
+        w = np.ones(len(ps))
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (len(ps),):
+            raise UsageError(f"weights has shape {w.shape}, expected ({len(ps)},)")
+        bad = np.flatnonzero(~(np.isfinite(w) & (w >= 0)))
+        if bad.size:
+            raise UsageError(f"weights[{bad[0]}] must be finite and >= 0, not {w[bad[0]]}")
+        if not np.any(w > 0):
+            raise UsageError("weights are all 0: no member to average")
+    return _Members(
+        times=ts,
+        positions=ps,
+        orientations=qs,
+        weights=w,
+        ids=tuple(ids),
+        success_rate=float(np.mean(outcomes)) if outcomes else None,
+        frame=frames.pop() if len(frames) == 1 else "",
+        reference=references.pop() if len(references) == 1 else "",
+    )
+
+
+# --- statistics --------------------------------------------------------------------------
+
+
+def quaternion_mean(
+    quaternions: npt.ArrayLike, weights: npt.ArrayLike | None = None, *, iterations: int = 20
+) -> FloatArray:
+    """The geodesic (Karcher) mean of unit quaternions ``(x, y, z, w)``, over axis -2.
+
+    ``quaternions`` has shape ``(..., k, 4)``: ``k`` rotations to average for each
+    leading index. ``q`` and ``-q`` are the same rotation and count the same. The mean
+    minimises the weighted sum of squared rotation angles to the members; it is found by
+    Gauss-Newton steps from the sign-aligned normalised sum, and is unique when the
+    members lie within a ball of radius π/2. For rotations about one axis it is the
+    rotation by the weighted mean angle.
+
+    Examples
+    --------
+    >>> from scipy.spatial.transform import Rotation
+    >>> q = Rotation.from_rotvec([[0, 0, 0.1], [0, 0, 0.5], [0, 0, 1.2]]).as_quat()
+    >>> round(float(Rotation.from_quat(quaternion_mean(q)).magnitude()), 12)
+    0.6
+    """
+    q = np.asarray(quaternions, dtype=np.float64)
+    if q.ndim < 2 or q.shape[-1] != 4:
+        raise UsageError(f"quaternions must have shape (..., k, 4), got {q.shape}")
+    lead, k = q.shape[:-2], q.shape[-2]
+    w = np.ones(k) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (k,) or not np.all(w >= 0) or not np.any(w > 0):
+        raise UsageError(f"weights must be {k} numbers >= 0, not all 0")
+    w = w / w.sum()
+    q = q.reshape(-1, k, 4)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    # Start: the weighted sum with every sign turned towards the heaviest member.
+    ref = q[:, int(np.argmax(w))][:, np.newaxis]
+    signs = np.where(np.sum(q * ref, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    start = np.einsum("k,nkc->nc", w, q * signs)
+    mean = start / np.linalg.norm(start, axis=-1, keepdims=True)
+    for _ in range(iterations):
+        # The members seen from the mean, in the tangent space at the mean.
+        offsets = _log(_multiply(_conjugate(mean)[:, np.newaxis], q))
+        step = np.einsum("k,nkc->nc", w, offsets)
+        mean = _multiply(mean, _exp(step))
+        mean /= np.linalg.norm(mean, axis=-1, keepdims=True)
+        if float(np.max(np.linalg.norm(step, axis=-1))) < 1e-10:
+            break
+    return np.asarray(mean.reshape(*lead, 4), dtype=np.float64)
+
+
+# Quaternions (x, y, z, w) in numpy, vectorised: scipy's Rotation objects cost more to
+# build than these few operations on the thousands of quaternions of a stereotype.
+
+
+def _conjugate(q: FloatArray) -> FloatArray:
+    return np.asarray(q * np.array([-1.0, -1.0, -1.0, 1.0]), dtype=np.float64)
+
+
+def _multiply(a: FloatArray, b: FloatArray) -> FloatArray:
+    """The Hamilton product ``a b`` (the rotation ``b`` first, then ``a``)."""
+    av, aw = a[..., :3], a[..., 3:]
+    bv, bw = b[..., :3], b[..., 3:]
+    v = aw * bv + bw * av + np.cross(av, bv)
+    w = aw * bw - np.sum(av * bv, axis=-1, keepdims=True)
+    return np.concatenate([v, w], axis=-1)
+
+
+def _log(q: FloatArray) -> FloatArray:
+    """The rotation vector of unit quaternions (the angle in ``[0, π]``, either sign)."""
+    q = np.where(q[..., 3:] < 0, -q, q)
+    s = np.linalg.norm(q[..., :3], axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, q[..., 3:])
+    # angle / s → 2 / w as s → 0 (then w → 1).
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0 / q[..., 3:])
+    return np.asarray(q[..., :3] * scale, dtype=np.float64)
+
+
+def _exp(r: FloatArray) -> FloatArray:
+    """The unit quaternion of rotation vectors."""
+    angle = np.linalg.norm(r, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    # sin(θ/2) / θ → 1/2 − θ²/48 as θ → 0.
+    sinc = np.where(angle > 1e-8, np.sin(half) / np.where(angle > 1e-8, angle, 1.0), 0.5)
+    return np.concatenate([r * sinc, np.cos(half)], axis=-1)
+
+
+def _consistent_signs(q: FloatArray) -> FloatArray:
+    """``q`` with each quaternion's sign chosen to be closest to the one before."""
+    out = q.copy()
+    for i in range(1, out.shape[0]):
+        if float(out[i] @ out[i - 1]) < 0:
+            out[i] = -out[i]
+    return out
+
+
+def _weighted_quantile(values: FloatArray, weights: FloatArray, fraction: float) -> FloatArray:
+    """Per row of ``values`` (n, k): the least value ``v`` with weight of ``values ≤ v``
+    at least ``fraction`` of the total."""
+    order = np.argsort(values, axis=1, kind="stable")
+    sorted_values = np.take_along_axis(values, order, axis=1)
+    cum = np.cumsum(weights[order], axis=1) / weights.sum()
+    idx = np.argmax(cum >= fraction * (1 - 1e-12), axis=1)
+    return np.asarray(sorted_values[np.arange(values.shape[0]), idx], dtype=np.float64)
+
+
+def _spread(
+    mean: FloatArray, points: FloatArray, weights: FloatArray, coverage: float
+) -> tuple[FloatArray, FloatArray]:
+    """``points`` (n, k, d): per-coordinate weighted std and the covering tube radius."""
+    wn = weights / weights.sum()
+    diff = points - mean[:, np.newaxis, :]
+    std = np.sqrt(np.einsum("k,nkd->nd", wn, diff**2))
+    radius = _weighted_quantile(np.linalg.norm(diff, axis=2), weights, coverage)
+    return std, radius
+
+
+# --- the methods ---------------------------------------------------------------------------
+
+
+def _stretched(times: list[FloatArray], to: str) -> list[FloatArray]:
+    durations = np.array([float(t[-1]) for t in times])
+    if to == "longest":
+        target = float(durations.max())
+    elif to == "shortest":
+        target = float(durations[durations > 0].min()) if np.any(durations > 0) else 0.0
+    else:
+        target = float(durations[durations > 0].mean()) if np.any(durations > 0) else 0.0
+    # A member of one point has no duration to scale and stays at t = 0.
+    return [t * (target / d) if d > 0 else t for t, d in zip(times, durations, strict=True)]
+
+
+def _union(
+    m: _Members, times: list[FloatArray], coverage: float
+) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, FloatArray]:
+    grid = np.unique(np.concatenate(times))
+    # Times equal but for rounding (members' stamps made relative to their starts) are
+    # one time: a spacing below a nanosecond in a motion of seconds is noise.
+    if grid.size > 1:
+        close = np.diff(grid) <= 1e-9 * max(1.0, float(np.abs(grid).max()))
+        grid = grid[np.concatenate([[True], ~close])]
+    w = m.weights
+    # (n, k, d): each member at every time of the union; np.interp holds the end points.
+    points = np.stack(
+        [
+            np.column_stack([np.interp(grid, t, p[:, c]) for c in range(p.shape[1])])
+            for t, p in zip(times, m.positions, strict=True)
+        ],
+        axis=1,
+    )
+    mean = np.einsum("k,nkd->nd", w / w.sum(), points)
+    quats = None
+    if m.orientations is not None:
+        per_member = []
+        for t, q in zip(times, m.orientations, strict=True):
+            if t.shape[0] == 1:
+                per_member.append(np.repeat(q[:1], grid.shape[0], axis=0))
+                continue
+            inside = np.clip(grid, t[0], t[-1])
+            per_member.append(Slerp(t, Rotation.from_quat(q))(inside).as_quat())
+        quats = _consistent_signs(quaternion_mean(np.stack(per_member, axis=1), w))
+    std, radius = _spread(mean, points, w, coverage)
+    return grid, mean, quats, std, radius
+
+
+def _resample_index(points: FloatArray, n: int) -> FloatArray:
+    """``points`` resampled linearly over its index to ``n`` points."""
+    if points.shape[0] == n:
+        return points.copy()
+    src = np.linspace(0.0, 1.0, points.shape[0])
+    dst = np.linspace(0.0, 1.0, n)
+    return np.column_stack([np.interp(dst, src, points[:, c]) for c in range(points.shape[1])])
+
+
+def _medoid(m: _Members, band: int | None, dim_weights: Sequence[float] | None, n_jobs: int) -> int:
+    from robomem.metrics import cdist_dtw
+
+    costs = cdist_dtw(
+        m.positions,
+        sakoe_chiba_radius=band,
+        weights=dim_weights,
+        squared=True,
+        n_jobs=n_jobs or None,
+    )
+    return int(np.argmin(costs @ m.weights))
+
+
+def _dba(
+    m: _Members,
+    *,
+    length: int | str,
+    max_iter: int,
+    tol: float,
+    band: int | None,
+    dim_weights: Sequence[float] | None,
+    anchor_ends: bool,
+    coverage: float,
+    n_jobs: int,
+    warp: bool,
+) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, FloatArray, dict[str, Any]]:
+    w = m.weights
+    medoid = _medoid(m, band, dim_weights, n_jobs)
+    lengths = np.array([p.shape[0] for p in m.positions])
+    if isinstance(length, str):
+        if length == "medoid":
+            n = int(lengths[medoid])
+        elif length == "mean":
+            n = round(float(np.average(lengths, weights=w)))
+        elif length == "longest":
+            n = int(lengths.max())
+        else:
+            raise UsageError(
+                f"length must be 'medoid', 'mean', 'longest' or a number, not {length!r}"
+            )
+    else:
+        if isinstance(length, bool) or not isinstance(length, int | np.integer) or length < 1:
+            raise UsageError(f"length must be a positive integer, not {length!r}")
+        n = int(length)
+    init = np.ascontiguousarray(_resample_index(m.positions[medoid], n))
+    wn = w / w.sum()
+    anchors: dict[str, list[float] | None] = {"anchor_start": None, "anchor_end": None}
+    if anchor_ends:
+        anchors["anchor_start"] = [float(v) for v in wn @ np.stack([p[0] for p in m.positions])]
+        if n > 1:
+            anchors["anchor_end"] = [float(v) for v in wn @ np.stack([p[-1] for p in m.positions])]
+    bary, history, iterations, converged, paths = _core.dba(
+        m.positions,
+        init,
+        weights=w,
+        band=band,
+        dim_weights=None if dim_weights is None else [float(v) for v in dim_weights],
+        max_iter=max_iter,
+        tol=tol,
+        n_jobs=n_jobs,
+        **anchors,
+    )
+    d = bary.shape[1]
+    # Per member and barycenter point: the mean of its aligned points and times.
+    points = np.empty((n, len(m.positions), d))
+    t_al = np.empty((n, len(m.positions)))
+    q_al = None if m.orientations is None or warp else np.empty((n, len(m.positions), 4))
+    for k, path in enumerate(paths):
+        rows, cols = path[:, 0], path[:, 1]
+        counts = np.bincount(rows, minlength=n).astype(np.float64)
+        t_al[:, k] = np.bincount(rows, m.times[k][cols], minlength=n) / counts
+        if warp:
+            continue  # "warp" needs the clocks alone
+        for c in range(d):
+            points[:, k, c] = np.bincount(rows, m.positions[k][cols, c], minlength=n) / counts
+        if q_al is not None and m.orientations is not None:
+            # The member's orientations aligned to each point: a few neighbours, so the
+            # normalised sum of the sign-aligned quaternions (their chordal mean).
+            q = _consistent_signs(m.orientations[k])[cols]
+            sums = np.stack([np.bincount(rows, q[:, c], minlength=n) for c in range(4)], axis=1)
+            q_al[:, k] = sums / np.linalg.norm(sums, axis=1, keepdims=True)
+    times = t_al @ wn
+    info = {
+        "iterations": int(iterations),
+        "converged": bool(converged),
+        "history": [float(v) for v in history],
+        "medoid": m.ids[medoid],
+        "n_points": n,
+    }
+    if warp:
+        return (*_warped(m, t_al, coverage), info)
+    quats = None if q_al is None else _consistent_signs(quaternion_mean(q_al, w))
+    std, radius = _spread(bary, points, w, coverage)
+    # Points at one time are the same member points aligned twice: merge them, keeping
+    # the first (the last if the run ends the motion, so that its end stays).
+    keep = np.concatenate([[True], np.diff(times) > 0])
+    if n > 1 and not keep[-1]:
+        last_kept = np.flatnonzero(keep)[-1]
+        keep[last_kept] = last_kept == 0
+        keep[-1] = True
+    info["merged"] = int(n - keep.sum())
+    return (
+        times[keep],
+        bary[keep],
+        None if quats is None else quats[keep],
+        std[keep],
+        radius[keep],
+        info,
+    )
+
+
+def _runs_kept(t: FloatArray) -> npt.NDArray[np.bool_]:
+    """Of each run of equal values in the non-decreasing ``t``, the last, except that the
+    first run keeps its first: so that the first and the last points both stay.
+
+    >>> _runs_kept(np.array([0.0, 0.0, 1.0, 2.0, 2.0])).tolist()
+    [True, False, True, False, True]
+    """
+    keep = np.concatenate([np.diff(t) > 0, [True]])
+    end_of_first = int(np.argmax(keep))
+    if end_of_first > 0:
+        keep[end_of_first] = False
+        keep[0] = True
+    return keep
+
+
+def _warped(
+    m: _Members, aligned_times: FloatArray, coverage: float
+) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, FloatArray]:
+    """The members re-timed onto the common clock of their DBA alignment, then averaged
+    point-wise at the clock's times (see :func:`stereotype`, method ``"warp"``)."""
+    w = m.weights
+    wn = w / w.sum()
+    n, k_members = aligned_times.shape
+    durations = np.array([float(t[-1]) for t in m.times])
+    # Each member's clock: its mean aligned time at each barycenter point, from its own
+    # start to its own end; the common clock is their weighted mean.
+    clocks = aligned_times.copy()
+    clocks[0] = 0.0
+    if n > 1:
+        clocks[-1] = durations
+    common = np.maximum.accumulate(clocks @ wn)
+    grid = common[np.concatenate([[True], np.diff(common) > 0])]
+    d = m.positions[0].shape[1]
+    points = np.empty((grid.size, k_members, d))
+    per_member_q: list[FloatArray] = []
+    for k in range(k_members):
+        # The member's time → common time, through its clock (knots merged where the
+        # clock stands still, their common times averaged).
+        clock = clocks[:, k]
+        starts = np.flatnonzero(np.concatenate([[True], np.diff(clock) > 0]))
+        knots = clock[starts]
+        targets = np.add.reduceat(common, starts) / np.diff(np.append(starts, n))
+        retimed = (
+            np.interp(m.times[k], knots, targets) if knots.size > 1 else np.zeros_like(m.times[k])
+        )
+        keep = _runs_kept(retimed)
+        t, x = retimed[keep], m.positions[k][keep]
+        points[:, k, :] = np.column_stack([np.interp(grid, t, x[:, c]) for c in range(d)])
+        if m.orientations is not None:
+            q = m.orientations[k][keep]
+            if t.size == 1:
+                per_member_q.append(np.repeat(q, grid.size, axis=0))
+            else:
+                inside = np.clip(grid, t[0], t[-1])
+                per_member_q.append(Slerp(t, Rotation.from_quat(q))(inside).as_quat())
+    mean = np.einsum("k,nkd->nd", wn, points)
+    quats = None
+    if m.orientations is not None:
+        quats = _consistent_signs(quaternion_mean(np.stack(per_member_q, axis=1), w))
+    std, radius = _spread(mean, points, w, coverage)
+    return grid - grid[0], mean, quats, std, radius
+
+
+def stereotype(
+    members: Sequence[Member],
+    method: Method = DEFAULT_METHOD,
+    *,
+    times: Sequence[npt.ArrayLike] | None = None,
+    weights: npt.ArrayLike | None = None,
+    stretch_to: Literal["longest", "shortest", "mean"] = "longest",
+    length: int | Literal["medoid", "mean", "longest"] = "medoid",
+    max_iter: int = 30,
+    tol: float = 1e-5,
+    sakoe_chiba_radius: int | None = None,
+    dim_weights: Sequence[float] | None = None,
+    anchor_ends: bool = True,
+    coverage: float = 0.9,
+    n_jobs: int | None = None,
+) -> Stereotype:
+    """The stereotypical motion of ``members``.
+
+    Parameters
+    ----------
+    members : sequence of Trajectory or array_like of shape (n_points_i, d)
+        The motions to average (a cluster). Arrays take their times from ``times``.
+    method : {"union", "stretch", "dba", "warp"}
+        See the module docstring; the default is :data:`DEFAULT_METHOD`.
+    times : sequence of array_like, optional
+        For array members: each member's times (strictly increasing); by default the
+        point index ``0, 1, 2, …``.
+    weights : array_like of shape (n_members,), optional
+        Member weights (``≥ 0``, not all 0); by default all 1.
+    stretch_to : {"longest", "shortest", "mean"}
+        ``"stretch"`` only: the duration every member is scaled to.
+    length : int or {"medoid", "mean", "longest"}
+        ``"dba"`` and ``"warp"``: the number of points of the barycenter (before
+        merging points of equal time).
+    max_iter, tol : int, float
+        ``"dba"`` and ``"warp"``: at most ``max_iter`` rounds, stopping once the
+        objective improves by at most ``tol`` relative.
+    sakoe_chiba_radius, dim_weights : int or None, sequence of float or None
+        ``"dba"`` and ``"warp"``: the DTW Sakoe-Chiba radius and per-dimension weights
+        of the alignments (see :func:`robomem.metrics.dtw`).
+    anchor_ends : bool
+        ``"dba"`` and ``"warp"``: hold the barycenter's first and last points at the
+        members' mean first and last points (the ``"warp"`` average starts and ends
+        there in any case).
+    coverage : float
+        In ``(0, 1]``: the fraction of the members ``tube_radius`` covers.
+    n_jobs : int, optional
+        Threads for DBA's alignments (``None`` for one per core), ``"dba"`` and
+        ``"warp"``.
+
+    Returns
+    -------
+    Stereotype
+
+    Raises
+    ------
+    UsageError
+        No members, members of different dimensions, bad weights or times, an unknown
+        method or option.
+
+    Examples
+    --------
+    Two one-dimensional motions sampled at different times (the seed's example):
+
+    >>> a = np.array([[0.0], [2.0]])
+    >>> b = np.array([[0.0], [1.0], [4.0]])
+    >>> s = stereotype([a, b], "union", times=[[0.0, 2.0], [0.0, 1.0, 3.0]])
+    >>> s.times.tolist(), s.positions[:, 0].tolist()
+    ([0.0, 1.0, 2.0, 3.0], [0.0, 1.0, 2.25, 3.0])
+    """
+    if method not in _METHODS:
+        raise UsageError(f"method must be one of {', '.join(_METHODS)}, not {method!r}")
+    if stretch_to not in _STRETCH:
+        raise UsageError(f"stretch_to must be one of {', '.join(_STRETCH)}, not {stretch_to!r}")
+    if not (0.0 < coverage <= 1.0):
+        raise UsageError(f"coverage must be in (0, 1], not {coverage!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 0:
+        raise UsageError(f"max_iter must be an integer >= 0, not {max_iter!r}")
+    if not (np.isfinite(tol) and tol >= 0):
+        raise UsageError(f"tol must be a number >= 0, not {tol!r}")
+    m = _members(members, times, weights)
+    params: dict[str, Any] = {"method": method}
+    if method in ("dba", "warp"):
+        threads = 0 if n_jobs is None else int(n_jobs)
+        if threads < 0:
+            raise UsageError(f"n_jobs must be >= 1 or None, not {n_jobs!r}")
+        t, pos, quats, std, radius, info = _dba(
+            m,
+            length=length,
+            max_iter=max_iter,
+            tol=tol,
+            band=sakoe_chiba_radius,
+            dim_weights=dim_weights,
+            anchor_ends=anchor_ends,
+            coverage=coverage,
+            n_jobs=threads,
+            warp=method == "warp",
+        )
+        params.update(
+            length=length,
+            max_iter=max_iter,
+            tol=tol,
+            sakoe_chiba_radius=sakoe_chiba_radius,
+            dim_weights=None if dim_weights is None else list(dim_weights),
+            anchor_ends=anchor_ends,
+            **info,
+        )
+    else:
+        member_times = m.times if method == "union" else _stretched(m.times, stretch_to)
+        if method == "stretch":
+            params["stretch_to"] = stretch_to
+        t, pos, quats, std, radius = _union(m, member_times, coverage)
+    params["coverage"] = coverage
+    if weights is not None:
+        params["weights"] = [float(v) for v in m.weights]
+    return Stereotype(
+        times=t,
+        positions=pos,
+        orientations=quats,
+        std=std,
+        tube_radius=radius,
+        coverage=coverage,
+        member_ids=m.ids,
+        method=method,
+        params=params,
+        success_rate=m.success_rate,
+        frame=m.frame,
+        reference=m.reference,
+    )
+
+
+# --- post-processing ------------------------------------------------------------------------
+
+
+def _parts(motion: Stereotype | Trajectory) -> tuple[FloatArray, FloatArray]:
+    if not isinstance(motion, Stereotype | Trajectory):
+        raise UsageError(f"expected a Stereotype or a Trajectory, got {type(motion).__name__}")
+    return np.asarray(motion.times), np.asarray(motion.positions)
+
+
+def _with_report(
+    motion: Stereotype | Trajectory, report: dict[str, Any], **changes: Any
+) -> Stereotype | Trajectory:
+    if isinstance(motion, Stereotype):
+        return replace(motion, processing=(*motion.processing, report), **changes)
+    meta: dict[str, Any] = dict(motion.meta)
+    meta["processing"] = [*meta.get("processing", []), report]
+    return Trajectory(
+        changes.get("times", motion.times),
+        changes.get("positions", motion.positions),
+        changes.get("orientations", motion.orientations),
+        frame=motion.frame,
+        reference=motion.reference,
+        meta=meta,
+    )
+
+
+@overload
+def smooth(motion: Stereotype, lam: float | None = ...) -> Stereotype: ...
+@overload
+def smooth(motion: Trajectory, lam: float | None = ...) -> Trajectory: ...
+def smooth(motion: Stereotype | Trajectory, lam: float | None = None) -> Stereotype | Trajectory:
+    """``motion`` with its positions replaced by a smoothing spline of each coordinate.
+
+    Each coordinate ``x(t)`` becomes the cubic smoothing spline ``f`` minimising
+    ``Σ_i (x_i − f(t_i))² + lam · ∫ f''(t)² dt`` (:func:`scipy.interpolate.make_smoothing_spline`),
+    sampled at the same times: larger ``lam`` is smoother, in units of
+    ``seconds³``; ``None`` chooses ``lam`` by generalised cross-validation. Orientations
+    and times are kept. The report appended to ``processing`` (or to
+    ``meta["processing"]`` of a trajectory) gives ``lam`` and ``max_deviation``, the
+    largest distance from an original point to its smoothed one; a stereotype's
+    ``tube_radius`` grows by each point's deviation, so that it still covers its members.
+
+    Motions of fewer than 5 points are returned unchanged (a deviation of 0).
+    """
+    t, p = _parts(motion)
+    if lam is not None and not (np.isfinite(lam) and lam >= 0):
+        raise UsageError(f"lam must be a number >= 0 or None, not {lam!r}")
+    if t.shape[0] < 5:
+        report = {"step": "smooth", "lam": lam, "max_deviation": 0.0}
+        return _with_report(motion, report)
+    smoothed = np.column_stack(
+        [make_smoothing_spline(t, p[:, c], lam=lam)(t) for c in range(p.shape[1])]
+    )
+    deviation = np.linalg.norm(smoothed - p, axis=1)
+    report = {
+        "step": "smooth",
+        "lam": lam,
+        "max_deviation": float(deviation.max()),
+    }
+    changes: dict[str, Any] = {"positions": smoothed}
+    if isinstance(motion, Stereotype):
+        changes["tube_radius"] = motion.tube_radius + deviation
+    return _with_report(motion, report, **changes)
+
+
+def _segment_distances(p: FloatArray, a: int, b: int) -> FloatArray:
+    """Distances of ``p[a+1:b]`` to the segment ``p[a]``–``p[b]``."""
+    seg = p[b] - p[a]
+    rel = p[a + 1 : b] - p[a]
+    denom = float(seg @ seg)
+    u = np.zeros(rel.shape[0]) if denom == 0.0 else np.clip(rel @ seg / denom, 0.0, 1.0)
+    return np.asarray(np.linalg.norm(rel - u[:, np.newaxis] * seg, axis=1))
+
+
+def _synchronised_distances(t: FloatArray, p: FloatArray, a: int, b: int) -> FloatArray:
+    """Distances of ``p[a+1:b]`` to the chord's point at the same time."""
+    u = (t[a + 1 : b] - t[a]) / (t[b] - t[a])
+    on_chord = p[a] + u[:, np.newaxis] * (p[b] - p[a])
+    return np.asarray(np.linalg.norm(p[a + 1 : b] - on_chord, axis=1))
+
+
+def _rdp(t: FloatArray, p: FloatArray, tolerance: float, keep_timing: bool) -> FloatArray:
+    keep = np.zeros(p.shape[0], dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, p.shape[0] - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        dist = _synchronised_distances(t, p, a, b) if keep_timing else _segment_distances(p, a, b)
+        k = int(np.argmax(dist))
+        if dist[k] > tolerance:
+            split = a + 1 + k
+            keep[split] = True
+            stack.extend([(a, split), (split, b)])
+    return keep
+
+
+def _deviations(t: FloatArray, p: FloatArray, keep: FloatArray, keep_timing: bool) -> FloatArray:
+    kept = np.flatnonzero(keep)
+    out = np.zeros(p.shape[0])
+    for a, b in itertools.pairwise(kept):
+        if b - a >= 2:
+            out[a + 1 : b] = (
+                _synchronised_distances(t, p, a, b) if keep_timing else _segment_distances(p, a, b)
+            )
+    return out
+
+
+@overload
+def simplify(motion: Stereotype, tolerance: float, *, keep_timing: bool = ...) -> Stereotype: ...
+@overload
+def simplify(motion: Trajectory, tolerance: float, *, keep_timing: bool = ...) -> Trajectory: ...
+def simplify(
+    motion: Stereotype | Trajectory, tolerance: float, *, keep_timing: bool = False
+) -> Stereotype | Trajectory:
+    """``motion`` with the points Ramer-Douglas-Peucker can drop within ``tolerance``.
+
+    The first and last points are kept; between two kept points, the point farthest from
+    the segment joining them is kept if it is farther than ``tolerance`` (in the units of
+    the positions, metres for trajectories), recursively. With ``keep_timing`` the
+    distance of a point is instead to where the segment is *at the point's time*
+    (moving at constant speed from one kept point to the next; the synchronised
+    Euclidean distance of top-down time-ratio simplification), so that following the
+    simplified motion in time stays within ``tolerance`` of the original at every one
+    of its times, not just along the path.
+
+    The report appended to ``processing`` (or ``meta["processing"]``) gives the
+    tolerance, the points kept out of how many, and ``max_deviation``, the largest
+    distance (by the same measure) from a dropped point to the simplified motion.
+    """
+    t, p = _parts(motion)
+    if not (np.isfinite(tolerance) and tolerance >= 0):
+        raise UsageError(f"tolerance must be a number >= 0, not {tolerance!r}")
+    keep = _rdp(t, p, float(tolerance), keep_timing) if p.shape[0] > 2 else np.ones(len(t), bool)
+    deviation = _deviations(t, p, keep, keep_timing)
+    report = {
+        "step": "simplify",
+        "tolerance": float(tolerance),
+        "keep_timing": keep_timing,
+        "points": int(keep.sum()),
+        "of": int(p.shape[0]),
+        "max_deviation": float(deviation.max()) if deviation.size else 0.0,
+    }
+    changes: dict[str, Any] = {"times": t[keep], "positions": p[keep]}
+    if motion.orientations is not None:
+        changes["orientations"] = motion.orientations[keep]
+    if isinstance(motion, Stereotype):
+        changes["std"] = motion.std[keep]
+        changes["tube_radius"] = motion.tube_radius[keep]
+    return _with_report(motion, report, **changes)
