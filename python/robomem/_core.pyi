@@ -165,3 +165,64 @@ def dba(
 ) -> tuple[
     npt.NDArray[np.float64], npt.NDArray[np.float64], int, bool, list[npt.NDArray[np.int64]]
 ]: ...
+
+# --- Serial-chain kinematics (crates/robomem-py/src/kinematics.rs) ---
+
+__all__ += ["KinematicChain"]
+
+@final
+class KinematicChain:
+    """A serial chain of joints from a base frame to a tool frame."""
+
+    def __new__(
+        cls,
+        names: list[str],
+        kinds: list[str],
+        origins: npt.NDArray[np.float64],
+        axes: npt.NDArray[np.float64],
+        limits: npt.NDArray[np.float64],
+        tool: npt.NDArray[np.float64],
+    ) -> KinematicChain: ...
+    @property
+    def dof(self) -> int: ...
+    @property
+    def joint_names(self) -> list[str]: ...
+    @property
+    def lower(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def upper(self) -> npt.NDArray[np.float64]: ...
+    def fk(self, joints: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]: ...
+    def jacobian(self, joints: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]: ...
+    def solve(
+        self,
+        position: npt.NDArray[np.float64],
+        orientation: npt.NDArray[np.float64] | None,
+        seed: npt.NDArray[np.float64],
+        *,
+        tolerance: float,
+        orientation_tolerance: float,
+        orientation_weight: float,
+        damping: float,
+        max_iter: int,
+        restarts: int,
+        rng_seed: int = 0,
+    ) -> tuple[npt.NDArray[np.float64], bool, float, float, int]: ...
+    def solve_path(
+        self,
+        positions: npt.NDArray[np.float64],
+        orientations: npt.NDArray[np.float64] | None,
+        seed: npt.NDArray[np.float64],
+        *,
+        tolerance: float,
+        orientation_tolerance: float,
+        orientation_weight: float,
+        damping: float,
+        max_iter: int,
+        restarts: int,
+        rng_seed: int = 0,
+    ) -> tuple[
+        npt.NDArray[np.float64],
+        npt.NDArray[np.bool_],
+        npt.NDArray[np.float64],
+        npt.NDArray[np.float64],
+    ]: ...

@@ -5,7 +5,8 @@
 //! - [`tf`]: the time-indexed transform tree and lookups through it;
 //! - [`tfjson`]: the reader of mongoexport `tf.json` logs;
 //! - [`dtw`]: exact dynamic time warping of multivariate series;
-//! - [`dba`]: DTW barycenter averaging of a set of series.
+//! - [`dba`]: DTW barycenter averaging of a set of series;
+//! - [`kinematics`]: serial chains: forward kinematics, Jacobian, damped least-squares IK.
 
 pub mod bounds;
 pub mod cdist;
@@ -13,6 +14,7 @@ pub mod dba;
 pub mod dtw;
 pub mod dtw_lanes;
 pub mod error;
+pub mod kinematics;
 pub mod neighbors;
 pub mod records;
 pub mod se3;

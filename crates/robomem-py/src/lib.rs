@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 mod average;
 mod dtw;
 mod errors;
+mod kinematics;
 mod tf;
 
 #[pymodule]
@@ -21,5 +22,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dtw::cdist_dtw_scalar, m)?)?;
     m.add_function(wrap_pyfunction!(dtw::dtw_neighbors, m)?)?;
     m.add_function(wrap_pyfunction!(average::dba, m)?)?;
+    m.add_class::<kinematics::PyChain>()?;
     Ok(())
 }
