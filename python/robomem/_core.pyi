@@ -6,6 +6,7 @@ import numpy as np
 import numpy.typing as npt
 
 __all__ = [
+    "KinematicChain",
     "TransformBuffer",
     "TransformRecords",
     "__version__",
@@ -167,8 +168,6 @@ def dba(
 ]: ...
 
 # --- Serial-chain kinematics (crates/robomem-py/src/kinematics.rs) ---
-
-__all__ += ["KinematicChain"]
 
 @final
 class KinematicChain:
