@@ -212,6 +212,205 @@ class Stereotype:
             },
         )
 
+    def to_dict(self) -> dict[str, Any]:
+        """The stereotype as plain JSON values, for :meth:`from_dict` to read back.
+
+        Arrays become nested lists of floats (``positions`` a list of ``n`` rows of
+        ``d`` numbers), ``orientations`` is ``None`` or ``n`` rows of 4, the mappings of
+        ``params`` and ``processing`` become dicts. JSON (``json.dumps``) then carries
+        every float exactly, so ``from_dict(json.loads(json.dumps(s.to_dict())))``
+        equals ``s`` bit for bit; tuples inside ``params`` come back as lists.
+
+        Raises
+        ------
+        UsageError
+            An array holds NaN or infinity, or ``params`` / ``processing`` hold
+            something JSON cannot carry exactly (named, e.g. ``params['weights'][2]``).
+
+        Examples
+        --------
+        >>> s = stereotype([np.zeros((2, 3)), np.ones((2, 3))], "union")
+        >>> d = s.to_dict()
+        >>> d["positions"], d["member_ids"]
+        ([[0.5, 0.5, 0.5], [0.5, 0.5, 0.5]], ['0', '1'])
+        >>> Stereotype.from_dict(d).positions.tolist() == s.positions.tolist()
+        True
+        """
+
+        def plain(value: Any, where: str) -> Any:
+            if value is None or isinstance(value, bool | str):
+                return value
+            if isinstance(value, int | np.integer):
+                return int(value)
+            if isinstance(value, float | np.floating):
+                if not np.isfinite(value):
+                    raise UsageError(f"{where} is {value!r}: JSON holds finite numbers only")
+                return float(value)
+            if isinstance(value, Mapping):
+                out: dict[str, Any] = {}
+                for key, item in value.items():
+                    if not isinstance(key, str):
+                        raise UsageError(f"{where} has the key {key!r}: JSON keys are strings")
+                    out[key] = plain(item, f"{where}[{key!r}]")
+                return out
+            if isinstance(value, list | tuple):
+                return [plain(item, f"{where}[{i}]") for i, item in enumerate(value)]
+            raise UsageError(
+                f"{where} is of type {type(value).__qualname__}, which JSON cannot carry "
+                "(use dict, list, str, int, float, bool or None)"
+            )
+
+        def rows(name: str) -> Any:
+            array = getattr(self, name)
+            if array is None:
+                return None
+            if not np.all(np.isfinite(array)):
+                raise UsageError(f"{name} holds NaN or infinity: JSON holds finite numbers only")
+            return np.asarray(array, dtype=np.float64).tolist()
+
+        return {
+            "times": rows("times"),
+            "positions": rows("positions"),
+            "orientations": rows("orientations"),
+            "std": rows("std"),
+            "tube_radius": rows("tube_radius"),
+            "coverage": plain(self.coverage, "coverage"),
+            "member_ids": [str(m) for m in self.member_ids],
+            "method": self.method,
+            "params": plain(self.params, "params"),
+            "success_rate": plain(self.success_rate, "success_rate"),
+            "frame": self.frame,
+            "reference": self.reference,
+            "processing": plain(list(self.processing), "processing"),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Any, *, source: str | None = None, location: str = "$") -> Stereotype:
+        """The stereotype that :meth:`to_dict` made ``data`` from, validated.
+
+        Parameters
+        ----------
+        data : mapping
+            Plain JSON values: the keys :meth:`to_dict` writes (``orientations``,
+            ``params``, ``success_rate``, ``frame``, ``reference`` and ``processing``
+            may be left out; no other key is allowed).
+        source : str, optional
+            The file ``data`` came from, for error messages.
+        location : str
+            Where ``data`` sits in it, as a JSON path (``$.motions[3].stereotype``);
+            errors name the element below it, e.g. ``$.motions[3].stereotype.times[7]``.
+
+        Raises
+        ------
+        RecordError
+            A missing or unknown key, a value of the wrong type, an array of the wrong
+            shape or holding something other than finite numbers, times that do not
+            strictly increase, points counts that disagree. The error's ``location``
+            is the JSON path of the element.
+        """
+        from robomem.errors import RecordError
+
+        def fail(where: str, message: str) -> RecordError:
+            return RecordError(message, source=source, location=where)
+
+        def number(value: Any, where: str) -> float:
+            if type(value) is float or type(value) is int:  # not bool, not str
+                out = float(value)
+                if np.isfinite(out):
+                    return out
+            raise fail(where, f"expected a finite number, got {value!r}")
+
+        def vector(value: Any, where: str) -> FloatArray:
+            if not isinstance(value, list):
+                raise fail(where, f"expected an array of numbers, got {type(value).__name__}")
+            return np.array([number(v, f"{where}[{i}]") for i, v in enumerate(value)])
+
+        def matrix(value: Any, where: str, width: int | None) -> FloatArray:
+            if not isinstance(value, list) or not value:
+                raise fail(where, "expected a non-empty array of arrays of numbers")
+            first = value[0]
+            expected = width if width is not None else len(first) if isinstance(first, list) else 0
+            out = []
+            for i, row in enumerate(value):
+                if not isinstance(row, list) or len(row) != expected or not row:
+                    what = f"{expected} numbers" if expected else "numbers"
+                    raise fail(f"{where}[{i}]", f"expected an array of {what}, got {row!r:.60}")
+                out.append([number(v, f"{where}[{i}][{j}]") for j, v in enumerate(row)])
+            return np.array(out, dtype=np.float64)
+
+        def text(value: Any, where: str) -> str:
+            if not isinstance(value, str):
+                raise fail(where, f"expected a string, got {value!r:.60}")
+            return value
+
+        def obj(value: Any, where: str) -> dict[str, Any]:
+            if not isinstance(value, Mapping):
+                raise fail(where, f"expected a JSON object, got {type(value).__name__}")
+            return dict(value)
+
+        d = obj(data, location)
+        required = ("times", "positions", "std", "tube_radius", "coverage", "member_ids", "method")
+        optional = ("orientations", "params", "success_rate", "frame", "reference", "processing")
+        for key in required:
+            if key not in d:
+                raise fail(location, f"the stereotype has no {key!r}")
+        unknown = sorted(set(d) - set(required) - set(optional))
+        if unknown:
+            raise fail(f"{location}.{unknown[0]}", f"unknown key (expected {', '.join(required)})")
+        at = {key: f"{location}.{key}" for key in (*required, *optional)}
+        times = vector(d["times"], at["times"])
+        n = times.shape[0]
+        if n == 0:
+            raise fail(at["times"], "a stereotype has at least one point")
+        bad = np.flatnonzero(np.diff(times) <= 0)
+        if bad.size:
+            raise fail(f"{at['times']}[{bad[0] + 1}]", "times must strictly increase")
+        positions = matrix(d["positions"], at["positions"], None)
+        dims = positions.shape[1]
+        arrays: dict[str, FloatArray | None] = {
+            "positions": positions,
+            "orientations": None,
+            "std": matrix(d["std"], at["std"], dims),
+            "tube_radius": vector(d["tube_radius"], at["tube_radius"]),
+        }
+        if d.get("orientations") is not None:
+            arrays["orientations"] = matrix(d["orientations"], at["orientations"], 4)
+        for key, array in arrays.items():
+            if array is not None and array.shape[0] != n:
+                raise fail(at[key], f"has {array.shape[0]} points, times has {n}")
+        coverage = number(d["coverage"], at["coverage"])
+        if not 0.0 < coverage <= 1.0:
+            raise fail(at["coverage"], f"expected a number in (0, 1], got {coverage!r}")
+        ids = d["member_ids"]
+        if not isinstance(ids, list):
+            raise fail(at["member_ids"], "expected an array of strings")
+        member_ids = tuple(text(v, f"{at['member_ids']}[{i}]") for i, v in enumerate(ids))
+        success = d.get("success_rate")
+        if success is not None:
+            success = number(success, at["success_rate"])
+            if not 0.0 <= success <= 1.0:
+                raise fail(
+                    at["success_rate"], f"expected null or a number in [0, 1], got {success}"
+                )
+        steps = d.get("processing", [])
+        if not isinstance(steps, list):
+            raise fail(at["processing"], "expected an array of objects")
+        return cls(
+            times=times,
+            positions=positions,
+            orientations=arrays["orientations"],
+            std=np.asarray(arrays["std"]),
+            tube_radius=np.asarray(arrays["tube_radius"]),
+            coverage=coverage,
+            member_ids=member_ids,
+            method=text(d["method"], at["method"]),
+            params=obj(d.get("params", {}), at["params"]),
+            success_rate=success,
+            frame=text(d.get("frame", ""), at["frame"]),
+            reference=text(d.get("reference", ""), at["reference"]),
+            processing=tuple(obj(step, f"{at['processing']}[{i}]") for i, step in enumerate(steps)),
+        )
+
     def __repr__(self) -> str:
         return (
             f"Stereotype({self.method}, {len(self)} points, {self.duration:.3f} s, "

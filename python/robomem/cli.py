@@ -500,6 +500,266 @@ def simulate(
     _run(body)
 
 
+# --- learn and recall --------------------------------------------------------------------
+
+
+class MethodChoice(StrEnum):
+    """How a cluster is averaged (robomem.average.stereotype)."""
+
+    union = "union"
+    stretch = "stretch"
+    dba = "dba"
+    warp = "warp"
+
+
+class ClustererChoice(StrEnum):
+    """How a group of episodes is clustered by shape."""
+
+    hdbscan = "hdbscan"
+    dbscan = "dbscan"
+
+
+class LearnOutcomeChoice(StrEnum):
+    """Which episodes to learn from."""
+
+    succeeded = "succeeded"
+    failed = "failed"
+    any = "any"
+
+
+@app.command("learn")
+def learn_command(
+    episodes: Annotated[
+        Path, typer.Argument(help="An episode store folder (as `robomem ingest -o` writes).")
+    ],
+    kb: Annotated[Path, typer.Option("--kb", help="The motion KB, a SQLite file (created).")],
+    task: Annotated[
+        str | None, typer.Option(help="Only this task kind (taskContext), e.g. GRASP.")
+    ] = None,
+    frame: Annotated[str | None, typer.Option(help="Only episodes of this moving frame.")] = None,
+    reference: Annotated[
+        str | None, typer.Option(help="Only episodes in this reference frame.")
+    ] = None,
+    robot: Annotated[str, typer.Option(help="The robot to store the motions under.")] = "",
+    method: Annotated[MethodChoice, typer.Option(help="How a cluster is averaged.")] = (
+        MethodChoice.warp
+    ),
+    clusterer: Annotated[ClustererChoice, typer.Option(help="How a group is clustered.")] = (
+        ClustererChoice.hdbscan
+    ),
+    min_cluster_size: Annotated[
+        int, typer.Option(help="The fewest episodes a cluster has.", min=2)
+    ] = 3,
+    outcome: Annotated[
+        LearnOutcomeChoice, typer.Option(help="Learn from episodes of this outcome.")
+    ] = LearnOutcomeChoice.succeeded,
+) -> None:
+    """Learn stereotypical motions from an episode store into a motion KB.
+
+    Episodes are grouped by task kind, frame and reference, each group clustered by
+    shape (DTW; noise is not averaged) and each cluster averaged into one stereotype,
+    stored in its own transaction: a line is printed for each once it is committed.
+    """
+    from robomem.kb import MotionKB, StoredMotion, learn
+
+    def body() -> None:
+        with MotionKB(kb) as motions, _progress() as bar:
+            job = bar.add_task("learning", total=None)
+
+            def stored(motion: StoredMotion, label: int, members: int) -> None:
+                st = motion.stereotype
+                _out.print(
+                    f"stored motion {motion.id}: {motion.task}, {motion.frame} in "
+                    f"{motion.reference}, cluster {label} of {members} episodes, "
+                    f"{len(st)} points, Δ {st.delta:.3f} m"
+                )
+                _out.file.flush()
+
+            report = learn(
+                episodes,
+                motions,
+                task=task,
+                frame=frame,
+                reference=reference,
+                robot=robot,
+                method=method.value,
+                clusterer=clusterer.value,
+                min_cluster_size=min_cluster_size,
+                outcome=outcome.value,
+                on_stored=stored,
+                on_group=lambda _: bar.advance(job),
+                on_groups=lambda n: bar.update(job, total=n),
+            )
+            total = len(motions)
+        ignored = ", ".join(f"{n} {why}" for why, n in sorted(report.ignored.items()))
+        if not report.groups:
+            raise UsageError(
+                f"{episodes}: no episode to learn from"
+                + (f" (left out: {ignored})" if ignored else "")
+            )
+        table = Table(
+            "task", "frame", "reference", "episodes", "clusters", "noise", "stored", title="learned"
+        )
+        for g in report.groups:
+            table.add_row(
+                g.task,
+                g.frame,
+                g.reference,
+                str(g.episodes),
+                str(g.clusters),
+                str(g.noise),
+                ", ".join(map(str, g.stored)) or (g.skipped or "-"),
+            )
+        _out.print(table)
+        _out.print(f"stored {len(report.stored)} motions in {kb} ({total} in all)")
+        if ignored:
+            _err.print(f"left out: {ignored}", highlight=False)
+
+    _run(body)
+
+
+def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
+    c, m, st = item.candidate, item.candidate.motion, item.motion
+    record: dict[str, Any] = {
+        "rank": rank,
+        "id": m.id,
+        "score": c.score,
+        "delta": c.delta,
+        "delta_difference": c.delta_difference,
+        "start_distance": c.start_distance,
+        "end_distance": c.end_distance,
+        "task": m.task,
+        "frame": m.frame,
+        "reference": m.reference,
+        "robot": m.robot,
+        "method": st.method,
+        "member_ids": list(st.member_ids),
+        "success_rate": st.success_rate,
+        "sources": list(m.sources),
+        "created": m.created.isoformat(),
+        "path": {
+            "times": st.times.tolist(),
+            "positions": st.positions.tolist(),
+            "orientations": None if st.orientations is None else st.orientations.tolist(),
+        },
+    }
+    if item.check is not None:
+        record["check"] = {
+            "accepted": bool(item.check.accepted),
+            "unreachable_fraction": float(item.check.unreachable_fraction),
+            "in_collision": int(item.check.in_collision),
+        }
+    return record
+
+
+@app.command("recall")
+def recall_command(
+    kb: Annotated[Path, typer.Option("--kb", help="The motion KB (SQLite file).")],
+    start: Annotated[
+        tuple[float, float, float], typer.Option(help="Where the motion starts: X Y Z.")
+    ],
+    goal: Annotated[tuple[float, float, float], typer.Option(help="Where it ends: X Y Z.")],
+    task: Annotated[str, typer.Option(help="The task kind, e.g. GRASP.")],
+    frame: Annotated[str, typer.Option(help="The moving frame, e.g. panda_hand.")],
+    reference: Annotated[
+        str | None, typer.Option(help="The reference frame (default: any).")
+    ] = None,
+    robot: Annotated[str | None, typer.Option(help="The robot (default: any).")] = None,
+    rotate: Annotated[
+        bool, typer.Option("--rotate", help="Rotate to the new direction, then blend.")
+    ] = False,
+    eps_delta: Annotated[
+        float, typer.Option(help="Tolerance on |Δ − Δ'| in metres (Δ = |goal − start|).", min=0)
+    ] = 0.05,
+    limit: Annotated[int, typer.Option(help="At most this many candidates.", min=1)] = 5,
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object, full precision.")] = (
+        False
+    ),
+) -> None:
+    """Recall the stored motions that fit a move from START to GOAL, adapted to them.
+
+    Candidates are the motions under the key that cover about the same distance
+    (|Δ − Δ'| ≤ eps), ranked by |s' − start| + |e' − goal|; each is moved onto START and
+    GOAL. Prints the candidates and the best one's adapted path (t x y z qx qy qz qw);
+    --json prints every candidate with its adapted path.
+    """
+    from robomem.kb import MotionKB
+    from robomem.recall import recall
+
+    def body() -> None:
+        s, g = np.array(start, dtype=np.float64), np.array(goal, dtype=np.float64)
+        with MotionKB(kb, readonly=True) as motions:
+            found = recall(
+                motions,
+                s,
+                g,
+                task=task,
+                frame=frame,
+                reference=reference,
+                robot=robot,
+                eps_delta=eps_delta,
+                limit=limit,
+                rotate=rotate,
+            )
+        delta = float(np.linalg.norm(g - s))
+        if as_json:
+            out = {
+                "task": task,
+                "frame": frame,
+                "reference": reference,
+                "robot": robot,
+                "start": s.tolist(),
+                "goal": g.tolist(),
+                "delta": delta,
+                "eps_delta": eps_delta,
+                "rotate": rotate,
+                "candidates": [_recalled_record(k, r) for k, r in enumerate(found, 1)],
+                "discarded": [_recalled_record(0, r) for r in found.discarded],
+            }
+            print(json.dumps(out, allow_nan=False))
+            return
+        if not found:
+            _out.print(
+                f"no stored motion of {task}, {frame} covers Δ {delta:.3f} m within {eps_delta} m"
+            )
+            return
+        _out.print(
+            f"{len(found)} candidates for {task}, {frame} (Δ {delta:.4f} m, eps {eps_delta} m):"
+        )
+        header = ["rank", "id", "score", "delta", "|Δ-Δ'|", "start", "end", "points", "method"]
+        rows = []
+        for k, item in enumerate(found, 1):
+            c, st = item.candidate, item.motion
+            rows.append(
+                [
+                    str(k),
+                    str(c.id),
+                    f"{c.score:.4f}",
+                    f"{c.delta:.4f}",
+                    f"{c.delta_difference:.4f}",
+                    f"{c.start_distance:.4f}",
+                    f"{c.end_distance:.4f}",
+                    str(len(st)),
+                    st.method,
+                ]
+            )
+        sys.stdout.flush()
+        _print_columns(header, rows)
+        for item in found:
+            ids = item.motion.member_ids
+            print(f"members of {item.candidate.id} ({len(ids)}): {', '.join(ids)}")
+        best = found[0].motion
+        _out.print(f"adapted path of motion {found[0].candidate.id} ({len(best)} points):")
+        q = best.orientations
+        lines = ["t x y z" + (" qx qy qz qw" if q is not None else "")]
+        for i, (t, p) in enumerate(zip(best.times, best.positions, strict=True)):
+            values = [*p, *(q[i] if q is not None else ())]
+            lines.append(" ".join([f"{t:.6f}", *(f"{v:.6f}" for v in values)]))
+        sys.stdout.write("\n".join(lines) + "\n")
+
+    _run(body)
+
+
 def main() -> None:
     """Entry point of the ``robomem`` script."""
     np.set_printoptions(precision=6, suppress=True)

@@ -1,0 +1,1581 @@
+"""The motion knowledge base: stereotypes remembered in one SQLite file, and recalled.
+
+A :class:`MotionKB` is an embedded SQLite database (the standard library's
+:mod:`sqlite3`; nothing to install, nothing to run). It stores
+:class:`~robomem.average.Stereotype` values with their provenance (the member ids and
+the parameters are the stereotype's own; the source logs and the time it was stored are
+kept beside it), keyed by
+
+- ``task``: the task kind, e.g. ``GRASP``;
+- ``frame``: the moving frame, e.g. ``panda_hand``;
+- ``reference``: the frame its positions are in, e.g. ``panda_link0``;
+- ``robot``: which robot, a free string (``""`` when it does not matter).
+
+**The file.** Journal mode WAL (one writer and any number of readers at once, in any
+number of processes; a reader sees each write completely or not at all) and
+``synchronous=FULL`` (a write that returned survives a crash of the process or of the
+machine). Every write (:meth:`MotionKB.add`, :meth:`~MotionKB.add_many`,
+:meth:`~MotionKB.delete`, :meth:`~MotionKB.import_json`) is one transaction: a process
+killed in the middle of one leaves the file as it was before it. Writers wait up to
+``timeout`` seconds for each other.
+
+**Schema** (``PRAGMA user_version`` is its version, :data:`SCHEMA_VERSION`):
+
+=============== ====================================================================
+table           content
+=============== ====================================================================
+``kb_info``     ``format`` = ``robomem-motion-kb``, ``created`` (ISO 8601, UTC)
+``migrations``  one row per schema version applied: version, description, when
+``motions``     one row per stereotype (below); index on
+                ``(task, frame, reference, robot, delta)``
+=============== ====================================================================
+
+A row of ``motions``: ``id`` (never reused), the four key columns, ``delta``
+(``|end − start|``), the start and end points (``start_x`` … ``end_z``, for the query),
+``n_points``, ``n_members``, ``method``, ``success_rate``, ``created`` (ISO 8601, UTC),
+``sources`` (a JSON array of strings), ``info`` (JSON: the stereotype's ``coverage``,
+``member_ids``, ``method``, ``params``, ``success_rate``, ``frame``, ``reference`` and
+``processing``), and the arrays ``times`` (n), ``positions`` (n × 3), ``orientations``
+(n × 4, or NULL), ``std`` (n × 3) and ``tube_radius`` (n) as BLOBs of little-endian
+IEEE-754 doubles, row-major, their shapes given by ``n_points``. A stereotype comes back
+bit for bit (``-0.0`` included), its arrays read-only; ``params`` and ``processing`` come
+back equal, with tuples as lists. Stereotypes are 3-D (positions of a frame in a
+reference frame).
+
+Opening a file runs the migrations from its version up to :data:`SCHEMA_VERSION` in one
+transaction (a new or empty file starts at version 0); a file of a *newer* version, a
+file that is not SQLite, or a SQLite database that is not a motion KB is a
+:class:`~robomem.errors.StoreError` naming it. A read-only KB (``readonly=True``) never
+writes, so it must already be at this version.
+
+**The query** (:meth:`MotionKB.query`): given a start ``s`` and a goal ``g``, with
+``Δ = |g − s|``, the *candidates* are the stereotypes under the key whose own
+``Δ' = |e' − s'|`` satisfies ``|Δ − Δ'| ≤ eps_delta`` (the seed's first step: motions
+that cover about the same distance), ranked by the score
+
+    ``score = |s' − s| + |e' − g|``   (Euclidean, metres; lower is better)
+
+of how well their start and end match the given ones; ties go to the smaller
+``|Δ − Δ'|``, then to the smaller id (the motion stored first). At most ``limit`` come
+back. For the query the KB keeps, per ``(task, frame)``, the ``Δ'`` of every stereotype
+sorted (with their ids, starts and ends) in memory, loaded on the first query and again
+only after the file changed (``PRAGMA data_version``, or a write through this object);
+the candidates are a bisected slice of it, so a query costs ``O(log N + C)`` for ``N``
+stored and ``C`` candidates, and only the arrays of the ``limit`` returned are read from
+the file. Lengths are computed as ``sqrt((x² + y²) + z²)`` in that order, so that any
+implementation doing the same gets the same ranking bit for bit.
+
+**JSON** (:meth:`MotionKB.export_json`, :meth:`MotionKB.import_json`): an object
+``{"format": "robomem-motion-kb", "version": 1, "motions": [...]}``, each motion
+``{"id", "task", "frame", "reference", "robot", "created", "sources", "stereotype"}``
+with the stereotype as :meth:`~robomem.average.Stereotype.to_dict` writes it. Importing
+validates the whole file before writing anything (errors name the JSON path of the bad
+element, e.g. ``$.motions[3].stereotype.times[7]``), keeps ``created`` and gives new
+ids.
+
+:func:`learn` fills a KB from an episode store: episodes grouped by task kind, frame and
+reference, clustered by shape, each cluster averaged into a stereotype and stored.
+"""
+
+from __future__ import annotations
+
+import builtins
+import json
+import math
+import os
+import sqlite3
+import uuid
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, Literal, NotRequired, Required, TypedDict
+
+import numpy as np
+import numpy.typing as npt
+
+from robomem.average import Stereotype
+from robomem.errors import (
+    FormatError,
+    RecordError,
+    SourceNotFoundError,
+    StoreError,
+    UsageError,
+)
+from robomem.model import Trajectory
+
+__all__ = [
+    "EXPORT_VERSION",
+    "KB_FORMAT",
+    "SCHEMA_VERSION",
+    "Candidate",
+    "LearnReport",
+    "LearnedGroup",
+    "MotionEntry",
+    "MotionKB",
+    "MotionSummary",
+    "StoredMotion",
+    "UnknownKeyError",
+    "learn",
+    "task_kind",
+]
+
+KB_FORMAT = "robomem-motion-kb"
+"""The ``format`` entry of ``kb_info`` and of exported JSON."""
+
+SCHEMA_VERSION = 1
+"""The schema version this module writes, and the newest it opens."""
+
+EXPORT_VERSION = 1
+"""The ``version`` of the JSON that :meth:`MotionKB.export_json` writes."""
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+
+_SQLITE_HEADER = b"SQLite format 3\x00"
+
+
+class UnknownKeyError(UsageError):
+    """A query for a task kind, frame, reference or robot under which nothing is stored."""
+
+
+# --- values ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class StoredMotion:
+    """A stereotype as the KB holds it.
+
+    Attributes
+    ----------
+    id : int
+        Its row id, never reused.
+    task, frame, reference, robot : str
+        Its key.
+    stereotype : Stereotype
+        The motion, as it was stored (bit for bit).
+    sources : tuple of str
+        The logs its members came from.
+    created : datetime
+        When it was stored (UTC).
+    """
+
+    id: int
+    task: str
+    frame: str
+    reference: str
+    robot: str
+    stereotype: Stereotype
+    sources: tuple[str, ...]
+    created: datetime
+
+    def __repr__(self) -> str:
+        return (
+            f"StoredMotion({self.id}, {self.task!r}, {self.frame!r} in {self.reference!r}"
+            f"{f', robot {self.robot!r}' if self.robot else ''}, {self.stereotype!r})"
+        )
+
+
+@dataclass(frozen=True)
+class MotionSummary:
+    """What :meth:`MotionKB.list` says of a stored motion, without reading its arrays."""
+
+    id: int
+    task: str
+    frame: str
+    reference: str
+    robot: str
+    delta: float
+    start: tuple[float, float, float]
+    end: tuple[float, float, float]
+    n_points: int
+    n_members: int
+    method: str
+    success_rate: float | None
+    created: datetime
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """A stored motion that a query found.
+
+    Attributes
+    ----------
+    motion : StoredMotion
+        The motion, with its arrays.
+    score : float
+        ``start_distance + end_distance`` (lower is better).
+    delta : float
+        The stored motion's ``|end − start|``.
+    delta_difference : float
+        ``|Δ − delta|`` for the query's ``Δ = |goal − start|``.
+    start_distance, end_distance : float
+        ``|s' − start|`` and ``|e' − goal|``.
+    """
+
+    motion: StoredMotion
+    score: float
+    delta: float
+    delta_difference: float
+    start_distance: float
+    end_distance: float
+
+    @property
+    def id(self) -> int:
+        """The stored motion's id."""
+        return self.motion.id
+
+
+class MotionEntry(TypedDict):
+    """One motion for :meth:`MotionKB.add_many`: the arguments of :meth:`MotionKB.add`."""
+
+    stereotype: Required[Stereotype]
+    task: Required[str]
+    frame: Required[str]
+    reference: Required[str]
+    robot: NotRequired[str]
+    sources: NotRequired[Sequence[str]]
+
+
+@dataclass(frozen=True)
+class _Row:
+    """A motion checked and encoded, ready to insert."""
+
+    task: str
+    frame: str
+    reference: str
+    robot: str
+    delta: float
+    start: tuple[float, float, float]
+    end: tuple[float, float, float]
+    n_points: int
+    n_members: int
+    method: str
+    success_rate: float | None
+    created: str
+    sources: str
+    info: str
+    blobs: tuple[bytes, bytes, bytes | None, bytes, bytes]
+
+
+@dataclass(frozen=True)
+class _KeyIndex:
+    """The motions of one key, sorted by (delta, id)."""
+
+    delta: FloatArray
+    ids: IntArray
+    points: FloatArray  # (6, k): the rows start x, y, z and end x, y, z, each contiguous
+
+
+# --- helpers -----------------------------------------------------------------------------
+
+
+def _norm3(v: FloatArray) -> FloatArray:
+    """``sqrt((x² + y²) + z²)`` along the last axis, in exactly that order."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return np.asarray(np.sqrt((x * x + y * y) + z * z), dtype=np.float64)
+
+
+def _now() -> datetime:
+    return datetime.now(UTC)
+
+
+def _iso(moment: datetime) -> str:
+    return moment.astimezone(UTC).isoformat(timespec="microseconds")
+
+
+def _key_text(value: Any, name: str, *, empty: bool = False) -> str:
+    if not isinstance(value, str):
+        raise UsageError(f"{name} must be a string, not {type(value).__name__}")
+    if not value and not empty:
+        raise UsageError(f"{name} must not be empty")
+    return value
+
+
+def _plain_json(value: Any, where: str) -> Any:
+    """``value`` as plain JSON values, or a UsageError naming ``where``."""
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        if not math.isfinite(value):
+            raise UsageError(f"{where} is {value!r}: JSON holds finite numbers only")
+        return float(value)
+    if isinstance(value, Mapping):
+        out: dict[str, Any] = {}
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise UsageError(f"{where} has the key {key!r}: JSON keys are strings")
+            out[key] = _plain_json(item, f"{where}[{key!r}]")
+        return out
+    if isinstance(value, list | tuple):
+        return [_plain_json(item, f"{where}[{i}]") for i, item in enumerate(value)]
+    raise UsageError(
+        f"{where} is of type {type(value).__qualname__}, which JSON cannot carry "
+        "(use dict, list, str, int, float, bool or None)"
+    )
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, allow_nan=False, ensure_ascii=False, separators=(",", ":"))
+
+
+def _blob(array: FloatArray) -> bytes:
+    return np.ascontiguousarray(array, dtype="<f8").tobytes()
+
+
+def _encode(
+    stereotype: Any,
+    *,
+    task: Any,
+    frame: Any,
+    reference: Any,
+    robot: Any,
+    sources: Any,
+    created: datetime | None,
+    where: str,
+) -> _Row:
+    if not isinstance(stereotype, Stereotype):
+        raise UsageError(f"{where}: expected a Stereotype, got {type(stereotype).__name__}")
+    task = _key_text(task, f"{where}: task")
+    frame = _key_text(frame, f"{where}: frame")
+    reference = _key_text(reference, f"{where}: reference")
+    robot = _key_text(robot, f"{where}: robot", empty=True)
+    if stereotype.frame and stereotype.frame != frame:
+        raise UsageError(f"{where}: the stereotype is of frame {stereotype.frame!r}, not {frame!r}")
+    if stereotype.reference and stereotype.reference != reference:
+        raise UsageError(
+            f"{where}: the stereotype is in {stereotype.reference!r}, not {reference!r}"
+        )
+    if isinstance(sources, str) or not isinstance(sources, Iterable):
+        raise UsageError(f"{where}: sources must be a sequence of strings")
+    source_list = list(sources)
+    if not all(isinstance(s, str) for s in source_list):
+        raise UsageError(f"{where}: sources must be strings")
+    n = len(stereotype)
+    if n == 0:
+        raise UsageError(f"{where}: the stereotype has no points")
+    shapes = {
+        "times": (n,),
+        "positions": (n, 3),
+        "std": (n, 3),
+        "tube_radius": (n,),
+        "orientations": (n, 4),
+    }
+    for name, shape in shapes.items():
+        array = getattr(stereotype, name)
+        if array is None:
+            continue
+        if array.shape != shape:
+            raise UsageError(
+                f"{where}: {name} has shape {array.shape}, expected {shape} "
+                "(the KB holds 3-D motions)"
+            )
+        if not np.all(np.isfinite(array)):
+            raise UsageError(f"{where}: the stereotype's {name} holds NaN or infinity")
+    info = {
+        "coverage": _plain_json(stereotype.coverage, f"{where}: coverage"),
+        "member_ids": [str(m) for m in stereotype.member_ids],
+        "method": stereotype.method,
+        "params": _plain_json(stereotype.params, f"{where}: params"),
+        "success_rate": _plain_json(stereotype.success_rate, f"{where}: success_rate"),
+        "frame": stereotype.frame,
+        "reference": stereotype.reference,
+        "processing": _plain_json(list(stereotype.processing), f"{where}: processing"),
+    }
+    p = np.asarray(stereotype.positions, dtype=np.float64)
+    start, end = p[0], p[-1]
+    q = stereotype.orientations
+    return _Row(
+        task=task,
+        frame=frame,
+        reference=reference,
+        robot=robot,
+        delta=float(_norm3(end - start)),
+        start=(float(start[0]), float(start[1]), float(start[2])),
+        end=(float(end[0]), float(end[1]), float(end[2])),
+        n_points=n,
+        n_members=len(stereotype.member_ids),
+        method=stereotype.method,
+        success_rate=stereotype.success_rate,
+        created=_iso(created if created is not None else _now()),
+        sources=_dumps(source_list),
+        info=_dumps(info),
+        blobs=(
+            _blob(stereotype.times),
+            _blob(p),
+            None if q is None else _blob(q),
+            _blob(stereotype.std),
+            _blob(stereotype.tube_radius),
+        ),
+    )
+
+
+_INSERT = """
+INSERT INTO motions (task, frame, reference, robot, delta,
+    start_x, start_y, start_z, end_x, end_y, end_z, n_points, n_members, method,
+    success_rate, created, sources, info, times, positions, orientations, std, tube_radius)
+VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)
+"""
+
+_FULL_COLUMNS = (
+    "id, task, frame, reference, robot, n_points, created, sources, info, "
+    "times, positions, orientations, std, tube_radius"
+)
+_SUMMARY_COLUMNS = (
+    "id, task, frame, reference, robot, delta, start_x, start_y, start_z, "
+    "end_x, end_y, end_z, n_points, n_members, method, success_rate, created"
+)
+
+
+# --- schema and migrations -------------------------------------------------------------
+
+
+def _schema_1(conn: sqlite3.Connection) -> None:
+    conn.execute("CREATE TABLE kb_info (key TEXT PRIMARY KEY, value TEXT NOT NULL) WITHOUT ROWID")
+    conn.executemany(
+        "INSERT INTO kb_info (key, value) VALUES (?, ?)",
+        [("format", KB_FORMAT), ("created", _iso(_now()))],
+    )
+    conn.execute(
+        """CREATE TABLE motions (
+            id INTEGER PRIMARY KEY AUTOINCREMENT,
+            task TEXT NOT NULL,
+            frame TEXT NOT NULL,
+            reference TEXT NOT NULL,
+            robot TEXT NOT NULL,
+            delta REAL NOT NULL,
+            start_x REAL NOT NULL, start_y REAL NOT NULL, start_z REAL NOT NULL,
+            end_x REAL NOT NULL, end_y REAL NOT NULL, end_z REAL NOT NULL,
+            n_points INTEGER NOT NULL CHECK (n_points >= 1),
+            n_members INTEGER NOT NULL,
+            method TEXT NOT NULL,
+            success_rate REAL,
+            created TEXT NOT NULL,
+            sources TEXT NOT NULL,
+            info TEXT NOT NULL,
+            times BLOB NOT NULL,
+            positions BLOB NOT NULL,
+            orientations BLOB,
+            std BLOB NOT NULL,
+            tube_radius BLOB NOT NULL
+        )"""
+    )
+    conn.execute("CREATE INDEX motions_by_key ON motions (task, frame, reference, robot, delta)")
+
+
+@dataclass(frozen=True)
+class Migration:
+    """One step of the schema: what upgrades a file from ``version − 1`` to ``version``."""
+
+    version: int
+    description: str
+    apply: Callable[[sqlite3.Connection], None]
+
+
+MIGRATIONS: tuple[Migration, ...] = (Migration(1, "the motions table, kb_info", _schema_1),)
+"""Every schema step, in order; step ``k`` turns version ``k − 1`` into ``k``. A future
+version appends its step (``ALTER TABLE …``, a new index) and raises
+:data:`SCHEMA_VERSION`; files of every older version then upgrade when opened."""
+
+
+def _migrate(conn: sqlite3.Connection, found: int, target: int) -> None:
+    """Apply the steps ``found + 1 … target`` (inside the caller's transaction)."""
+    if found == 0:
+        conn.execute(
+            "CREATE TABLE IF NOT EXISTS migrations (version INTEGER PRIMARY KEY, "
+            "description TEXT NOT NULL, applied TEXT NOT NULL)"
+        )
+    steps = {m.version: m for m in MIGRATIONS}
+    for version in range(found + 1, target + 1):
+        step = steps.get(version)
+        if step is None:  # pragma: no cover - a packaging mistake
+            raise StoreError(f"no migration to schema version {version}")
+        step.apply(conn)
+        conn.execute(
+            "INSERT INTO migrations (version, description, applied) VALUES (?, ?, ?)",
+            (version, step.description, _iso(_now())),
+        )
+        conn.execute(f"PRAGMA user_version = {int(version)}")
+
+
+# --- the KB ------------------------------------------------------------------------------
+
+
+class MotionKB:
+    """A knowledge base of stereotypical motions in one SQLite file.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file; created when missing (unless ``readonly``).
+    readonly : bool
+        Open for reading only: writes raise :class:`~robomem.errors.StoreError`, and
+        the file must exist and be at :data:`SCHEMA_VERSION`.
+    timeout : float
+        Seconds to wait for another process's write to finish.
+
+    Raises
+    ------
+    SourceNotFoundError
+        ``readonly`` and there is no such file.
+    StoreError
+        The file is not SQLite, is not a motion KB, was written by a newer robomem
+        (a newer schema), or cannot be opened or created.
+
+    Notes
+    -----
+    One object holds one connection: use it from one thread (open one per thread or
+    process; any number may read at once). See the module docstring for the file.
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from robomem.average import stereotype
+    >>> members = [np.array([[0.0, 0, 0], [0.5, 0, 0], [1.0, 0, 0]]) + k * 0.01 for k in range(3)]
+    >>> path = Path(tempfile.mkdtemp()) / "motions.sqlite"
+    >>> with MotionKB(path) as kb:
+    ...     first = kb.add(stereotype(members, "union"), task="PUSH", frame="hand",
+    ...                    reference="base")
+    ...     [c.id for c in kb.query([0, 0, 0], [1, 0, 0], task="PUSH", frame="hand")]
+    [1]
+    """
+
+    def __init__(
+        self, path: str | os.PathLike[str], *, readonly: bool = False, timeout: float = 30.0
+    ) -> None:
+        self.path = Path(path)
+        self.readonly = bool(readonly)
+        self._conn: sqlite3.Connection | None = None
+        self._version: int | None = None
+        self._indices: dict[tuple[str, str], dict[tuple[str, str], _KeyIndex]] = {}
+        self._keys: dict[tuple[str, str, str, str], int] | None = None
+        self._conn = self._open(float(timeout))
+
+    # -- opening
+
+    def _fail(self, what: str, exc: BaseException | None = None) -> StoreError:
+        detail = f" ({exc})" if exc is not None else ""
+        return StoreError(f"{self.path}: {what}{detail}")
+
+    def _check_file(self) -> bool:
+        """Whether the file exists with content; StoreError if it is no SQLite file."""
+        if not self.path.exists():
+            if self.readonly:
+                raise SourceNotFoundError("no such motion KB", source=str(self.path))
+            return False
+        if not self.path.is_file():
+            raise self._fail("is not a file; a motion KB is a SQLite file")
+        try:
+            with self.path.open("rb") as handle:
+                head = handle.read(len(_SQLITE_HEADER))
+        except OSError as exc:
+            raise self._fail("cannot be read", exc) from exc
+        if not head:
+            if self.readonly:
+                raise self._fail("is empty, not a motion KB")
+            return False
+        if head != _SQLITE_HEADER:
+            raise self._fail(
+                "is not a SQLite file (it does not begin with 'SQLite format 3'), "
+                "so not a robomem motion KB"
+            )
+        return True
+
+    def _open(self, timeout: float) -> sqlite3.Connection:
+        self._check_file()
+        try:
+            if self.readonly:
+                uri = self.path.absolute().as_uri() + "?mode=ro"
+                conn = sqlite3.connect(uri, uri=True, timeout=timeout, isolation_level=None)
+            else:
+                conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
+        except sqlite3.Error as exc:
+            raise self._fail("cannot be opened as SQLite", exc) from exc
+        try:
+            self._prepare(conn)
+        except BaseException:
+            conn.close()
+            raise
+        return conn
+
+    def _prepare(self, conn: sqlite3.Connection) -> None:
+        try:
+            version = int(conn.execute("PRAGMA user_version").fetchone()[0])
+            if version > SCHEMA_VERSION:
+                raise self._fail(
+                    f"is a motion KB of schema version {version}, newer than this robomem "
+                    f"reads (version {SCHEMA_VERSION}); upgrade robomem"
+                )
+            if version == 0:
+                tables = [
+                    r[0]
+                    for r in conn.execute(
+                        "SELECT name FROM sqlite_master WHERE type = 'table' "
+                        "AND name NOT LIKE 'sqlite_%' ORDER BY name"
+                    )
+                ]
+                if tables:
+                    raise self._fail(
+                        "is a SQLite database but not a robomem motion KB (it has the "
+                        f"tables {', '.join(tables)} and no schema version)"
+                    )
+            if self.readonly:
+                if version < SCHEMA_VERSION:
+                    raise self._fail(
+                        f"is a motion KB of schema version {version}; open it writable "
+                        f"once to upgrade it to version {SCHEMA_VERSION}"
+                        if version
+                        else "is empty, not a motion KB"
+                    )
+                conn.execute("PRAGMA query_only = ON")
+            else:
+                mode = conn.execute("PRAGMA journal_mode = WAL").fetchone()[0]
+                if str(mode).lower() != "wal":  # pragma: no cover - e.g. a network filesystem
+                    raise self._fail(f"cannot be put in WAL mode (journal mode {mode})")
+                conn.execute("PRAGMA synchronous = FULL")
+                if version < SCHEMA_VERSION:
+                    self._upgrade(conn)
+            fmt = conn.execute("SELECT value FROM kb_info WHERE key = 'format'").fetchone()
+        except sqlite3.Error as exc:
+            raise self._fail("is not a readable motion KB", exc) from exc
+        if fmt is None or fmt[0] != KB_FORMAT:
+            raise self._fail(f"is a SQLite database but not a robomem motion KB ({KB_FORMAT})")
+        self._version = int(conn.execute("PRAGMA user_version").fetchone()[0])
+        self._data_version = self._read_data_version(conn)
+
+    def _upgrade(self, conn: sqlite3.Connection) -> None:
+        conn.execute("BEGIN IMMEDIATE")
+        try:
+            # Another process may have upgraded it while this one waited for the lock.
+            found = int(conn.execute("PRAGMA user_version").fetchone()[0])
+            if found > SCHEMA_VERSION:
+                raise self._fail(f"was upgraded to schema version {found} by a newer robomem")
+            if found < SCHEMA_VERSION:
+                _migrate(conn, found, SCHEMA_VERSION)
+            conn.execute("COMMIT")
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+
+    @staticmethod
+    def _read_data_version(conn: sqlite3.Connection) -> int:
+        return int(conn.execute("PRAGMA data_version").fetchone()[0])
+
+    # -- life cycle
+
+    @property
+    def schema_version(self) -> int:
+        """The schema version of the open file."""
+        return int(self._version or 0)
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+    def __enter__(self) -> MotionKB:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self._conn is None else "read-only" if self.readonly else "open"
+        return f"MotionKB({str(self.path)!r}, {state})"
+
+    @property
+    def _db(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise UsageError(f"the motion KB {self.path} is closed")
+        return self._conn
+
+    @contextmanager
+    def _reading(self, *, snapshot: bool = False) -> Iterator[sqlite3.Connection]:
+        """Reads, sqlite errors as StoreError. One statement is atomic by itself; with
+        ``snapshot`` the statements inside share one read transaction."""
+        conn = self._db
+        try:
+            if not snapshot:
+                yield conn
+                return
+            conn.execute("BEGIN")
+            try:
+                yield conn
+            finally:
+                conn.execute("COMMIT")
+        except sqlite3.Error as exc:
+            raise self._fail("cannot be read", exc) from exc
+
+    @contextmanager
+    def _writing(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction: everything in it is committed, or nothing."""
+        if self.readonly:
+            raise self._fail("is open read-only")
+        conn = self._db
+        try:
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                yield conn
+                conn.execute("COMMIT")
+            except BaseException:
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
+                raise
+        except sqlite3.Error as exc:
+            raise self._fail("cannot be written", exc) from exc
+        finally:
+            self._invalidate()
+
+    def _invalidate(self) -> None:
+        self._indices.clear()
+        self._keys = None
+
+    def _refresh(self) -> None:
+        """Forget the cached index if another connection changed the file."""
+        try:
+            version = self._read_data_version(self._db)
+        except sqlite3.Error as exc:
+            raise self._fail("cannot be read", exc) from exc
+        if version != self._data_version:
+            self._data_version = version
+            self._invalidate()
+
+    def check(self) -> builtins.list[str]:
+        """SQLite's ``PRAGMA integrity_check``: ``[]`` when the file is sound."""
+        with self._reading() as conn:
+            rows = [str(r[0]) for r in conn.execute("PRAGMA integrity_check")]
+        return [] if rows == ["ok"] else rows
+
+    # -- writing
+
+    def add(
+        self,
+        stereotype: Stereotype,
+        *,
+        task: str,
+        frame: str,
+        reference: str,
+        robot: str = "",
+        sources: Sequence[str] = (),
+    ) -> int:
+        """Store one stereotype (one transaction); return its id.
+
+        Parameters
+        ----------
+        stereotype : Stereotype
+            A 3-D motion with finite values; ``params`` and ``processing`` must be
+            JSON-compatible.
+        task, frame, reference : str
+            Its key: task kind, moving frame, reference frame (non-empty). If the
+            stereotype names its frame or reference, they must agree.
+        robot : str
+            Which robot (``""`` for any).
+        sources : sequence of str
+            The logs its members came from.
+
+        Raises
+        ------
+        UsageError
+            Anything of the above not so (nothing is written).
+        StoreError
+            Read-only, or the write failed (nothing is written).
+        """
+        return self.add_many(
+            [
+                MotionEntry(
+                    stereotype=stereotype,
+                    task=task,
+                    frame=frame,
+                    reference=reference,
+                    robot=robot,
+                    sources=sources,
+                )
+            ]
+        )[0]
+
+    def add_many(self, entries: Iterable[MotionEntry]) -> builtins.list[int]:
+        """Store several stereotypes in one transaction: all of them, or none.
+
+        Each entry holds the arguments of :meth:`add` (``stereotype``, ``task``,
+        ``frame``, ``reference``, optional ``robot`` and ``sources``). Every entry is
+        checked before anything is written. Returns the ids, in order.
+        """
+        rows = []
+        for i, entry in enumerate(entries):
+            if not isinstance(entry, Mapping):
+                raise UsageError(f"entry {i}: expected a mapping of add()'s arguments")
+            unknown = set(entry) - {"stereotype", "task", "frame", "reference", "robot", "sources"}
+            if unknown:
+                raise UsageError(f"entry {i}: unknown keys {sorted(unknown)}")
+            missing = [k for k in ("stereotype", "task", "frame", "reference") if k not in entry]
+            if missing:
+                raise UsageError(f"entry {i}: missing {', '.join(missing)}")
+            rows.append(
+                _encode(
+                    entry["stereotype"],
+                    task=entry["task"],
+                    frame=entry["frame"],
+                    reference=entry["reference"],
+                    robot=entry.get("robot", ""),
+                    sources=entry.get("sources", ()),
+                    created=None,
+                    where=f"entry {i}",
+                )
+            )
+        return self._insert(rows)
+
+    def _insert(self, rows: Sequence[_Row]) -> builtins.list[int]:
+        ids = []
+        with self._writing() as conn:
+            for r in rows:
+                cursor = conn.execute(
+                    _INSERT,
+                    (
+                        r.task,
+                        r.frame,
+                        r.reference,
+                        r.robot,
+                        r.delta,
+                        *r.start,
+                        *r.end,
+                        r.n_points,
+                        r.n_members,
+                        r.method,
+                        r.success_rate,
+                        r.created,
+                        r.sources,
+                        r.info,
+                        *r.blobs,
+                    ),
+                )
+                ids.append(int(cursor.lastrowid or 0))
+        return ids
+
+    def delete(self, id: int) -> None:
+        """Remove the motion ``id`` (one transaction).
+
+        Raises
+        ------
+        UsageError
+            No motion has this id.
+        """
+        key = self._id(id)
+        with self._writing() as conn:
+            if conn.execute("DELETE FROM motions WHERE id = ?", (key,)).rowcount == 0:
+                raise UsageError(f"{self.path} holds no motion with id {key}")
+
+    @staticmethod
+    def _id(value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int | np.integer):
+            raise UsageError(f"a motion id is an integer, not {value!r}")
+        return int(value)
+
+    # -- reading
+
+    def __len__(self) -> int:
+        with self._reading() as conn:
+            return int(conn.execute("SELECT COUNT(*) FROM motions").fetchone()[0])
+
+    def get(self, id: int) -> StoredMotion:
+        """The motion ``id``, arrays and all.
+
+        Raises
+        ------
+        UsageError
+            No motion has this id.
+        StoreError
+            Its row cannot be decoded (names the file and the id).
+        """
+        key = self._id(id)
+        found = self._load([key])
+        if key not in found:
+            raise UsageError(f"{self.path} holds no motion with id {key}")
+        return found[key]
+
+    def _load(self, ids: Sequence[int]) -> dict[int, StoredMotion]:
+        if not ids:
+            return {}
+        marks = ", ".join("?" * len(ids))
+        with self._reading() as conn:
+            rows = conn.execute(
+                f"SELECT {_FULL_COLUMNS} FROM motions WHERE id IN ({marks})",  # noqa: S608
+                [int(i) for i in ids],
+            ).fetchall()
+        return {int(row[0]): self._decode(row) for row in rows}
+
+    def _decode(self, row: Sequence[Any]) -> StoredMotion:
+        (mid, task, frame, reference, robot, n, created, sources, info, *blobs) = row
+        where = f"motion {mid}"
+
+        def array(blob: Any, name: str, width: int | None) -> FloatArray:
+            size = n * (width or 1)
+            if not isinstance(blob, bytes) or len(blob) != 8 * size:
+                got = len(blob) if isinstance(blob, bytes) else type(blob).__name__
+                raise self._fail(
+                    f"{where}: the column {name!r} holds {got} bytes, expected {8 * size} "
+                    f"({n} points)"
+                )
+            # Read-only views of the row's bytes (a copy only on big-endian machines).
+            out = np.frombuffer(blob, dtype="<f8").astype(np.float64, copy=False)
+            return out.reshape(n, width) if width else out
+
+        try:
+            meta = json.loads(info)
+            source_list = json.loads(sources)
+            when = datetime.fromisoformat(created)
+        except (TypeError, ValueError) as exc:
+            raise self._fail(f"{where}: its info, sources or created cannot be read", exc) from exc
+        if not isinstance(meta, dict) or not isinstance(source_list, list):
+            raise self._fail(f"{where}: its info must be a JSON object, sources an array")
+        times, positions, quats, std, radius = blobs
+        try:
+            st = Stereotype(
+                times=array(times, "times", None),
+                positions=array(positions, "positions", 3),
+                orientations=None if quats is None else array(quats, "orientations", 4),
+                std=array(std, "std", 3),
+                tube_radius=array(radius, "tube_radius", None),
+                coverage=float(meta["coverage"]),
+                member_ids=tuple(str(m) for m in meta["member_ids"]),
+                method=str(meta["method"]),
+                params=dict(meta["params"]),
+                success_rate=meta["success_rate"],
+                frame=str(meta["frame"]),
+                reference=str(meta["reference"]),
+                processing=tuple(dict(p) for p in meta["processing"]),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise self._fail(f"{where}: its info is incomplete", exc) from exc
+        return StoredMotion(
+            id=int(mid),
+            task=task,
+            frame=frame,
+            reference=reference,
+            robot=robot,
+            stereotype=st,
+            sources=tuple(str(s) for s in source_list),
+            created=when,
+        )
+
+    def list(
+        self,
+        task: str | None = None,
+        frame: str | None = None,
+        reference: str | None = None,
+        robot: str | None = None,
+    ) -> builtins.list[MotionSummary]:
+        """Summaries of the stored motions (no arrays read), by id; ``None`` matches any."""
+        where, args = [], []
+        for name, value in (
+            ("task", task),
+            ("frame", frame),
+            ("reference", reference),
+            ("robot", robot),
+        ):
+            if value is not None:
+                where.append(f"{name} = ?")
+                args.append(_key_text(value, name, empty=True))
+        clause = f" WHERE {' AND '.join(where)}" if where else ""
+        with self._reading() as conn:
+            rows = conn.execute(
+                f"SELECT {_SUMMARY_COLUMNS} FROM motions{clause} ORDER BY id",  # noqa: S608
+                args,
+            ).fetchall()
+        return [
+            MotionSummary(
+                id=int(r[0]),
+                task=r[1],
+                frame=r[2],
+                reference=r[3],
+                robot=r[4],
+                delta=float(r[5]),
+                start=(float(r[6]), float(r[7]), float(r[8])),
+                end=(float(r[9]), float(r[10]), float(r[11])),
+                n_points=int(r[12]),
+                n_members=int(r[13]),
+                method=r[14],
+                success_rate=None if r[15] is None else float(r[15]),
+                created=datetime.fromisoformat(r[16]),
+            )
+            for r in rows
+        ]
+
+    def keys(self) -> dict[tuple[str, str, str, str], int]:
+        """Every key ``(task, frame, reference, robot)`` with how many motions it holds."""
+        self._refresh()
+        if self._keys is None:
+            with self._reading() as conn:
+                rows = conn.execute(
+                    "SELECT task, frame, reference, robot, COUNT(*) FROM motions "
+                    "GROUP BY task, frame, reference, robot ORDER BY task, frame, reference, robot"
+                ).fetchall()
+            self._keys = {(r[0], r[1], r[2], r[3]): int(r[4]) for r in rows}
+        return dict(self._keys)
+
+    # -- the query
+
+    def _key_indices(self, task: str, frame: str) -> dict[tuple[str, str], _KeyIndex]:
+        cached = self._indices.get((task, frame))
+        if cached is not None:
+            return cached
+        with self._reading() as conn:
+            rows = conn.execute(
+                "SELECT reference, robot, id, delta, start_x, start_y, start_z, "
+                "end_x, end_y, end_z FROM motions WHERE task = ? AND frame = ? "
+                "ORDER BY reference, robot, delta, id",
+                (task, frame),
+            ).fetchall()
+        groups: dict[tuple[str, str], builtins.list[Any]] = defaultdict(builtins.list)
+        for r in rows:
+            groups[(r[0], r[1])].append(r[2:])
+        out = {}
+        for key, items in groups.items():
+            numbers = np.array(items, dtype=np.float64)
+            out[key] = _KeyIndex(
+                delta=np.ascontiguousarray(numbers[:, 1]),
+                ids=np.array([i[0] for i in items], dtype=np.int64),
+                points=np.ascontiguousarray(numbers[:, 2:8].T),
+            )
+        self._indices[(task, frame)] = out
+        return out
+
+    def _unknown(self, task: str, frame: str, reference: str | None, robot: str | None) -> str:
+        keys = self.keys()
+        if not keys:
+            return f"{self.path} holds no motion at all"
+        tasks = sorted({k[0] for k in keys})
+        if task not in tasks:
+            return f"no motion of task {task!r} is stored; known tasks: {', '.join(tasks)}"
+        of_task = [k for k in keys if k[0] == task]
+        described = ", ".join(
+            f"{f} in {r}" + (f" (robot {b!r})" if b else "") for _, f, r, b in sorted(of_task)
+        )
+        asked = f"frame {frame!r}"
+        if reference is not None:
+            asked += f" in {reference!r}"
+        if robot is not None:
+            asked += f" (robot {robot!r})"
+        return f"no motion of task {task!r} is stored for {asked}; known for {task}: {described}"
+
+    def query(
+        self,
+        start: npt.ArrayLike,
+        goal: npt.ArrayLike,
+        *,
+        task: str,
+        frame: str,
+        reference: str | None = None,
+        robot: str | None = None,
+        eps_delta: float = 0.05,
+        limit: int = 5,
+    ) -> builtins.list[Candidate]:
+        """The stored motions that best fit a move from ``start`` to ``goal``.
+
+        Parameters
+        ----------
+        start, goal : array_like of shape (3,)
+            Where the motion should start and end, in the reference frame.
+        task, frame : str
+            The key to search under.
+        reference, robot : str, optional
+            Also match these (``None``: any).
+        eps_delta : float
+            The tolerance on ``|Δ − Δ'|`` (metres, ``≥ 0``).
+        limit : int
+            At most this many candidates (``≥ 1``).
+
+        Returns
+        -------
+        list of Candidate
+            Best first (see the module docstring for the score and the tie rule);
+            empty when no stored motion covers about the same distance.
+
+        Raises
+        ------
+        UsageError
+            Non-finite or malformed coordinates, a bad ``eps_delta`` or ``limit``.
+        UnknownKeyError
+            Nothing is stored under the key (the message lists what is).
+        """
+        s = _point(start, "start")
+        g = _point(goal, "goal")
+        task = _key_text(task, "task")
+        frame = _key_text(frame, "frame")
+        if reference is not None:
+            reference = _key_text(reference, "reference", empty=True)
+        if robot is not None:
+            robot = _key_text(robot, "robot", empty=True)
+        eps = float(eps_delta)
+        if not (math.isfinite(eps) and eps >= 0):
+            raise UsageError(f"eps_delta must be a finite number >= 0, not {eps_delta!r}")
+        if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+            raise UsageError(f"limit must be an integer >= 1, not {limit!r}")
+        given = float(_norm3(g - s))
+        for _ in range(5):
+            self._refresh()
+            groups = [
+                index
+                for (ref, rob), index in self._key_indices(task, frame).items()
+                if (reference is None or ref == reference) and (robot is None or rob == robot)
+            ]
+            if not groups:
+                raise UnknownKeyError(self._unknown(task, frame, reference, robot))
+            chosen = _rank(groups, s, g, given, eps, limit)
+            motions = self._load([int(i) for i in chosen[0]])
+            if len(motions) == len(chosen[0]):
+                return [
+                    Candidate(
+                        motion=motions[int(i)],
+                        score=float(score),
+                        delta=float(d),
+                        delta_difference=float(dd),
+                        start_distance=float(sd),
+                        end_distance=float(ed),
+                    )
+                    for i, score, d, dd, sd, ed in zip(*chosen, strict=True)
+                ]
+            self._invalidate()  # deleted meanwhile by another process: look again
+        raise self._fail("changed under every one of 5 attempts to query it")  # pragma: no cover
+
+    # -- JSON
+
+    def export_json(self, path: str | os.PathLike[str]) -> int:
+        """Write every motion to a JSON file (atomically); return how many.
+
+        The file is written to a hidden temporary file beside ``path``, flushed to disk
+        and renamed into place: a reader sees the old file or the new, never part of
+        one. Motions are in id order, one a line.
+        """
+        target = Path(path)
+        temp = target.with_name(f".{target.name}.{uuid.uuid4().hex[:8]}.tmp")
+        count = 0
+        try:
+            with self._reading(snapshot=True) as conn, temp.open("x", encoding="utf-8") as out:
+                header = _dumps({"format": KB_FORMAT, "version": EXPORT_VERSION})
+                out.write(header[:-1] + ',"motions":[')
+                cursor = conn.execute(f"SELECT {_FULL_COLUMNS} FROM motions ORDER BY id")  # noqa: S608
+                for row in cursor:
+                    m = self._decode(row)
+                    record = {
+                        "id": m.id,
+                        "task": m.task,
+                        "frame": m.frame,
+                        "reference": m.reference,
+                        "robot": m.robot,
+                        "created": _iso(m.created),
+                        "sources": list(m.sources),
+                        "stereotype": m.stereotype.to_dict(),
+                    }
+                    out.write(("\n" if count == 0 else ",\n") + _dumps(record))
+                    count += 1
+                out.write("\n]}\n")
+                out.flush()
+                os.fsync(out.fileno())
+            os.replace(temp, target)  # noqa: PTH105  (the one call that must be atomic)
+        except OSError as exc:
+            raise StoreError(f"cannot write {target}: {exc}") from exc
+        finally:
+            temp.unlink(missing_ok=True)
+        return count
+
+    def import_json(self, path: str | os.PathLike[str]) -> builtins.list[int]:
+        """Add every motion of a JSON file that :meth:`export_json` wrote (one
+        transaction); return their new ids, in file order.
+
+        Raises
+        ------
+        SourceNotFoundError
+            No such file.
+        FormatError
+            Not JSON (names the line and column), or not a motion KB export, or of a
+            newer version.
+        RecordError
+            An element is missing or invalid: the error's ``location`` is its JSON
+            path, e.g. ``$.motions[3].stereotype.positions[17][2]``. Nothing is written.
+        """
+        if self.readonly:
+            raise self._fail("is open read-only")
+        source = str(path)
+        rows = _parse_export(Path(path), source)
+        return self._insert(rows)
+
+
+def _point(value: npt.ArrayLike, name: str) -> FloatArray:
+    try:
+        p = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise UsageError(f"{name} must be 3 numbers (x, y, z), not {value!r}") from None
+    if p.shape != (3,):
+        raise UsageError(f"{name} must be 3 numbers (x, y, z), got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise UsageError(f"{name} must be finite, got {p.tolist()}")
+    return p
+
+
+def _rank(
+    groups: Sequence[_KeyIndex],
+    s: FloatArray,
+    g: FloatArray,
+    given: float,
+    eps: float,
+    limit: int,
+) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The ``limit`` best candidates of ``groups``: ids, scores, Δ', |Δ − Δ'|, distances."""
+    # Bisect a little wider than the window, then apply the exact test to the slice.
+    margin = 1e-9 * (1.0 + given + eps)
+    sx, sy, sz = (float(v) for v in s)
+    gx, gy, gz = (float(v) for v in g)
+    parts = []
+    for index in groups:
+        lo = int(np.searchsorted(index.delta, given - eps - margin, side="left"))
+        hi = int(np.searchsorted(index.delta, given + eps + margin, side="right"))
+        if hi <= lo:
+            continue
+        d = index.delta[lo:hi]
+        dd = np.abs(given - d)
+        p = index.points[:, lo:hi]
+        dx, dy, dz = p[0] - sx, p[1] - sy, p[2] - sz
+        sd = np.sqrt((dx * dx + dy * dy) + dz * dz)
+        dx, dy, dz = p[3] - gx, p[4] - gy, p[5] - gz
+        ed = np.sqrt((dx * dx + dy * dy) + dz * dz)
+        ids = index.ids[lo:hi]
+        inside = dd <= eps
+        if not inside.all():  # only at the window's edges, within the margin
+            ids, d, dd, sd, ed = ids[inside], d[inside], dd[inside], sd[inside], ed[inside]
+        if ids.size:
+            parts.append((ids, d, dd, sd, ed))
+    empty_f = np.zeros(0)
+    if not parts:
+        return (np.zeros(0, dtype=np.int64), empty_f, empty_f, empty_f, empty_f, empty_f)
+    ids, d, dd, sd, ed = (np.concatenate(col) for col in zip(*parts, strict=True))
+    score = sd + ed
+    if score.size > limit:
+        # Everything tied with the limit-th best stays in for the exact ordering below.
+        bound = np.partition(score, limit - 1)[limit - 1]
+        best = np.flatnonzero(score <= bound)
+        ids, d, dd, sd, ed, score = ids[best], d[best], dd[best], sd[best], ed[best], score[best]
+    order = np.lexsort((ids, dd, score))[:limit]
+    return (ids[order], score[order], d[order], dd[order], sd[order], ed[order])
+
+
+# --- JSON import -------------------------------------------------------------------------
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def _parse_export(path: Path, source: str) -> builtins.list[_Row]:
+    if not path.is_file():
+        raise SourceNotFoundError("no such JSON file", source=source)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"not UTF-8 text ({exc})", source=source) from exc
+    except OSError as exc:
+        raise FormatError(f"cannot be read ({exc})", source=source) from exc
+    try:
+        data = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as exc:
+        raise FormatError(
+            f"not valid JSON: {exc.msg}",
+            source=source,
+            location=f"line {exc.lineno}, column {exc.colno}",
+        ) from exc
+    except ValueError as exc:  # NaN, Infinity
+        raise FormatError(f"not valid JSON: {exc}", source=source) from exc
+    if not isinstance(data, dict):
+        raise FormatError(
+            f"expected a JSON object with format {KB_FORMAT!r}", source=source, location="$"
+        )
+    if data.get("format") != KB_FORMAT:
+        raise FormatError(
+            f"not a motion KB export (format is {data.get('format')!r}, expected {KB_FORMAT!r})",
+            source=source,
+            location="$.format",
+        )
+    version = data.get("version")
+    if type(version) is not int or version < 1:
+        raise FormatError(
+            f"expected a positive integer version, got {version!r}",
+            source=source,
+            location="$.version",
+        )
+    if version > EXPORT_VERSION:
+        raise FormatError(
+            f"written by a newer robomem (version {version}; this reads {EXPORT_VERSION})",
+            source=source,
+            location="$.version",
+        )
+    motions = data.get("motions")
+    if not isinstance(motions, list):
+        raise RecordError("expected an array of motions", source=source, location="$.motions")
+    rows = []
+    keys = {"id", "task", "frame", "reference", "robot", "created", "sources", "stereotype"}
+    for i, item in enumerate(motions):
+        at = f"$.motions[{i}]"
+
+        def fail(where: str, message: str) -> RecordError:
+            return RecordError(message, source=source, location=where)
+
+        if not isinstance(item, dict):
+            raise fail(at, f"expected a JSON object, got {type(item).__name__}")
+        for key in ("task", "frame", "reference", "stereotype"):
+            if key not in item:
+                raise fail(at, f"the motion has no {key!r}")
+        unknown = sorted(set(item) - keys)
+        if unknown:
+            raise fail(f"{at}.{unknown[0]}", f"unknown key (expected {', '.join(sorted(keys))})")
+        for key, may_be_empty in (("task", False), ("frame", False), ("reference", False)):
+            value = item[key]
+            if not isinstance(value, str) or (not value and not may_be_empty):
+                raise fail(f"{at}.{key}", f"expected a non-empty string, got {value!r}")
+        robot = item.get("robot", "")
+        if not isinstance(robot, str):
+            raise fail(f"{at}.robot", f"expected a string, got {robot!r}")
+        sources = item.get("sources", [])
+        if not isinstance(sources, list):
+            raise fail(f"{at}.sources", "expected an array of strings")
+        for j, s in enumerate(sources):
+            if not isinstance(s, str):
+                raise fail(f"{at}.sources[{j}]", f"expected a string, got {s!r}")
+        created: datetime | None = None
+        if "created" in item:
+            try:
+                created = datetime.fromisoformat(item["created"])
+            except (TypeError, ValueError):
+                raise fail(
+                    f"{at}.created", f"expected an ISO 8601 time, got {item['created']!r}"
+                ) from None
+            if created.tzinfo is None:
+                raise fail(f"{at}.created", "expected a time with its UTC offset")
+        if "id" in item and type(item["id"]) is not int:
+            raise fail(f"{at}.id", f"expected an integer, got {item['id']!r}")
+        st = Stereotype.from_dict(item["stereotype"], source=source, location=f"{at}.stereotype")
+        try:
+            rows.append(
+                _encode(
+                    st,
+                    task=item["task"],
+                    frame=item["frame"],
+                    reference=item["reference"],
+                    robot=robot,
+                    sources=sources,
+                    created=created,
+                    where=at,
+                )
+            )
+        except UsageError as exc:
+            raise fail(f"{at}.stereotype", str(exc).removeprefix(f"{at}: ")) from None
+    return rows
+
+
+# --- learning ----------------------------------------------------------------------------
+
+
+def task_kind(trajectory: Trajectory) -> str:
+    """The task kind of an episode: ``meta["context"]`` (CRAM's ``taskContext``, e.g.
+    ``GRASP``) when it is a non-empty string, else ``meta["task_type"]``, else ``""``."""
+    for key in ("context", "task_type"):
+        value = trajectory.meta.get(key)
+        if isinstance(value, str) and value:
+            return value
+    return ""
+
+
+@dataclass(frozen=True)
+class LearnedGroup:
+    """What :func:`learn` did with one group of episodes (one task kind, frame, reference).
+
+    Attributes
+    ----------
+    task, frame, reference : str
+        The group's key.
+    episodes : int
+        Its episodes.
+    clusters : int
+        How many clusters the clusterer found (each became one stored motion).
+    noise : int
+        Episodes in no cluster: not averaged.
+    stored : tuple of int
+        The ids of the stored motions, in cluster order.
+    skipped : str or None
+        Why the group was not clustered (too few episodes), or None.
+    """
+
+    task: str
+    frame: str
+    reference: str
+    episodes: int
+    clusters: int
+    noise: int
+    stored: tuple[int, ...]
+    skipped: str | None = None
+
+
+@dataclass(frozen=True)
+class LearnReport:
+    """The outcome of :func:`learn`: one entry a group, and the episodes left out."""
+
+    groups: tuple[LearnedGroup, ...]
+    ignored: Mapping[str, int] = field(default_factory=dict)
+
+    @property
+    def stored(self) -> tuple[int, ...]:
+        """Every id stored, in order."""
+        return tuple(i for g in self.groups for i in g.stored)
+
+
+Clusterer = Literal["hdbscan", "dbscan"]
+OutcomeFilter = Literal["succeeded", "failed", "any"]
+
+
+def _cluster_labels(
+    members: Sequence[Trajectory], clusterer: Clusterer, min_cluster_size: int
+) -> npt.NDArray[np.int64]:
+    from robomem.cluster import TrajectoryDBSCAN, TrajectoryHDBSCAN, suggest_eps
+
+    if clusterer == "hdbscan":
+        fitted = TrajectoryHDBSCAN(min_cluster_size=min_cluster_size).fit(members)
+    else:
+        eps = suggest_eps(members, min_samples=min_cluster_size)
+        fitted = TrajectoryDBSCAN(eps=eps, min_samples=min_cluster_size).fit(members)
+    return np.asarray(fitted.labels_, dtype=np.int64)
+
+
+def learn(
+    episodes: str | os.PathLike[str] | Iterable[Trajectory],
+    kb: MotionKB,
+    *,
+    task: str | None = None,
+    frame: str | None = None,
+    reference: str | None = None,
+    robot: str = "",
+    method: Literal["union", "stretch", "dba", "warp"] = "warp",
+    clusterer: Clusterer = "hdbscan",
+    min_cluster_size: int = 3,
+    outcome: OutcomeFilter = "succeeded",
+    on_stored: Callable[[StoredMotion, int, int], None] | None = None,
+    on_group: Callable[[LearnedGroup], None] | None = None,
+    on_groups: Callable[[int], None] | None = None,
+) -> LearnReport:
+    """Learn stereotypes from episodes into ``kb``.
+
+    The episodes (an episode store folder, or trajectories) of the chosen ``outcome``
+    are grouped by task kind (:func:`task_kind`), frame and reference; each group of at
+    least ``min_cluster_size`` is clustered by DTW shape (``"hdbscan"``:
+    :class:`~robomem.cluster.TrajectoryHDBSCAN` with that ``min_cluster_size``, the best
+    label-free default of ``docs/benchmarks.md``; ``"dbscan"``:
+    :class:`~robomem.cluster.TrajectoryDBSCAN` at :func:`~robomem.cluster.suggest_eps`
+    with ``min_samples = min_cluster_size``); noise is not averaged. Each cluster is
+    averaged (:func:`robomem.average.stereotype` with ``method``) and stored in its own
+    transaction, with the members' ``meta["sources"]`` as its sources. Callbacks (for
+    progress): ``on_groups(number of groups)`` once the episodes are read,
+    ``on_stored(motion, cluster label, member count)`` after each commit, and
+    ``on_group(LearnedGroup)`` after each group.
+
+    Parameters
+    ----------
+    task, frame, reference : str, optional
+        Only episodes of this task kind, frame, reference.
+    robot : str
+        The robot key to store under.
+    outcome : {"succeeded", "failed", "any"}
+        Which episodes to learn from, by ``meta["outcome"]`` (``"any"``: all).
+
+    Returns
+    -------
+    LearnReport
+        Per group: episodes, clusters, noise, the stored ids; the episodes left out by
+        reason.
+    """
+    from robomem.average import stereotype
+    from robomem.io.store import iter_episodes
+
+    if isinstance(min_cluster_size, bool) or not isinstance(min_cluster_size, int):
+        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size!r}")
+    if min_cluster_size < 2:
+        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size}")
+    if clusterer not in ("hdbscan", "dbscan"):
+        raise UsageError(f"clusterer must be 'hdbscan' or 'dbscan', not {clusterer!r}")
+    if outcome not in ("succeeded", "failed", "any"):
+        raise UsageError(f"outcome must be 'succeeded', 'failed' or 'any', not {outcome!r}")
+    robot = _key_text(robot, "robot", empty=True)
+    if isinstance(episodes, str | os.PathLike):
+        where: dict[str, str] = {}
+        if frame is not None:
+            where["frame"] = frame
+        if reference is not None:
+            where["reference"] = reference
+        source: Iterable[Trajectory] = iter_episodes(episodes, where=where)
+    else:
+        source = episodes
+    groups: dict[tuple[str, str, str], list[Trajectory]] = defaultdict(list)
+    ignored: dict[str, int] = defaultdict(int)
+    for i, traj in enumerate(source):
+        if not isinstance(traj, Trajectory):
+            raise UsageError(f"episode {i} is a {type(traj).__name__}, not a Trajectory")
+        kind = task_kind(traj)
+        if (frame is not None and traj.frame != frame) or (
+            reference is not None and traj.reference != reference
+        ):
+            ignored["other frame or reference"] += 1
+        elif task is not None and kind != task:
+            ignored["other task kind"] += 1
+        elif outcome != "any" and traj.meta.get("outcome") != outcome:
+            ignored[f"outcome not {outcome}"] += 1
+        elif not kind or not traj.frame or not traj.reference:
+            ignored["no task kind, frame or reference"] += 1
+        else:
+            groups[(kind, traj.frame, traj.reference)].append(traj)
+    if on_groups is not None:
+        on_groups(len(groups))
+    report = []
+    for (kind, fr, ref), members in sorted(groups.items()):
+        if len(members) < min_cluster_size:
+            group = LearnedGroup(
+                kind,
+                fr,
+                ref,
+                len(members),
+                0,
+                len(members),
+                (),
+                f"fewer episodes than min_cluster_size {min_cluster_size}",
+            )
+        else:
+            labels = _cluster_labels(members, clusterer, min_cluster_size)
+            clusters = sorted(int(k) for k in set(labels.tolist()) if k >= 0)
+            stored = []
+            for label in clusters:
+                chosen = [m for m, k in zip(members, labels, strict=True) if k == label]
+                st = stereotype(chosen, method)
+                sources: dict[str, None] = {}
+                for m in chosen:
+                    for s in m.meta.get("sources", ()) or ():
+                        if isinstance(s, str):
+                            sources[s] = None
+                new_id = kb.add(
+                    st, task=kind, frame=fr, reference=ref, robot=robot, sources=list(sources)
+                )
+                stored.append(new_id)
+                if on_stored is not None:
+                    on_stored(kb.get(new_id), label, len(chosen))
+            group = LearnedGroup(
+                kind,
+                fr,
+                ref,
+                len(members),
+                len(clusters),
+                int(np.sum(labels < 0)),
+                tuple(stored),
+            )
+        report.append(group)
+        if on_group is not None:
+            on_group(group)
+    return LearnReport(groups=tuple(report), ignored=dict(ignored))

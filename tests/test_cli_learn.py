@@ -1,0 +1,246 @@
+"""`robomem learn` and `robomem recall`, on the bundled simulated episodes; and a kill."""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from robomem.cli import app
+from robomem.io.store import read_episodes, write_episodes
+from robomem.kb import MotionKB, learn
+from robomem.model import Trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM = ROOT / "examples" / "data" / "sim"
+runner = CliRunner()
+
+
+def run(*args: Any) -> Any:
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def said(text: str) -> str:
+    """``text`` with rich's line wrapping undone."""
+    return " ".join(text.split())
+
+
+@pytest.fixture(scope="module")
+def episodes(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sim") / "episodes"
+    result = run(
+        "ingest",
+        *sorted(SIM.glob("experiment-*")),
+        "--task",
+        "GRASP",
+        "--frame",
+        "panda_hand",
+        "--reference",
+        "panda_link0",
+        "-o",
+        out,
+    )
+    assert result.exit_code == 0, result.output
+    return out
+
+
+STORED = re.compile(r"^stored motion (\d+): ")
+
+
+def test_learn_then_recall_on_the_bundled_episodes(episodes: Path, tmp_path: Path) -> None:
+    kb_path = tmp_path / "motions.sqlite"
+    result = run("learn", episodes, "--kb", kb_path, "--task", "GRASP", "--min-cluster-size", 3)
+    assert result.exit_code == 0, result.output
+    lines = [line for line in result.stdout.splitlines() if STORED.match(line)]
+    ids = [int(STORED.match(line).group(1)) for line in lines]  # type: ignore[union-attr]
+    assert ids and ids == list(range(1, len(ids) + 1))
+    assert "GRASP, panda_hand in panda_link0, cluster 0 of" in lines[0]
+    assert "learned" in result.stdout and f"stored {len(ids)} motions" in result.stdout
+    assert "left out: 12 outcome not succeeded" in said(result.stderr)
+
+    succeeded = [e for e in read_episodes(episodes) if e.meta["outcome"] == "succeeded"]
+    by_id = {(e.meta["sources"][0], e.meta["task_id"]): e for e in succeeded}
+    with MotionKB(kb_path, readonly=True) as kb:
+        assert [m.id for m in kb.list()] == ids
+        members = 0
+        for m in (kb.get(i) for i in ids):
+            assert (m.task, m.frame, m.reference, m.robot) == (
+                "GRASP",
+                "panda_hand",
+                "panda_link0",
+                "",
+            )
+            assert m.stereotype.method == "warp" and m.stereotype.success_rate == 1.0
+            assert m.sources and all(s.startswith(str(SIM)) for s in m.sources)
+            assert m.stereotype.orientations is not None
+            members += len(m.stereotype.member_ids)
+        assert members <= len(succeeded)
+
+    # Recall for one of the episodes' own start and end.
+    episode = next(iter(by_id.values()))
+    start, goal = episode.positions[0], episode.positions[-1]
+    where = [*("--start", *start), *("--goal", *goal)]
+    key = ["--task", "GRASP", "--frame", "panda_hand"]
+    result = run("recall", "--kb", kb_path, *where, *key, "--json", "--eps-delta", 0.2)
+    assert result.exit_code == 0, result.output
+    out = json.loads(result.stdout)
+    assert out["delta"] == pytest.approx(float(np.linalg.norm(goal - start)))
+    found = out["candidates"]
+    assert found and [c["rank"] for c in found] == list(range(1, len(found) + 1))
+    assert [c["score"] for c in found] == sorted(c["score"] for c in found)
+    for c in found:
+        assert c["delta_difference"] <= 0.2
+        assert c["path"]["positions"][0] == start.tolist()
+        assert c["path"]["positions"][-1] == goal.tolist()
+        assert len(c["path"]["orientations"]) == len(c["path"]["times"])
+        assert c["id"] in ids and c["member_ids"]
+    assert out["discarded"] == []
+
+    text = run("recall", "--kb", kb_path, *where, *key, "--rotate", "--eps-delta", 0.2)
+    assert text.exit_code == 0, text.output
+    assert "candidates for GRASP, panda_hand" in text.stdout
+    assert f"adapted path of motion {found[0]['id']}" in text.stdout
+    rows = text.stdout.split("t x y z qx qy qz qw\n", 1)[1].splitlines()
+    assert len(rows) == len(found[0]["path"]["times"])
+    assert [float(v) for v in rows[-1].split()[1:4]] == pytest.approx(goal.tolist(), abs=1e-6)
+
+    unknown = run("recall", "--kb", kb_path, *where, "--task", "PLACE", "--frame", "panda_hand")
+    assert unknown.exit_code == 1
+    assert "no motion of task 'PLACE' is stored; known tasks: GRASP" in said(unknown.stderr)
+    frame = run("recall", "--kb", kb_path, *where, "--task", "GRASP", "--frame", "tool0")
+    assert frame.exit_code == 1 and "known for GRASP: panda_hand in panda_link0" in said(
+        frame.stderr
+    )
+    nan = run("recall", "--kb", kb_path, "--start", 0, "nan", 0, "--goal", 1, 1, 1, *key)
+    assert nan.exit_code == 1 and "start must be finite" in said(nan.stderr)
+    missing = run("recall", "--kb", tmp_path / "none.sqlite", *where, *key)
+    assert missing.exit_code == 1 and "no such motion KB" in said(missing.stderr)
+    nothing = run("recall", "--kb", kb_path, "--start", 0, 0, 0, "--goal", 9, 9, 9, *key)
+    assert nothing.exit_code == 0 and "no stored motion" in nothing.stdout
+
+
+def test_learn_says_when_there_is_nothing_to_learn(episodes: Path, tmp_path: Path) -> None:
+    result = run("learn", episodes, "--kb", tmp_path / "kb.sqlite", "--task", "PLACE")
+    assert result.exit_code == 1
+    assert "no episode to learn from (left out: 24 other task kind)" in said(result.stderr)
+    result = run("learn", tmp_path / "nowhere", "--kb", tmp_path / "kb.sqlite")
+    assert result.exit_code == 1 and "no such episode store" in said(result.stderr)
+
+
+def test_learn_in_python(episodes: Path, tmp_path: Path) -> None:
+    stored: list[tuple[int, int, int]] = []
+    with MotionKB(tmp_path / "kb.sqlite") as kb:
+        report = learn(
+            episodes,
+            kb,
+            outcome="any",
+            min_cluster_size=3,
+            on_stored=lambda m, label, n: stored.append((m.id, label, n)),
+        )
+        (group,) = report.groups
+        assert (group.task, group.frame, group.reference, group.episodes) == (
+            "GRASP",
+            "panda_hand",
+            "panda_link0",
+            24,
+        )
+        assert group.clusters == len(group.stored) == len(stored) >= 1
+        # Noise is not averaged: the members of the stored motions are the rest.
+        assert sum(n for _, _, n in stored) == group.episodes - group.noise
+        assert [len(kb.get(i).stereotype.member_ids) for i in group.stored] == [
+            n for _, _, n in stored
+        ]
+        assert report.ignored == {}
+        too_few = learn(episodes, kb, min_cluster_size=13)
+        assert too_few.groups[0].skipped == "fewer episodes than min_cluster_size 13"
+        assert too_few.stored == () and too_few.ignored == {"outcome not succeeded": 12}
+
+
+# --- a kill in the middle ---------------------------------------------------------------
+
+
+def synthetic_store(folder: Path, groups: int = 60, per_shape: int = 3) -> Path:
+    """``groups`` task kinds, each with two shapes of ``per_shape`` noisy episodes."""
+    rng = np.random.default_rng(11)
+    u = np.linspace(0, 1, 80)[:, np.newaxis]
+    episodes = []
+    for g in range(groups):
+        for shape in range(2):
+            end = np.array([0.5, 0.3 if shape else -0.3, 0.2 + 0.01 * g])
+            bend = np.array([0.0, 0.0, 0.3 if shape else -0.3])
+            base = u * end + np.sin(np.pi * u) * bend
+            episodes.extend(
+                Trajectory(
+                    np.arange(80) * 0.02,
+                    base + rng.normal(scale=0.002, size=base.shape),
+                    frame="hand",
+                    reference="base",
+                    meta={
+                        "task_id": f"t{g}_{shape}_{k}",
+                        "context": f"TASK{g:02d}",
+                        "outcome": "succeeded",
+                        "sources": [f"log{g}.owl"],
+                    },
+                )
+                for k in range(per_shape)
+            )
+    write_episodes(folder, episodes)
+    return folder
+
+
+@pytest.mark.parametrize("after", [1, 4])
+def test_a_killed_learn_leaves_a_sound_kb(tmp_path: Path, after: int) -> None:
+    store = synthetic_store(tmp_path / "episodes")
+    kb_path = tmp_path / "motions.sqlite"
+    command = [
+        sys.executable,
+        "-c",
+        "from robomem.cli import main; main()",
+        "learn",
+        str(store),
+        "--kb",
+        str(kb_path),
+    ]
+    proc = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1
+    )
+    assert proc.stdout is not None
+    reported: list[int] = []
+    for line in proc.stdout:
+        match = STORED.match(line)
+        if match:
+            reported.append(int(match.group(1)))
+            if len(reported) == after:
+                proc.send_signal(signal.SIGKILL)
+                break
+    rest, err = proc.communicate(timeout=60)
+    reported += [int(m.group(1)) for m in map(STORED.match, rest.splitlines()) if m]
+    assert proc.returncode == -signal.SIGKILL, err  # killed while still learning
+    assert len(reported) >= after
+
+    raw = sqlite3.connect(kb_path)
+    assert raw.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
+    raw.close()
+    with MotionKB(kb_path, readonly=True) as kb:
+        assert kb.check() == []
+        held = [m.id for m in kb.list()]
+        assert set(reported) <= set(held)
+        # At most the one being written when the process died is not reported.
+        assert len(held) - len(reported) <= 1
+        for i in held:
+            st = kb.get(i).stereotype
+            assert len(st.member_ids) == 3 and st.positions.shape[1] == 3
+    # And it takes more: a second run learns everything.
+    with MotionKB(kb_path) as kb:
+        report = learn(store, kb)
+        assert len(report.stored) == 120
+        assert len(kb) == len(held) + 120
