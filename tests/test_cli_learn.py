@@ -128,6 +128,55 @@ def test_learn_then_recall_on_the_bundled_episodes(episodes: Path, tmp_path: Pat
     assert nothing.exit_code == 0 and "no stored motion" in nothing.stdout
 
 
+def test_recall_checks_paths_by_ik_on_a_urdf(episodes: Path, tmp_path: Path) -> None:
+    pybullet_data = pytest.importorskip("pybullet_data")
+    import pybullet as p
+
+    urdf = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+    kb_path = tmp_path / "motions.sqlite"
+    assert run("learn", episodes, "--kb", kb_path).exit_code == 0
+    episode = next(e for e in read_episodes(episodes) if e.meta["outcome"] == "succeeded")
+    start, goal = episode.positions[0], episode.positions[-1]
+    where = [*("--start", *start), *("--goal", *goal), "--task", "GRASP", "--frame", "panda_hand"]
+    chain = ["--urdf", urdf, "--base-link", "panda_link0", "--tip-link", "panda_hand"]
+    result = run("recall", "--kb", kb_path, *where, *chain, "--eps-delta", 0.2, "--json")
+    assert result.exit_code == 0, result.output
+    best = json.loads(result.stdout)["candidates"][0]
+    check = best["check"]
+    assert check["accepted"] and check["unreachable_fraction"] <= 0.25
+    # The joint path puts the hand on the adapted path: pybullet's own FK says so.
+    client = p.connect(p.DIRECT)
+    try:
+        robot = p.loadURDF(str(urdf), useFixedBase=True, physicsClientId=client)
+        info = [
+            p.getJointInfo(robot, j, physicsClientId=client)
+            for j in range(p.getNumJoints(robot, physicsClientId=client))
+        ]
+        joint = {i[1].decode(): i[0] for i in info}
+        hand = next(i[0] for i in info if i[12].decode() == "panda_hand")
+        arm = [joint[f"panda_joint{k}"] for k in range(1, 8)]
+        for q, pos, ok in zip(
+            check["joints"], best["path"]["positions"], check["reachable"], strict=True
+        ):
+            if not ok:
+                continue
+            for j, v in zip(arm, q, strict=True):
+                p.resetJointState(robot, j, v, physicsClientId=client)
+            state = p.getLinkState(
+                robot, hand, computeForwardKinematics=True, physicsClientId=client
+            )
+            assert np.linalg.norm(np.subtract(state[4], pos)) < 2e-3
+    finally:
+        p.disconnect(client)
+    # Far outside the arm's reach every candidate is discarded, and the output says so.
+    far = [*("--start", 3, 0, 0.5), *("--goal", 3.3, 0.2, 0.3), "--task", "GRASP"]
+    text = run("recall", "--kb", kb_path, *far, "--frame", "panda_hand", *chain, "--eps-delta", 1)
+    assert text.exit_code == 0, text.output
+    assert "discarded, more than 25% of their points out of reach" in said(text.stdout)
+    bad = run("recall", "--kb", kb_path, *where, "--urdf", urdf)
+    assert bad.exit_code == 1 and "--urdf needs --base-link and --tip-link" in said(bad.stderr)
+
+
 def test_learn_says_when_there_is_nothing_to_learn(episodes: Path, tmp_path: Path) -> None:
     result = run("learn", episodes, "--kb", tmp_path / "kb.sqlite", "--task", "PLACE")
     assert result.exit_code == 1

@@ -648,6 +648,11 @@ def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
             "accepted": bool(item.check.accepted),
             "unreachable_fraction": float(item.check.unreachable_fraction),
             "in_collision": int(item.check.in_collision),
+            "seconds": float(item.check.seconds),
+            "reachable": [bool(v) for v in item.check.reachable],
+            "joints": None
+            if not np.all(np.isfinite(item.check.joints))
+            else item.check.joints.tolist(),
         }
     return record
 
@@ -672,6 +677,20 @@ def recall_command(
         float, typer.Option(help="Tolerance on |Δ − Δ'| in metres (Δ = |goal − start|).", min=0)
     ] = 0.05,
     limit: Annotated[int, typer.Option(help="At most this many candidates.", min=1)] = 5,
+    urdf: Annotated[
+        Path | None,
+        typer.Option(help="Check every adapted path by IK on this robot (URDF file)."),
+    ] = None,
+    base_link: Annotated[
+        str | None, typer.Option(help="With --urdf: the chain's base link, e.g. panda_link0.")
+    ] = None,
+    tip_link: Annotated[
+        str | None, typer.Option(help="With --urdf: the chain's tip link, e.g. panda_hand.")
+    ] = None,
+    max_unreachable: Annotated[
+        float,
+        typer.Option(help="With --urdf: discard paths with more unreachable points.", min=0, max=1),
+    ] = 0.25,
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object, full precision.")] = (
         False
     ),
@@ -680,14 +699,26 @@ def recall_command(
 
     Candidates are the motions under the key that cover about the same distance
     (|Δ − Δ'| ≤ eps), ranked by |s' − start| + |e' − goal|; each is moved onto START and
-    GOAL. Prints the candidates and the best one's adapted path (t x y z qx qy qz qw);
-    --json prints every candidate with its adapted path.
+    GOAL. With --urdf (and --base-link, --tip-link) every adapted path is checked by
+    inverse kinematics along it, positions and orientations, and discarded when more
+    than --max-unreachable of its points are out of reach. Prints the candidates and the
+    best one's adapted path (t x y z qx qy qz qw); --json prints every candidate with its
+    adapted path (and, checked, its joint path).
     """
     from robomem.kb import MotionKB
     from robomem.recall import recall
 
     def body() -> None:
         s, g = np.array(start, dtype=np.float64), np.array(goal, dtype=np.float64)
+        solver = None
+        if urdf is not None:
+            if base_link is None or tip_link is None:
+                raise UsageError("--urdf needs --base-link and --tip-link")
+            from robomem.kinematics import SerialChain
+
+            solver = SerialChain.from_urdf(urdf, base_link, tip_link)
+        elif base_link is not None or tip_link is not None:
+            raise UsageError("--base-link and --tip-link need --urdf")
         with MotionKB(kb, readonly=True) as motions:
             found = recall(
                 motions,
@@ -700,6 +731,8 @@ def recall_command(
                 eps_delta=eps_delta,
                 limit=limit,
                 rotate=rotate,
+                solver=solver,
+                max_unreachable=max_unreachable,
             )
         delta = float(np.linalg.norm(g - s))
         if as_json:
@@ -719,30 +752,37 @@ def recall_command(
             print(json.dumps(out, allow_nan=False))
             return
         if not found:
-            _out.print(
-                f"no stored motion of {task}, {frame} covers Δ {delta:.3f} m within {eps_delta} m"
-            )
+            why = f"covers Δ {delta:.3f} m within {eps_delta} m"
+            if found.discarded:
+                why += (
+                    f" and is reachable: {len(found.discarded)} discarded, more than "
+                    f"{max_unreachable:.0%} of their points out of reach"
+                )
+            _out.print(f"no stored motion of {task}, {frame} {why}")
             return
         _out.print(
             f"{len(found)} candidates for {task}, {frame} (Δ {delta:.4f} m, eps {eps_delta} m):"
         )
         header = ["rank", "id", "score", "delta", "|Δ-Δ'|", "start", "end", "points", "method"]
+        if solver is not None:
+            header.append("unreachable")
         rows = []
         for k, item in enumerate(found, 1):
             c, st = item.candidate, item.motion
-            rows.append(
-                [
-                    str(k),
-                    str(c.id),
-                    f"{c.score:.4f}",
-                    f"{c.delta:.4f}",
-                    f"{c.delta_difference:.4f}",
-                    f"{c.start_distance:.4f}",
-                    f"{c.end_distance:.4f}",
-                    str(len(st)),
-                    st.method,
-                ]
-            )
+            row = [
+                str(k),
+                str(c.id),
+                f"{c.score:.4f}",
+                f"{c.delta:.4f}",
+                f"{c.delta_difference:.4f}",
+                f"{c.start_distance:.4f}",
+                f"{c.end_distance:.4f}",
+                str(len(st)),
+                st.method,
+            ]
+            if item.check is not None:
+                row.append(f"{item.check.unreachable_fraction:.1%}")
+            rows.append(row)
         sys.stdout.flush()
         _print_columns(header, rows)
         for item in found:
