@@ -107,6 +107,15 @@ def test_identical_members_return_themselves(method: str) -> None:
     np.testing.assert_allclose(s.tube_radius, 0.0, atol=1e-12)
 
 
+def test_a_stereotype_is_a_value() -> None:
+    members = [np.zeros((3, 3)), np.ones((3, 3))]
+    s = stereotype(members, "union")
+    for array in (s.times, s.positions, s.std, s.tube_radius):
+        assert not array.flags.writeable
+        with pytest.raises(ValueError):
+            array[0] = 1.0
+
+
 def test_spread_and_tube_radius() -> None:
     # Members at 0, 1, 2, 3 and 10 about a mean of 3.2, all at one time each.
     values = [0.0, 1.0, 2.0, 3.0, 10.0]

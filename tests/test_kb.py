@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sqlite3
@@ -169,7 +170,9 @@ def test_delete(path: Path, rng: np.random.Generator) -> None:
 def test_add_checks_everything_before_writing(path: Path, rng: np.random.Generator) -> None:
     good = make_stereotype(rng, frame="hand", reference="base")
     nan = make_stereotype(rng)
-    nan.std[3, 1] = np.nan
+    std = nan.std.copy()
+    std[3, 1] = np.nan
+    nan = dataclasses.replace(nan, std=std)
     flat = Stereotype(
         np.arange(3.0), np.zeros((3, 2)), None, np.zeros((3, 2)), np.zeros(3), 0.9, (), "union"
     )
@@ -893,6 +896,8 @@ def test_stereotype_dict_round_trip(rng: np.random.Generator) -> None:
         Stereotype.from_dict([], source="x.json", location="$.s")
     assert (info.value.source, info.value.location) == ("x.json", "$.s")
     bad = make_stereotype(rng)
-    bad.tube_radius[2] = np.inf
+    radius = bad.tube_radius.copy()
+    radius[2] = np.inf
+    bad = dataclasses.replace(bad, tube_radius=radius)
     with pytest.raises(UsageError, match="tube_radius holds NaN or infinity"):
         bad.to_dict()

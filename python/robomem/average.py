@@ -161,6 +161,13 @@ class Stereotype:
     processing: tuple[Mapping[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
+        # A value, like Trajectory: read-only copies that no caller can change under it.
+        for name in ("times", "positions", "std", "tube_radius", "orientations"):
+            value = getattr(self, name)
+            if value is not None:
+                value = np.array(value, dtype=np.float64, copy=True)
+                value.flags.writeable = False
+                object.__setattr__(self, name, value)
         n = self.times.shape[0]
         for name in ("positions", "std", "tube_radius", "orientations"):
             value = getattr(self, name)
