@@ -7,7 +7,7 @@ PY     := $(VENV)/bin/python
 RUST_SOURCES := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml
 SHARED := ../shared/data
 
-.PHONY: demo test lint test-rust test-python bench build clean
+.PHONY: demo test lint test-rust test-python test-setup bench build clean
 
 $(VENV)/bin/maturin:
 	$(PYTHON) -m venv $(VENV)
@@ -23,22 +23,35 @@ $(EXT_STAMP): $(VENV)/bin/maturin pyproject.toml $(RUST_SOURCES)
 build: $(EXT_STAMP)
 
 # The main job on the bundled simulated experiments (a Franka Panda grasping on an open
-# table, among clutter and in a shelf; examples/make_sim_data.py made them).
-SIM_DATA := examples/data/sim
+# table, among clutter and in a shelf; examples/make_sim_data.py made them): ingest, learn
+# (cluster, average, store in the motion KB), recall for new grasp tasks, and the report
+# (demo-output/report/index.html, with PNG files); examples/demo.py says what it does.
 demo: build
-	$(VENV)/bin/robomem tasks $(SIM_DATA)/experiment-open/cram_log.owl --context GRASP
-	$(VENV)/bin/robomem ingest $(SIM_DATA)/experiment-open $(SIM_DATA)/experiment-cluttered \
-	  $(SIM_DATA)/experiment-shelf --task GRASP --frame panda_hand --reference panda_link0 \
-	  -o demo-output/episodes --mode overwrite
-	@echo "episodes written to demo-output/episodes (read them with robomem.read_episodes)"
+	$(PY) examples/demo.py --output demo-output
 
 test: build lint test-rust test-python
 
 test-rust:
 	cargo test --workspace --quiet
 
-test-python: build
+test-python: build test-setup
 	$(PY) -m pytest -q
+
+# tests/test_report.py opens the report in headless Chromium: Debian's package, installed
+# here when it is missing (as root; quietly, its log kept in .venv/apt-chromium.log).
+# Elsewhere (not root, or no apt-get) the browser tests skip and say why.
+APT_LOG := $(VENV)/apt-chromium.log
+test-setup:
+	@if command -v chromium >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing chromium (Debian's package) for tests/test_report.py"; \
+	  mkdir -p $(VENV); \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get install -y -qq chromium; } >$(APT_LOG) 2>&1 \
+	  || { tail -n 20 $(APT_LOG); echo "could not install chromium"; exit 1; }; \
+	else \
+	  echo "chromium is missing (sudo apt-get install chromium): the browser tests will skip"; \
+	fi
 
 lint: build
 	cargo fmt --all --check
