@@ -7,7 +7,7 @@ PY     := $(VENV)/bin/python
 RUST_SOURCES := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml
 SHARED := ../shared/data
 
-.PHONY: demo test lint test-rust test-python test-setup bench build clean
+.PHONY: demo test lint test-rust test-python test-setup bench bench-planning build clean
 
 $(VENV)/bin/maturin:
 	$(PYTHON) -m venv $(VENV)
@@ -63,6 +63,11 @@ lint: build
 
 bench: build
 	$(PY) benches/run.py
+
+# The planning-time benchmark against OMPL (about 5 minutes): problems, seeds and scene
+# parameters are fixed and printed by the bench.
+bench-planning: build
+	$(PY) benches/bench_planning.py
 
 clean:
 	rm -rf $(VENV) target demo-output

@@ -1,6 +1,7 @@
 """The episode simulator: a kinematic pybullet world of a Franka Panda at a table, and
 OMPL joint-space planners collision-checked in it (optional extra: needs pybullet, ompl)."""
 
+from robomem.sim.checker import WorldChecker
 from robomem.sim.planning import (
     JointPath,
     RoadmapPlanner,
@@ -18,6 +19,7 @@ from robomem.sim.world import (
     SceneObject,
     World,
     make_scene,
+    resample_objects,
 )
 
 __all__ = [
@@ -31,8 +33,10 @@ __all__ = [
     "Scene",
     "SceneObject",
     "World",
+    "WorldChecker",
     "cartesian_path",
     "make_scene",
     "plan_rrt_connect",
+    "resample_objects",
     "time_parameterize",
 ]

@@ -9,8 +9,10 @@ Conventions
 * Target poses are in ``map``, quaternions ``(x, y, z, w)`` (see :mod:`robomem.sim.world`).
 
 The planners search the box of the joint limits; a state is valid when
-:meth:`World.in_collision` says it is free, and edges are checked at a resolution of
-0.5 % of the space's extent (about 0.05 rad for the Panda).
+:meth:`World.in_collision` says it is free (asked through a
+:class:`robomem.sim.checker.WorldChecker`, which can be passed in to share it), and
+edges are checked at a resolution of 0.5 % of the space's extent (about 0.065 rad for the
+Panda), as :meth:`WorldChecker.motion_free` checks them.
 
 Determinism: OMPL seeds every random generator it creates from one global seed
 generator. :func:`plan_rrt_connect` reseeds that generator and builds a fresh planner for
@@ -33,6 +35,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from robomem.sim.checker import VALIDITY_RESOLUTION, WorldChecker
 from robomem.sim.world import Pose, World
 
 __all__ = [
@@ -48,7 +51,7 @@ FloatArray = npt.NDArray[np.float64]
 
 #: Panda joint velocity limits (rad/s) from the URDF.
 PANDA_MAX_VELOCITY: tuple[float, ...] = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
-_VALIDITY_RESOLUTION = 0.005
+_VALIDITY_RESOLUTION = VALIDITY_RESOLUTION
 
 
 @dataclass(frozen=True)
@@ -99,12 +102,23 @@ def _space(world: World) -> Any:
     return space
 
 
-def _validity(world: World, fingers: float, ignore: Sequence[str]) -> Callable[[Any], bool]:
+def _validity(checker: WorldChecker) -> Callable[[Any], bool]:
     def valid(state: Any) -> bool:
         q = [state[i] for i in range(7)]
-        return not world.in_collision(q, fingers, ignore=ignore)
+        return not checker.in_collision(q)
 
     return valid
+
+
+def _checker(
+    world: World, fingers: float | None, ignore: Iterable[str], checker: WorldChecker | None
+) -> WorldChecker:
+    if checker is not None:
+        if checker.world is not world:
+            raise ValueError("checker: a WorldChecker of another world")
+        return checker
+    f = world.fingers if fingers is None else float(fingers)
+    return WorldChecker(world, fingers=f, ignore=ignore)
 
 
 def _state(space: Any, q: FloatArray) -> Any:
@@ -126,13 +140,8 @@ def _as_q(q: npt.ArrayLike, what: str) -> FloatArray:
     return a
 
 
-def _check_ends(
-    world: World, qs: FloatArray, qg: FloatArray, fingers: float, ignore: Sequence[str]
-) -> bool:
-    return not (
-        world.in_collision(qs, fingers, ignore=ignore)
-        or world.in_collision(qg, fingers, ignore=ignore)
-    )
+def _check_ends(checker: WorldChecker, qs: FloatArray, qg: FloatArray) -> bool:
+    return not (checker.in_collision(qs) or checker.in_collision(qg))
 
 
 def plan_rrt_connect(
@@ -145,6 +154,7 @@ def plan_rrt_connect(
     ignore: Iterable[str] = (),
     fingers: float | None = None,
     simplify: bool = True,
+    checker: WorldChecker | None = None,
 ) -> JointPath | None:
     """Plan a collision-free joint-space path with OMPL's RRTConnect.
 
@@ -165,6 +175,9 @@ def plan_rrt_connect(
         Finger opening during the motion (default: the world's current opening).
     simplify : bool
         Shortcut and smooth the path (``SimpleSetup.simplifySolution``).
+    checker : WorldChecker, optional
+        Check states through this checker of ``world`` (its fingers and ignored bodies
+        replace ``fingers`` and ``ignore``), e.g. to share it or count its checks.
 
     Returns
     -------
@@ -172,16 +185,15 @@ def plan_rrt_connect(
         None when the start or goal is in collision or no exact solution was found.
     """
     qs, qg = _as_q(q_start, "q_start"), _as_q(q_goal, "q_goal")
-    f = world.fingers if fingers is None else float(fingers)
-    ign = tuple(ignore)
-    if not _check_ends(world, qs, qg, f, ign):
+    check = _checker(world, fingers, ignore, checker)
+    if not _check_ends(check, qs, qg):
         return None
     _quiet()
     t0 = time.perf_counter()
     _set_seed(seed)
     space = _space(world)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(_validity(world, f, ign))
+    ss.setStateValidityChecker(_validity(check))
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(_VALIDITY_RESOLUTION)
     ss.setStartAndGoalStates(_state(space, qs), _state(space, qg))
@@ -214,20 +226,28 @@ class RoadmapPlanner:
         Bodies never checked.
     fingers : float
         Finger opening assumed for every state.
+    checker : WorldChecker, optional
+        Check states through this checker of ``world`` (its fingers and ignored bodies
+        replace ``fingers`` and ``ignore``).
     """
 
     def __init__(
-        self, world: World, seed: int = 0, *, ignore: Iterable[str] = (), fingers: float = 0.04
+        self,
+        world: World,
+        seed: int = 0,
+        *,
+        ignore: Iterable[str] = (),
+        fingers: float = 0.04,
+        checker: WorldChecker | None = None,
     ) -> None:
         self.world = world
         self.seed = seed
-        self._ignore = tuple(ignore)
-        self._fingers = float(fingers)
+        self.checker = _checker(world, fingers, ignore, checker)
         _quiet()
         _set_seed(seed)
         self._space = _space(world)
         self._ss = og.SimpleSetup(self._space)
-        self._ss.setStateValidityChecker(_validity(world, self._fingers, self._ignore))
+        self._ss.setStateValidityChecker(_validity(self.checker))
         si = self._ss.getSpaceInformation()
         si.setStateValidityCheckingResolution(_VALIDITY_RESOLUTION)
         self._planner = og.PRM(si)
@@ -251,7 +271,7 @@ class RoadmapPlanner:
         Returns None when an end is in collision or no exact solution was found.
         """
         qs, qg = _as_q(q_start, "q_start"), _as_q(q_goal, "q_goal")
-        if not _check_ends(self.world, qs, qg, self._fingers, self._ignore):
+        if not _check_ends(self.checker, qs, qg):
             return None
         t0 = time.perf_counter()
         ss = self._ss

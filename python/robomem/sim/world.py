@@ -49,6 +49,7 @@ __all__ = [
     "SceneObject",
     "World",
     "make_scene",
+    "resample_objects",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -407,6 +408,22 @@ def make_scene(kind: str, rng: np.random.Generator, *, n_objects: int = 3) -> Sc
         centre, s_yaw = base_xy, 0.0  # only used for the shelf
 
     base = _pose((base_xy[0], base_xy[1], TABLE_TOP), _quat_from_yaw(yaw))
+    objects = _place_objects(kind, rng, base_xy, yaw, centre, s_yaw, taken, n_objects)
+    return Scene(kind, base, table, objects, tuple(obstacles))
+
+
+def _place_objects(
+    kind: str,
+    rng: np.random.Generator,
+    base_xy: tuple[float, float],
+    yaw: float,
+    centre: tuple[float, float],
+    s_yaw: float,
+    taken: list[tuple[float, float, float]],
+    n_objects: int,
+) -> tuple[SceneObject, ...]:
+    """Objects on the table (in the shelf around ``centre``), clear of ``taken``."""
+    taken = list(taken)
     kinds = [str(k) for k in rng.permutation(list(_OBJECT_SIZES))]
     objects: list[SceneObject] = []
     for i in range(n_objects):
@@ -434,7 +451,45 @@ def make_scene(kind: str, rng: np.random.Generator, *, n_objects: int = 3) -> Sc
         taken.append((xy[0], xy[1], radius))
         pose = _pose((xy[0], xy[1], TABLE_TOP + size[2] / 2), _quat_from_yaw(obj_yaw))
         objects.append(SceneObject(f"{k}{i}", k, pose, size))
-    return Scene(kind, base, table, tuple(objects), tuple(obstacles))
+    return tuple(objects)
+
+
+def resample_objects(scene: Scene, rng: np.random.Generator, *, n_objects: int = 3) -> Scene:
+    """The same scene with new objects: the robot's base, the table and the obstacles stay.
+
+    The objects are sampled as :func:`make_scene` samples them (in a ``"shelf"`` scene
+    inside the shelf, in a ``"cluttered"`` one clear of the posts), from ``rng`` alone.
+
+    Parameters
+    ----------
+    scene : Scene
+        A scene made by :func:`make_scene` (its kind and obstacles tell where objects go).
+    rng : numpy.random.Generator
+        The only source of randomness.
+    n_objects : int
+        Number of objects, named as :func:`make_scene` names them.
+
+    Returns
+    -------
+    Scene
+    """
+    if scene.kind not in SCENE_KINDS:
+        raise ValueError(f"unknown scene kind {scene.kind!r}; expected one of {SCENE_KINDS}")
+    base_xy = (scene.base.position[0], scene.base.position[1])
+    o = scene.base.orientation
+    yaw = 2.0 * math.atan2(o[2], o[3])
+    centre, s_yaw = base_xy, 0.0
+    taken: list[tuple[float, float, float]] = []
+    for ob in scene.obstacles:
+        if ob.name == "shelf_roof":
+            centre = (ob.pose.position[0], ob.pose.position[1])
+            s_yaw = 2.0 * math.atan2(ob.pose.orientation[2], ob.pose.orientation[3])
+        elif ob.name.startswith("post"):
+            taken.append((ob.pose.position[0], ob.pose.position[1], 0.03))
+    if scene.kind == "shelf" and not any(ob.name == "shelf_roof" for ob in scene.obstacles):
+        raise ValueError("a shelf scene without its shelf_roof obstacle")
+    objects = _place_objects(scene.kind, rng, base_xy, yaw, centre, s_yaw, taken, n_objects)
+    return Scene(scene.kind, scene.base, scene.table, objects, scene.obstacles)
 
 
 # --------------------------------------------------------------------------- world
@@ -538,6 +593,37 @@ class World:
         self._bodies[o.name] = body
         self._env_bodies.append(body)
         self._object_poses[o.name] = o.pose
+
+    def replace_objects(self, objects: Iterable[SceneObject]) -> None:
+        """Take the scene's objects off the table and put ``objects`` there instead.
+
+        The robot, its configuration, the table and the obstacles stay (so does anything
+        built on them, such as a planner's roadmap); :attr:`scene` gets the new objects
+        (e.g. from :func:`resample_objects`). Nothing may be attached.
+
+        Raises
+        ------
+        ValueError
+            An object is attached, or a new name is taken twice or by an obstacle.
+        """
+        if self._attached is not None:
+            raise ValueError(f"{self._attached!r} is attached; detach it first")
+        new = tuple(objects)
+        names = [o.name for o in new]
+        fixed = {self.scene.table.name, *(ob.name for ob in self.scene.obstacles)}
+        if len(set(names)) != len(names) or fixed & set(names):
+            raise ValueError(f"object names must be unique and not an obstacle's: {names}")
+        for o in self.scene.objects:
+            body = self._bodies.pop(o.name)
+            self._env_bodies.remove(body)
+            del self._object_poses[o.name]
+            pb.removeBody(body, physicsClientId=self._cid)
+        for o in new:
+            self._add_object(o)
+        self._body_names = {v: k for k, v in self._bodies.items()}
+        self.scene = Scene(
+            self.scene.kind, self.scene.base, self.scene.table, new, self.scene.obstacles
+        )
 
     def close(self) -> None:
         """Disconnect the pybullet client (idempotent)."""
