@@ -28,6 +28,7 @@ import json
 import math
 import os
 import string
+import zlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -301,8 +302,10 @@ def _edges_of(world: World) -> tuple[list[tuple[str, str]], list[tuple[str, str]
 class _Ids:
     """CRAM-style individual ids: the type and eight random letters and digits."""
 
-    def __init__(self, seed: int) -> None:
-        self.rng = np.random.default_rng(seed)
+    def __init__(self, seed: int, scene: str) -> None:
+        # The scene is mixed in: experiments of different scenes with one seed (the
+        # bundled open and cluttered ones) must not share task ids.
+        self.rng = np.random.default_rng([seed, zlib.crc32(scene.encode())])
         self.alphabet = np.array(list(string.ascii_letters + string.digits))
 
     def __call__(self, kind: str) -> str:
@@ -497,7 +500,7 @@ def simulate_experiment(
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    ids = _Ids(seed)
+    ids = _Ids(seed, scene)
     result = ExperimentResult(out)
     logger: _MotionLogger | None = None
     t = start_s * NS
