@@ -10,6 +10,12 @@ kind, the trajectory of a frame in a reference frame, annotated with the task::
         log.select(context="GRASP"), buffer, frame="r_wrist_roll_link", reference="base_link"
     )
     robomem.write_episodes("episodes/", episodes.trajectories)
+
+Then, in submodules: :mod:`robomem.metrics` (exact DTW) and :mod:`robomem.cluster`
+(clustering by shape), :mod:`robomem.average` (stereotypical motions),
+:mod:`robomem.kb` (the motion knowledge base), :mod:`robomem.recall` (query, adapt,
+validate), :mod:`robomem.kinematics` (inverse kinematics from a URDF) and
+:mod:`robomem.report` (the visual report).
 """
 
 from robomem._core import TransformBuffer, TransformRecords, __version__
