@@ -10,6 +10,7 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("ompl")
 
+from robomem.errors import UsageError
 from robomem.kinematics import CollisionChecker
 from robomem.sim import (
     HOME_CONFIGURATION,
@@ -40,7 +41,7 @@ def test_is_a_collision_checker(world: World) -> None:
     expected = VALIDITY_RESOLUTION * np.linalg.norm(limits[:, 1] - limits[:, 0])
     assert checker.step == pytest.approx(expected)
     assert 0.06 < checker.step < 0.07
-    with pytest.raises(ValueError, match="resolution"):
+    with pytest.raises(UsageError, match="resolution"):
         WorldChecker(world, resolution=0.0)
 
 
@@ -106,7 +107,7 @@ def test_motions_and_paths(world: World) -> None:
     assert not checker.path_free(path)
     assert checker.free_prefix(np.array([INTO_TABLE, HOME])) == 0
     assert checker.path_free(path[:2]) and checker.free_prefix(path[:2]) == 2
-    with pytest.raises(ValueError, match="path"):
+    with pytest.raises(UsageError, match="path"):
         checker.free_prefix(np.zeros((0, 7)))
 
 
@@ -119,7 +120,7 @@ def test_planners_check_through_it(world: World) -> None:
     assert checker.path_free(path.configurations)
     other = World(make_scene("open", np.random.default_rng(0)))
     try:
-        with pytest.raises(ValueError, match="another world"):
+        with pytest.raises(UsageError, match="another world"):
             plan_rrt_connect(world, HOME, goal, checker=WorldChecker(other))
     finally:
         other.close()
@@ -152,5 +153,5 @@ def test_new_objects_keep_the_workcell() -> None:
             with pytest.raises(KeyError):
                 w.object_pose(name)
         assert not checker.in_collision(HOME)
-        with pytest.raises(ValueError, match="unique"):
+        with pytest.raises(UsageError, match="unique"):
             w.replace_objects([again.objects[0], again.objects[0]])

@@ -32,6 +32,7 @@ from collections.abc import Iterable
 import numpy as np
 import numpy.typing as npt
 
+from robomem.errors import UsageError
 from robomem.sim.world import World
 
 __all__ = ["VALIDITY_RESOLUTION", "WorldChecker"]
@@ -74,7 +75,7 @@ class WorldChecker:
         resolution: float = VALIDITY_RESOLUTION,
     ) -> None:
         if not (math.isfinite(resolution) and 0.0 < resolution <= 1.0):
-            raise ValueError(f"resolution must be in (0, 1], got {resolution}")
+            raise UsageError(f"resolution must be in (0, 1], got {resolution}")
         self.world = world
         self.fingers = float(fingers)
         self.ignore = tuple(ignore)
@@ -118,7 +119,7 @@ class WorldChecker:
         """
         qs = np.asarray(path, dtype=np.float64)
         if qs.ndim != 2 or qs.shape[0] == 0:
-            raise ValueError(f"expected a path of shape (n_waypoints, 7), got {qs.shape}")
+            raise UsageError(f"expected a path of shape (n_waypoints, 7), got {qs.shape}")
         if self.in_collision(qs[0]):
             return 0
         for k in range(1, qs.shape[0]):

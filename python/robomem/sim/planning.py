@@ -35,6 +35,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
+from robomem.errors import UsageError
 from robomem.sim.checker import VALIDITY_RESOLUTION, WorldChecker
 from robomem.sim.world import Pose, World
 
@@ -115,7 +116,7 @@ def _checker(
 ) -> WorldChecker:
     if checker is not None:
         if checker.world is not world:
-            raise ValueError("checker: a WorldChecker of another world")
+            raise UsageError("checker: a WorldChecker of another world")
         return checker
     f = world.fingers if fingers is None else float(fingers)
     return WorldChecker(world, fingers=f, ignore=ignore)
@@ -136,7 +137,7 @@ def _path_array(path: Any) -> FloatArray:
 def _as_q(q: npt.ArrayLike, what: str) -> FloatArray:
     a = np.asarray(q, dtype=np.float64).reshape(-1)
     if a.shape != (7,):
-        raise ValueError(f"{what}: expected 7 joint values, got shape {np.shape(q)}")
+        raise UsageError(f"{what}: expected 7 joint values, got shape {np.shape(q)}")
     return a
 
 
@@ -345,13 +346,13 @@ def time_parameterize(
     """
     qs = np.asarray(path.configurations if isinstance(path, JointPath) else path, dtype=np.float64)
     if qs.ndim != 2 or qs.shape[0] < 1:
-        raise ValueError(f"expected a path of shape (n_waypoints, n_joints), got {qs.shape}")
+        raise UsageError(f"expected a path of shape (n_waypoints, n_joints), got {qs.shape}")
     n_j = qs.shape[1]
     vmax = np.asarray(PANDA_MAX_VELOCITY if max_velocity is None else max_velocity, dtype=float)
     v = np.broadcast_to(vmax * float(speed), (n_j,))
     a = np.broadcast_to(np.asarray(max_acceleration, dtype=float), (n_j,))
     if not (np.all(v > 0) and np.all(a > 0) and dt > 0):
-        raise ValueError("velocity, acceleration limits and dt must be positive")
+        raise UsageError("velocity, acceleration limits and dt must be positive")
 
     # per segment: duration, rate, acceleration, ramp time (all of the path parameter s)
     segs: list[tuple[float, float, float, float]] = []
@@ -436,7 +437,7 @@ def cartesian_path(
         jumps, or collides.
     """
     if steps < 1:
-        raise ValueError(f"steps must be >= 1, got {steps}")
+        raise UsageError(f"steps must be >= 1, got {steps}")
     q0 = _as_q(q_start, "q_start")
     ign = tuple(ignore)
     f = world.fingers if fingers is None else float(fingers)

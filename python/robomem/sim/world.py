@@ -39,6 +39,8 @@ import numpy.typing as npt
 import pybullet as pb
 import pybullet_data
 
+from robomem.errors import UsageError
+
 __all__ = [
     "HOME_CONFIGURATION",
     "SCENE_KINDS",
@@ -338,7 +340,7 @@ def make_scene(kind: str, rng: np.random.Generator, *, n_objects: int = 3) -> Sc
     Scene
     """
     if kind not in SCENE_KINDS:
-        raise ValueError(f"unknown scene kind {kind!r}; expected one of {SCENE_KINDS}")
+        raise UsageError(f"unknown scene kind {kind!r}; expected one of {SCENE_KINDS}")
     table = _box("table", _TABLE_HALF, (*_TABLE_CENTER_XY, TABLE_TOP / 2.0))
     obstacles: list[Obstacle] = []
     taken: list[tuple[float, float, float]] = []  # (x, y, radius) footprints on the table
@@ -474,7 +476,7 @@ def resample_objects(scene: Scene, rng: np.random.Generator, *, n_objects: int =
     Scene
     """
     if scene.kind not in SCENE_KINDS:
-        raise ValueError(f"unknown scene kind {scene.kind!r}; expected one of {SCENE_KINDS}")
+        raise UsageError(f"unknown scene kind {scene.kind!r}; expected one of {SCENE_KINDS}")
     base_xy = (scene.base.position[0], scene.base.position[1])
     o = scene.base.orientation
     yaw = 2.0 * math.atan2(o[2], o[3])
@@ -487,7 +489,7 @@ def resample_objects(scene: Scene, rng: np.random.Generator, *, n_objects: int =
         elif ob.name.startswith("post"):
             taken.append((ob.pose.position[0], ob.pose.position[1], 0.03))
     if scene.kind == "shelf" and not any(ob.name == "shelf_roof" for ob in scene.obstacles):
-        raise ValueError("a shelf scene without its shelf_roof obstacle")
+        raise UsageError("a shelf scene without its shelf_roof obstacle")
     objects = _place_objects(scene.kind, rng, base_xy, yaw, centre, s_yaw, taken, n_objects)
     return Scene(scene.kind, scene.base, scene.table, objects, scene.obstacles)
 
@@ -577,7 +579,7 @@ class World:
 
     def _add_object(self, o: SceneObject) -> None:
         if o.name in self._bodies:
-            raise ValueError(f"duplicate object name {o.name!r}")
+            raise UsageError(f"duplicate object name {o.name!r}")
         if o.kind == "cup":
             shape = pb.createCollisionShape(
                 pb.GEOM_CYLINDER, radius=o.size[0] / 2, height=o.size[2], physicsClientId=self._cid
@@ -603,16 +605,16 @@ class World:
 
         Raises
         ------
-        ValueError
+        UsageError
             An object is attached, or a new name is taken twice or by an obstacle.
         """
         if self._attached is not None:
-            raise ValueError(f"{self._attached!r} is attached; detach it first")
+            raise UsageError(f"{self._attached!r} is attached; detach it first")
         new = tuple(objects)
         names = [o.name for o in new]
         fixed = {self.scene.table.name, *(ob.name for ob in self.scene.obstacles)}
         if len(set(names)) != len(names) or fixed & set(names):
-            raise ValueError(f"object names must be unique and not an obstacle's: {names}")
+            raise UsageError(f"object names must be unique and not an obstacle's: {names}")
         for o in self.scene.objects:
             body = self._bodies.pop(o.name)
             self._env_bodies.remove(body)
@@ -712,7 +714,7 @@ class World:
     def _check_q(self, q7: npt.ArrayLike) -> tuple[float, ...]:
         q = np.asarray(q7, dtype=np.float64).reshape(-1)
         if q.shape != (_N_ARM,):
-            raise ValueError(f"expected 7 joint values, got shape {np.shape(q7)}")
+            raise UsageError(f"expected 7 joint values, got shape {np.shape(q7)}")
         return tuple(float(v) for v in q)
 
     def _apply(self, q: tuple[float, ...], fingers: float) -> None:
@@ -788,7 +790,7 @@ class World:
         if object_name not in self._object_poses:
             raise KeyError(f"unknown object {object_name!r}; objects: {self.object_names}")
         if self._attached is not None:
-            raise ValueError(f"{self._attached!r} is already attached; detach it first")
+            raise UsageError(f"{self._attached!r} is already attached; detach it first")
         self._sync()
         self._attach_link = self._index(link)
         hand = self._link_pose_applied(self._attach_link)
@@ -915,7 +917,7 @@ class World:
         """
         index = self._index(link)
         if index < 0:
-            raise ValueError("cannot solve IK for the base link")
+            raise UsageError("cannot solve IK for the base link")
         target_p = np.asarray(position, dtype=np.float64).reshape(3)
         target_o = (
             None
