@@ -83,7 +83,7 @@ def sim_groups(folder: Path) -> list[Group]:
             truth = json.loads((experiment / "truth.json").read_text())
             strategy = {e["task_id"]: e["strategy"] for e in truth["episodes"]}
             buffer, _ = load_buffer(sorted(experiment.glob("tf.json*")))
-            grasps = read_tasks(experiment / "cram_log.owl").select(
+            grasps = read_tasks(experiment / "task_log.owl").select(
                 context="GRASP", outcome="succeeded"
             )
             found = extract_trajectories(

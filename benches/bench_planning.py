@@ -160,7 +160,7 @@ def train(folder: Path, episodes: int) -> tuple[dict[str, Any], dict[str, Any]]:
         )
         trajectories = []
         for exp in sorted((folder / kind).glob("experiment-*")):
-            log = read_tasks(exp / "cram_log.owl")
+            log = read_tasks(exp / "task_log.owl")
             ids = log.by_id()
             reaches = []
             for grasp in log.select(context="GRASP", outcome="succeeded"):

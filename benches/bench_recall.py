@@ -283,7 +283,7 @@ def grasp_groups(folders: Sequence[Path]) -> dict[str, list[Any]]:
         truth = json.loads((folder / "truth.json").read_text())
         strategy = {e["task_id"]: e["strategy"] for e in truth["episodes"]}
         buffer, _ = load_buffer(sorted(folder.glob("tf.json*")))
-        grasps = read_tasks(folder / "cram_log.owl").select(context="GRASP", outcome="succeeded")
+        grasps = read_tasks(folder / "task_log.owl").select(context="GRASP", outcome="succeeded")
         found = extract_trajectories(
             grasps, buffer, frame=truth["gripper_frame"], reference=truth["reference_frame"]
         )

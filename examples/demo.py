@@ -74,7 +74,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     t_all = time.perf_counter()
     timings: dict[str, float] = {}
 
-    robomem("tasks", DATA / "experiment-open" / "cram_log.owl", "--context", "GRASP")
+    robomem("tasks", DATA / "experiment-open" / "task_log.owl", "--context", "GRASP")
 
     t0 = time.perf_counter()
     robomem(

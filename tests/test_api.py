@@ -10,7 +10,7 @@ BUNDLED = Path(__file__).resolve().parents[1] / "examples" / "data" / "pr2-grasp
 
 
 def test_the_documented_example_runs(tmp_path):
-    log = robomem.read_tasks(BUNDLED / "cram_log.owl")
+    log = robomem.read_tasks(BUNDLED / "task_log.owl")
     buffer, skipped = robomem.load_buffer([BUNDLED / "tf.json.gz"])
     assert not skipped
     episodes = robomem.extract_trajectories(

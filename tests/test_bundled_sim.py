@@ -55,7 +55,7 @@ def test_ingested_gripper_poses_equal_the_record(folder):
 @pytest.mark.parametrize("folder", FOLDERS, ids=lambda f: f.name)
 def test_task_log_agrees_with_the_truth(folder):
     truth = json.loads((folder / "truth.json").read_text())["episodes"]
-    grasps = read_tasks(folder / "cram_log.owl").select(context="GRASP")
+    grasps = read_tasks(folder / "task_log.owl").select(context="GRASP")
     assert [g.id for g in grasps] == [e["task_id"] for e in truth]
     for grasp, ep in zip(grasps, truth, strict=True):
         assert grasp.outcome.label == ep["outcome"]

@@ -18,7 +18,7 @@ BUNDLED = Path(__file__).resolve().parents[1] / "examples" / "data" / "pr2-grasp
 
 
 def extract(folder: Path, **kwargs):
-    log = read_tasks(folder / "cram_log.owl")
+    log = read_tasks(folder / "task_log.owl")
     buffer, _ = load_buffer([folder / "tf.json.gz"])
     grasps = log.select(context="GRASP")
     return grasps, extract_trajectories(
@@ -77,7 +77,7 @@ def test_resampling_at_a_fixed_rate():
 
 
 def test_lookback_bounds_how_old_the_state_in_force_may_be():
-    log = read_tasks(BUNDLED / "cram_log.owl")
+    log = read_tasks(BUNDLED / "task_log.owl")
     buffer, _ = load_buffer([BUNDLED / "tf.json.gz"])
     first, last = buffer.time_range()
     late = Task("late", "CRAMAction", "GRASP", last - 1.0, last + 0.5, Outcome(True))
@@ -101,7 +101,7 @@ def test_lookback_bounds_how_old_the_state_in_force_may_be():
 
 
 def test_bad_frames_and_arguments():
-    log = read_tasks(BUNDLED / "cram_log.owl")
+    log = read_tasks(BUNDLED / "task_log.owl")
     buffer, _ = load_buffer([BUNDLED / "tf.json.gz"])
     grasps = log.select(context="GRASP")
     with pytest.raises(UnknownFrameError, match="r_gripper"):

@@ -34,7 +34,7 @@ from robomem.samples import (
 
 ROOT = Path(__file__).resolve().parent.parent
 BUNDLED = ROOT / "examples" / "data" / "pr2-grasp"
-FILES = ("cram_log.owl", "tf.json.gz", "truth.json")
+FILES = ("task_log.owl", "tf.json.gz", "truth.json")
 
 NS = {
     "rdf": "http://www.w3.org/1999/02/22-rdf-syntax-ns#",
@@ -249,12 +249,12 @@ def test_base_stands_still_during_grasps(experiment: Experiment) -> None:
     assert len({json.dumps(t) for _, t in base}) > 100  # but it does drive in between
 
 
-# --------------------------------------------------------------------------- cram_log.owl
+# --------------------------------------------------------------------------- task_log.owl
 
 
 def _owl(folder: Path) -> dict[str, dict[str, list[str]]]:
     """Individual local name → property local name → values (resources' local names)."""
-    tree = etree.parse(str(folder / "cram_log.owl"))
+    tree = etree.parse(str(folder / "task_log.owl"))
     individuals: dict[str, dict[str, list[str]]] = {}
     for element in tree.getroot():
         if not isinstance(element.tag, str) or RDF_ABOUT not in element.attrib:
@@ -278,7 +278,7 @@ def _owl(folder: Path) -> dict[str, dict[str, list[str]]]:
 
 
 def test_owl_is_well_formed_with_the_vocabulary_of_the_real_log(experiment: Experiment) -> None:
-    text = (experiment.folder / "cram_log.owl").read_text(encoding="utf-8")
+    text = (experiment.folder / "task_log.owl").read_text(encoding="utf-8")
     assert text.startswith('<?xml version="1.0" encoding="utf-8"?>\n\n<!DOCTYPE rdf:RDF [')
     assert '<!ENTITY log "http://knowrob.org/kb/cram_log.owl#" >' in text
     individuals = _owl(experiment.folder)
@@ -453,7 +453,7 @@ def test_grasps_move_the_wrist_smoothly_through_distinct_families(bundled: Exper
 
 def _content_hashes(folder: Path) -> dict[str, str]:
     return {
-        "cram_log.owl": hashlib.sha256((folder / "cram_log.owl").read_bytes()).hexdigest(),
+        "task_log.owl": hashlib.sha256((folder / "task_log.owl").read_bytes()).hexdigest(),
         "truth.json": hashlib.sha256((folder / "truth.json").read_bytes()).hexdigest(),
         # the decompressed text: zlib builds may compress the same bytes differently
         "tf.json": hashlib.sha256(

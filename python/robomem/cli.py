@@ -460,7 +460,7 @@ def simulate(
 ) -> None:
     """Simulate GRASP episodes of a Franka Panda and log them as a CRAM robot would.
 
-    Writes OUTPUT/experiment-NNN/ folders (cram_log.owl, tf.json.gz, bags/, truth.json)
+    Writes OUTPUT/experiment-NNN/ folders (task_log.owl, tf.json.gz, bags/, truth.json)
     and OUTPUT/truth.json. Needs the optional extra: pip install 'robomem[sim]'.
     """
 

@@ -2,8 +2,9 @@
 
 An experiment is a folder laid out as the CRAM/KnowRob logs of the seed kept them:
 
-``cram_log.owl``
-    The task log, in the vocabulary and layout of CRAM's OWL exporter: one
+``task_log.owl``
+    The task log (not named ``cram_log.owl``, so that it is never taken for a recorded
+    one), in the vocabulary and layout of CRAM's OWL exporter: one
     ``CRAMAction`` ``ANONYMOUS-TOP-LEVEL`` holding, in order, ``BaseMovement``
     (``REPLACEABLE-FUNCTION-NAVIGATE``) tasks, ``GRASP`` tasks and, after each grasp
     that held, a ``PUTDOWN`` task. A GRASP is a ``WithFailureHandling`` over three
@@ -69,6 +70,7 @@ import numpy.typing as npt
 
 from robomem.errors import UsageError
 from robomem.io.writers import OWL_HEADER as _OWL_HEADER
+from robomem.io.writers import TASK_LOG
 
 __all__ = [
     "APPROACH_FAMILIES",
@@ -95,7 +97,7 @@ EPOCH_MS = 1_396_512_400_000
 TICK_MS = 20
 DUMP_EVERY_MS = 1000
 HOST = "pr2"
-_FILES = ("cram_log.owl", "tf.json.gz", "truth.json")
+_FILES = (TASK_LOG, "tf.json.gz", "truth.json")
 FAILURE_CLASS = "ManipulationPoseUnreachable"
 FAILURE_LABEL = "CRAM-PLAN-FAILURES:MANIPULATION-POSE-UNREACHABLE"
 
@@ -280,7 +282,7 @@ class SampleTruth:
     wrist : mapping of str to WristSamples
         For each GRASP id, the wrist's true pose at every /tf stamp in its window.
     files : tuple of str
-        The file names written, e.g. ``("cram_log.owl", "tf.json.gz", "truth.json")``.
+        The file names written, e.g. ``("task_log.owl", "tf.json.gz", "truth.json")``.
     """
 
     seed: int
@@ -1045,7 +1047,7 @@ def generate_experiment(
     Parameters
     ----------
     out_dir : str or path
-        The experiment folder; created if missing. ``cram_log.owl``, ``tf.json.gz``
+        The experiment folder; created if missing. ``task_log.owl``, ``tf.json.gz``
         and ``truth.json`` in it are overwritten.
     n_grasps : int, default 6
         How many GRASP tasks. Approach families are dealt out evenly; with two or more
@@ -1104,7 +1106,7 @@ def generate_experiment(
     folder = Path(out_dir)
     folder.mkdir(parents=True, exist_ok=True)
     owl = _owl_text(top, planner.designators, planner.failures, start_ms)
-    (folder / "cram_log.owl").write_bytes(owl.encode("utf-8"))
+    (folder / TASK_LOG).write_bytes(owl.encode("utf-8"))
     (folder / "tf.json.gz").write_bytes(_gzip(("\n".join(lines) + "\n").encode("utf-8")))
     (folder / "truth.json").write_bytes(truth.to_json().encode("utf-8"))
     return truth

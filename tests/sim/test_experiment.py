@@ -43,7 +43,7 @@ def test_ingested_gripper_equals_the_simulators_record(experiment, source):
 
 
 def test_extracted_grasps_follow_the_record_and_the_task_log(experiment):
-    log = read_tasks(experiment.folder / "cram_log.owl")
+    log = read_tasks(experiment.folder / "task_log.owl")
     grasps = log.select(context="GRASP")
     assert [g.id for g in grasps] == experiment.grasp_ids
     truth = json.loads((experiment.folder / "truth.json").read_text())["episodes"]
@@ -62,7 +62,7 @@ def test_extracted_grasps_follow_the_record_and_the_task_log(experiment):
 
 
 def test_perceived_object_pose_is_logged_as_a_knowrob_matrix(experiment):
-    tree = etree.parse(str(experiment.folder / "cram_log.owl"))
+    tree = etree.parse(str(experiment.folder / "task_log.owl"))
     ns = {
         "knowrob": "http://knowrob.org/kb/knowrob.owl#",
         "rdf": "http://www.w3.org/1999/02/22-rdf-syntax-ns#",
@@ -86,7 +86,7 @@ def test_the_same_seed_gives_the_same_logs(experiment, tmp_path):
     again = simulate_experiment(
         tmp_path / "again", scene="cluttered", episodes=4, seed=5, bags=False
     )
-    for name in ("tf.json.gz", "cram_log.owl", "truth.json"):
+    for name in ("tf.json.gz", "task_log.owl", "truth.json"):
         assert (again.folder / name).read_bytes() == (experiment.folder / name).read_bytes(), name
 
 

@@ -836,6 +836,12 @@ class _Timepoints:
         return f"&log;{_timepoint_ms(ms)}"
 
 
+#: The file name robomem's generators (:mod:`robomem.samples`, :mod:`robomem.sim`) give
+#: the task logs they write. Real CRAM logs are called ``cram_log.owl``; ours are named
+#: apart so that a generated log is never taken for a recorded one (the readers go by
+#: content and read any ``*.owl``, so the name changes nothing else).
+TASK_LOG = "task_log.owl"
+
 #: The head of a cram_log.owl, as CRAM writes it: the entity block, the namespaces and
 #: the ontology element.
 OWL_HEADER = """<?xml version="1.0" encoding="utf-8"?>

@@ -2,8 +2,9 @@
 
 An experiment is a folder, as the seed's CRAM logs were kept:
 
-``cram_log.owl``
-    The task log: a top-level ``CRAMAction`` holding, per episode, a ``BaseMovement``
+``task_log.owl``
+    The task log (not named ``cram_log.owl``, so that it is never taken for a recorded
+    one): a top-level ``CRAMAction`` holding, per episode, a ``BaseMovement``
     (driving to the table) and a ``GRASP`` with its perception, failure handling and arm
     movements (see :mod:`robomem.sim.episode`); failures as CRAM logs them.
 ``tf.json.gz``
@@ -40,6 +41,7 @@ import numpy.typing as npt
 
 from robomem.errors import UsageError
 from robomem.io.writers import (
+    TASK_LOG,
     LoggedFailure,
     LoggedTask,
     MotionLog,
@@ -544,7 +546,7 @@ def simulate_experiment(
     logger.finish()
     log = logger.log()
     write_tfjson(out / "tf.json.gz", log)
-    write_owl(out / "cram_log.owl", top)
+    write_owl(out / TASK_LOG, top)
     if bags:
         write_bag(out / "bags" / "motion.mcap", log, kind="mcap")
         write_bag(out / "bags" / "motion.bag", log, kind="rosbag1")
