@@ -73,6 +73,7 @@ from scipy.interpolate import make_smoothing_spline
 from scipy.spatial.transform import Rotation, Slerp
 
 from robomem import _core
+from robomem._json import plain_json
 from robomem.errors import UsageError
 from robomem.model import Trajectory
 
@@ -244,29 +245,6 @@ class Stereotype:
         True
         """
 
-        def plain(value: Any, where: str) -> Any:
-            if value is None or isinstance(value, bool | str):
-                return value
-            if isinstance(value, int | np.integer):
-                return int(value)
-            if isinstance(value, float | np.floating):
-                if not np.isfinite(value):
-                    raise UsageError(f"{where} is {value!r}: JSON holds finite numbers only")
-                return float(value)
-            if isinstance(value, Mapping):
-                out: dict[str, Any] = {}
-                for key, item in value.items():
-                    if not isinstance(key, str):
-                        raise UsageError(f"{where} has the key {key!r}: JSON keys are strings")
-                    out[key] = plain(item, f"{where}[{key!r}]")
-                return out
-            if isinstance(value, list | tuple):
-                return [plain(item, f"{where}[{i}]") for i, item in enumerate(value)]
-            raise UsageError(
-                f"{where} is of type {type(value).__qualname__}, which JSON cannot carry "
-                "(use dict, list, str, int, float, bool or None)"
-            )
-
         def rows(name: str) -> Any:
             array = getattr(self, name)
             if array is None:
@@ -281,14 +259,14 @@ class Stereotype:
             "orientations": rows("orientations"),
             "std": rows("std"),
             "tube_radius": rows("tube_radius"),
-            "coverage": plain(self.coverage, "coverage"),
+            "coverage": plain_json(self.coverage, "coverage"),
             "member_ids": [str(m) for m in self.member_ids],
             "method": self.method,
-            "params": plain(self.params, "params"),
-            "success_rate": plain(self.success_rate, "success_rate"),
+            "params": plain_json(self.params, "params"),
+            "success_rate": plain_json(self.success_rate, "success_rate"),
             "frame": self.frame,
             "reference": self.reference,
-            "processing": plain(list(self.processing), "processing"),
+            "processing": plain_json(list(self.processing), "processing"),
         }
 
     @classmethod

@@ -96,6 +96,7 @@ from typing import Any, Literal, NotRequired, Required, TypedDict
 import numpy as np
 import numpy.typing as npt
 
+from robomem._json import plain_json
 from robomem.average import Stereotype
 from robomem.errors import (
     FormatError,
@@ -294,31 +295,6 @@ def _key_text(value: Any, name: str, *, empty: bool = False) -> str:
     return value
 
 
-def _plain_json(value: Any, where: str) -> Any:
-    """``value`` as plain JSON values, or a UsageError naming ``where``."""
-    if value is None or isinstance(value, bool | str):
-        return value
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        if not math.isfinite(value):
-            raise UsageError(f"{where} is {value!r}: JSON holds finite numbers only")
-        return float(value)
-    if isinstance(value, Mapping):
-        out: dict[str, Any] = {}
-        for key, item in value.items():
-            if not isinstance(key, str):
-                raise UsageError(f"{where} has the key {key!r}: JSON keys are strings")
-            out[key] = _plain_json(item, f"{where}[{key!r}]")
-        return out
-    if isinstance(value, list | tuple):
-        return [_plain_json(item, f"{where}[{i}]") for i, item in enumerate(value)]
-    raise UsageError(
-        f"{where} is of type {type(value).__qualname__}, which JSON cannot carry "
-        "(use dict, list, str, int, float, bool or None)"
-    )
-
-
 def _dumps(value: Any) -> str:
     return json.dumps(value, allow_nan=False, ensure_ascii=False, separators=(",", ":"))
 
@@ -377,14 +353,14 @@ def _encode(
         if not np.all(np.isfinite(array)):
             raise UsageError(f"{where}: the stereotype's {name} holds NaN or infinity")
     info = {
-        "coverage": _plain_json(stereotype.coverage, f"{where}: coverage"),
+        "coverage": plain_json(stereotype.coverage, f"{where}: coverage"),
         "member_ids": [str(m) for m in stereotype.member_ids],
         "method": stereotype.method,
-        "params": _plain_json(stereotype.params, f"{where}: params"),
-        "success_rate": _plain_json(stereotype.success_rate, f"{where}: success_rate"),
+        "params": plain_json(stereotype.params, f"{where}: params"),
+        "success_rate": plain_json(stereotype.success_rate, f"{where}: success_rate"),
         "frame": stereotype.frame,
         "reference": stereotype.reference,
-        "processing": _plain_json(list(stereotype.processing), f"{where}: processing"),
+        "processing": plain_json(list(stereotype.processing), f"{where}: processing"),
     }
     p = np.asarray(stereotype.positions, dtype=np.float64)
     start, end = p[0], p[-1]
