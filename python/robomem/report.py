@@ -1192,18 +1192,14 @@ def _mpl_tube(
     hue: tuple[int, int, int],
     alpha: float = 0.06,
 ) -> None:
-    sides = 12
-    vertices, _ = tube_mesh(positions, radius, sides=sides)
-    rings = vertices.reshape(-1, sides, 3)
-    rings = np.concatenate([rings, rings[:, :1]], axis=1)
-    ax.plot_surface(
-        rings[..., 0],
-        rings[..., 1],
-        rings[..., 2],
-        color=_mpl_colour(hue),
-        alpha=alpha,
-        linewidth=0,
-        shade=False,
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    # The mesh's own triangles, all of three vertices: plot_surface cuts its grid into
+    # patches of unequal size, pads them with uninitialised values and projects those
+    # too (a spurious overflow warning, now and then).
+    vertices, faces = tube_mesh(positions, radius, sides=12)
+    ax.add_collection3d(
+        Poly3DCollection(vertices[faces], facecolors=_mpl_colour(hue), alpha=alpha, linewidths=0)
     )
 
 
