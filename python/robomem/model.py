@@ -36,15 +36,48 @@ class Outcome:
         The failure classes seen inside the task, raised or caught
         (``ManipulationPoseUnreachable``, ``ObjectNotFound`` …), in log order,
         without repeats.
+    escaped : tuple of str
+        The failure classes that escaped the task, i.e. why it failed: raised in it
+        or below and caught neither by it nor on the way up to it (the outcome rule
+        of :mod:`robomem.io.knowrob`), in the order of ``failures``. A subset of
+        ``failures``; always empty when the task succeeded. A failed task with no
+        escaped class failed for a reason the log does not name (``taskSuccess
+        false``, or an outcome made by hand).
+
+    Raises
+    ------
+    UsageError
+        ``escaped`` names a class that is not in ``failures``, or is not empty
+        although the task succeeded.
     """
 
     succeeded: bool
     failures: tuple[str, ...] = ()
+    escaped: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        stray = [name for name in self.escaped if name not in self.failures]
+        if stray:
+            raise UsageError(
+                f"escaped failure classes {stray} are not among the failures {list(self.failures)}"
+            )
+        if self.succeeded and self.escaped:
+            raise UsageError(
+                f"a task that succeeded has no escaped failures, got {list(self.escaped)}"
+            )
 
     @property
     def label(self) -> str:
         """``"succeeded"`` or ``"failed"``."""
         return "succeeded" if self.succeeded else "failed"
+
+    @property
+    def recovered(self) -> tuple[str, ...]:
+        """The failure classes caught inside the task: ``failures`` not in ``escaped``.
+
+        A class both caught once and escaping another time counts as escaped only.
+        """
+        return tuple(name for name in self.failures if name not in self.escaped)
 
 
 @dataclass(frozen=True, slots=True)

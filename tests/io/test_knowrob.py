@@ -246,6 +246,60 @@ def test_pick_and_place_failure_classes(pick_and_place: TaskLog) -> None:
     assert pick_and_place.select(type="CRAMAction", outcome="failed") == []
 
 
+def test_pick_and_place_escaped_and_recovered(pick_and_place: TaskLog) -> None:
+    # Read by hand (grep for subAction / eventFailure / caughtFailure, then the failure
+    # individuals' rdf:type from line 18290 on):
+    # - the GRASPs CRAMAction_487HDNIf (line 1146), _b4J5EATJ (7307), _Q3WbLQFi (8582)
+    #   and the PUTDOWN CRAMAction_RSBNbTVb (2610) have no eventFailure or caughtFailure
+    #   anywhere in their subAction subtrees;
+    # - PUTDOWN CRAMAction_AsmN7uyN (9304) holds WithFailureHandling_c3xPXVW7 (9311),
+    #   whose retries _mXYhOhlR (9187), _Sx5gdJ6e (9228), _CTNYRhEZ (9279) each raise a
+    #   ManipulationPoseUnreachable (18376 …) that c3xPXVW7 catches (9298-9300);
+    # - PUTDOWN CRAMAction_c379i19Q (9905) holds WithFailureHandling_yIjFAMaa (9912),
+    #   catching the ManipulationPoseUnreachable of _cYjKY3bC (9618) and _v9tpsZmr
+    #   (9661) at 9900-9901; _JArOCloG (9639-9640) and _vhzFeKuQ (9682-9683) raise and
+    #   catch their own TFCacheError; the first failure individual met is
+    #   CRAMPerform_vLjK4fRs_failure_0 (ManipulationPoseUnreachable, line 18370, caught at
+    #   9606), before the first TFCacheError (18400);
+    # - PUTDOWN CRAMAction_DCyoz5pF (10851) holds WithFailureHandling_VwC2EIZh (10858),
+    #   catching five ManipulationPoseUnreachable at 10843-10847; its _oAsQ7OCK (10421)
+    #   catches WithFailureHandling_vhzFeKuQ_failure_0, a TFCacheError (line 18412),
+    #   which comes before the first ManipulationPoseUnreachable of its own (18418).
+    # Nothing escapes any of them: every failure is recovered.
+    tasks = pick_and_place.by_id()
+    expected = {
+        "CRAMAction_487HDNIf": (),
+        "CRAMAction_b4J5EATJ": (),
+        "CRAMAction_Q3WbLQFi": (),
+        "CRAMAction_RSBNbTVb": (),
+        "CRAMAction_AsmN7uyN": ("ManipulationPoseUnreachable",),
+        "CRAMAction_c379i19Q": ("ManipulationPoseUnreachable", "TFCacheError"),
+        "CRAMAction_DCyoz5pF": ("TFCacheError", "ManipulationPoseUnreachable"),
+    }
+    for ident, recovered in expected.items():
+        outcome = tasks[ident].outcome
+        assert tasks[ident].context in ("GRASP", "PUTDOWN")
+        assert outcome.succeeded, ident
+        assert outcome.escaped == (), ident
+        assert outcome.recovered == recovered == outcome.failures, ident
+    # A retry that failed: WithFailureHandling_mXYhOhlR (line 9178) raises its own
+    # ManipulationPoseUnreachable (9187) and does not catch it; its child
+    # _dFw4sCEi catches CRAMPerform_ah4Mc4rD_failure_0 (9174, also that class).
+    retry = tasks["WithFailureHandling_mXYhOhlR"].outcome
+    assert retry == Outcome(
+        succeeded=False,
+        failures=("ManipulationPoseUnreachable",),
+        escaped=("ManipulationPoseUnreachable",),
+    )
+    assert retry.recovered == ()
+    # WithFailureHandling_JArOCloG (9632) raises and catches its own TFCacheError.
+    own = tasks["WithFailureHandling_JArOCloG"].outcome
+    assert (own.succeeded, own.escaped, own.recovered) == (True, (), ("TFCacheError",))
+    # the failed tasks are exactly those with escaped classes
+    for t in pick_and_place.tasks:
+        assert t.outcome.succeeded == (not t.outcome.escaped), t.id
+
+
 def test_select_validates_outcome(pick_and_place: TaskLog) -> None:
     with pytest.raises(UsageError, match="outcome"):
         pick_and_place.select(outcome="Succeeded")
@@ -427,7 +481,89 @@ def test_failure_caught_at_the_top_only(tmp_path: Path) -> None:
     assert not tasks["CRAMPerform_mid"].outcome.succeeded
     # F_2 is not caught by the top, so the top failed; classes in failure-individual order
     top = tasks["WithFailureHandling_top"]
-    assert top.outcome == Outcome(succeeded=False, failures=("TFCacheError", "ObjectNotFound"))
+    assert top.outcome == Outcome(
+        succeeded=False, failures=("TFCacheError", "ObjectNotFound"), escaped=("TFCacheError",)
+    )
+    assert top.outcome.recovered == ("ObjectNotFound",)
+    assert tasks["CRAMPerform_mid"].outcome.escaped == ("ObjectNotFound",)
+
+
+def test_escaped_classes_bottom_up(tmp_path: Path) -> None:
+    # leaf raises F_1 (ObjectNotFound) and F_2 (ObjectLost); mid catches F_1; F_2 escapes
+    # mid and top; a sibling raises F_3 (TFCacheError) and catches it itself.
+    body = "\n".join(
+        [
+            task("CRAMAction_top", extra=sub("WithFailureHandling_mid", "WithFailureHandling_sib")),
+            task(
+                "WithFailureHandling_mid",
+                type="WithFailureHandling",
+                extra=sub("PerformOnProcessModule_leaf") + "\n" + catches("F_1"),
+            ),
+            task(
+                "PerformOnProcessModule_leaf",
+                type="PerformOnProcessModule",
+                extra=raises("F_1") + "\n" + raises("F_2"),
+            ),
+            task(
+                "WithFailureHandling_sib",
+                type="WithFailureHandling",
+                extra=raises("F_3") + "\n" + catches("F_3"),
+            ),
+            failure("F_1", "ObjectNotFound"),
+            failure("F_2", "ObjectLost"),
+            failure("F_3", "TFCacheError"),
+        ]
+    )
+    tasks = read_tasks(write(tmp_path, owl(body))).by_id()
+    leaf = tasks["PerformOnProcessModule_leaf"].outcome
+    assert (leaf.escaped, leaf.recovered) == (("ObjectNotFound", "ObjectLost"), ())
+    mid = tasks["WithFailureHandling_mid"].outcome
+    assert (mid.succeeded, mid.escaped, mid.recovered) == (
+        False,
+        ("ObjectLost",),
+        ("ObjectNotFound",),
+    )
+    top = tasks["CRAMAction_top"].outcome
+    assert top == Outcome(
+        succeeded=False,
+        failures=("ObjectNotFound", "ObjectLost", "TFCacheError"),
+        escaped=("ObjectLost",),
+    )
+    assert top.recovered == ("ObjectNotFound", "TFCacheError")
+    sib = tasks["WithFailureHandling_sib"].outcome
+    assert (sib.succeeded, sib.escaped, sib.recovered) == (True, (), ("TFCacheError",))
+
+
+def test_task_success_overrules_the_escaped_set(tmp_path: Path) -> None:
+    false = '        <knowrob:taskSuccess rdf:datatype="&xsd;boolean">false</knowrob:taskSuccess>'
+    true = '        <knowrob:taskSuccess rdf:datatype="&xsd;boolean">true</knowrob:taskSuccess>'
+    body = "\n".join(
+        [
+            task(
+                "GraspingSomething_yes", type="GraspingSomething", extra=true + "\n" + raises("F")
+            ),
+            task(
+                "GraspingSomething_no", type="GraspingSomething", extra=false + "\n" + raises("G")
+            ),
+            failure("F", "ObjectNotFound"),
+            failure("G", "ObjectLost"),
+        ]
+    )
+    tasks = read_tasks(write(tmp_path, owl(body))).by_id()
+    # the log says it succeeded: what was raised counts as recovered
+    yes = tasks["GraspingSomething_yes"].outcome
+    assert (yes.escaped, yes.recovered) == ((), ("ObjectNotFound",))
+    # the log says it failed, and the failure escaped it
+    no = tasks["GraspingSomething_no"].outcome
+    assert (no.succeeded, no.escaped, no.recovered) == (False, ("ObjectLost",), ())
+
+
+def test_outcome_checks_escaped() -> None:
+    with pytest.raises(UsageError, match="not among the failures"):
+        Outcome(succeeded=False, failures=("ObjectNotFound",), escaped=("ObjectLost",))
+    with pytest.raises(UsageError, match="succeeded has no escaped"):
+        Outcome(succeeded=True, failures=("ObjectLost",), escaped=("ObjectLost",))
+    assert Outcome(succeeded=False).recovered == ()
 
 
 def test_repeated_failure_classes_listed_once(tmp_path: Path) -> None:

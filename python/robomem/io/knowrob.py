@@ -50,6 +50,14 @@ Outcome rule
     in the file, without repeats. A task that recovered from a failure lower down
     therefore succeeded yet still names the failure class.
 
+    ``Outcome.escaped`` lists the classes of ``escaped(T)``, in the same order: why
+    ``T`` failed. :attr:`Outcome.recovered` is the rest of ``failures``, the
+    classes caught inside ``T`` (or, for a caught-only reference, caught by a task
+    of ``T``'s subtree). A task that succeeded has no escaped classes: where
+    ``taskSuccess true`` overrules a non-empty ``escaped(T)``, those failures count
+    as recovered; where ``taskSuccess false`` fails a task with an empty
+    ``escaped(T)``, it failed with no escaped class (the log does not say why).
+
 Errors
     A missing file raises :class:`~robomem.errors.SourceNotFoundError`. Malformed
     XML (or a document that is not ``rdf:RDF``) raises
@@ -560,11 +568,10 @@ def _resolve(
 
     tasks = []
     for ident, task in fields.items():
-        classes = [
-            failure_classes[fid] or ""
-            for fid in sorted(seen[ident], key=lambda fid: (failure_rank.get(fid, 0), fid))
-        ]
+        ranked = sorted(seen[ident], key=lambda fid: (failure_rank.get(fid, 0), fid))
+        classes = [failure_classes[fid] or "" for fid in ranked]
         succeeded = task.success if task.success is not None else not escaped[ident]
+        why = [] if succeeded else [failure_classes[f] or "" for f in ranked if f in escaped[ident]]
         tasks.append(
             Task(
                 id=ident,
@@ -572,7 +579,11 @@ def _resolve(
                 context=task.context,
                 start=task.start,
                 end=task.end,
-                outcome=Outcome(succeeded=succeeded, failures=tuple(dict.fromkeys(classes))),
+                outcome=Outcome(
+                    succeeded=succeeded,
+                    failures=tuple(dict.fromkeys(classes)),
+                    escaped=tuple(dict.fromkeys(why)),
+                ),
                 source=source,
                 goal_context=task.goal_context,
                 parent=parents.get(ident),
