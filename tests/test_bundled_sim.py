@@ -15,7 +15,7 @@ from robomem.io.knowrob import read_tasks
 from robomem.io.motion import load_buffer
 
 SIM = Path(__file__).resolve().parents[1] / "examples" / "data" / "sim"
-FOLDERS = sorted(SIM.glob("experiment-*"))
+FOLDERS = sorted(p for p in SIM.iterdir() if p.is_dir())
 
 
 def test_the_bundled_set_is_small_and_mixed():
@@ -23,6 +23,7 @@ def test_the_bundled_set_is_small_and_mixed():
         "experiment-cluttered",
         "experiment-open",
         "experiment-shelf",
+        "household-open",
     ]
     size = sum(p.stat().st_size for p in SIM.rglob("*") if p.is_file())
     assert size <= 10_000_000

@@ -529,6 +529,41 @@ def test_owl_validation(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())
 
 
+def test_owl_one_object_seen_twice_is_one_individual(tmp_path: Path) -> None:
+    def perceive(task_id: str, designator: str, start: float, object_type: str) -> LoggedTask:
+        seen = Perception(
+            designator, "Cup_stable1", object_type, (1.0, 0.0, 0.8), (0, 0, 0, 1), start
+        )
+        return LoggedTask(task_id, "UIMAPerception", "UIMA-PERCEIVE", start, start, perception=seen)
+
+    first, second = perceive("P_1", "d_1", T0, "Cup"), perceive("P_2", "d_2", T0 + 1, "Cup")
+    top = LoggedTask("T_0", "CRAMAction", "X", T0, T0 + 2, subtasks=(first, second))
+    path = write_owl(tmp_path / "x.owl", top)
+    root = etree.parse(
+        str(path), etree.XMLParser(no_network=True, load_dtd=True, remove_comments=True)
+    ).getroot()
+    cups = [e for e in root if e.get(f"{RDF}about", "").endswith("#Cup_stable1")]
+    assert len(cups) == 1
+    links = [
+        e.get(f"{RDF}resource", "").rpartition("#")[2] for e in cups[0].iter(f"{KNOWROB}designator")
+    ]
+    assert links == ["d_1", "d_2"]
+    log = read_tasks(path).by_id()
+    assert log["P_1"].perception_results == ("d_1",) and log["P_2"].perception_results == ("d_2",)
+    clash = perceive("P_2", "d_2", T0 + 1, "Box")
+    with pytest.raises(ValueError, match="perceived as a 'Box', before as a 'Cup'"):
+        write_owl(
+            tmp_path / "y.owl",
+            LoggedTask("T_0", "CRAMAction", "X", T0, T0 + 2, subtasks=(first, clash)),
+        )
+    task_named_so = LoggedTask("Cup_stable1", "CRAMAction", "X", T0, T0)
+    with pytest.raises(ValueError, match="used twice"):
+        write_owl(
+            tmp_path / "z.owl",
+            LoggedTask("T_0", "CRAMAction", "X", T0, T0 + 2, subtasks=(task_named_so, first)),
+        )
+
+
 def test_names() -> None:
     assert timepoint_name(1396512489.0) == "timepoint_1396512489"
     assert timepoint_name(1396512489.1) == "timepoint_1396512489.1"

@@ -41,7 +41,9 @@ ROS bags (:func:`write_bag`)
     ``knowrob:objectActedOn``, ``knowrob:perceptionRequest`` /
     ``perceptionResult``, ``knowrob:eventFailure`` (on the raising task) and
     ``knowrob:caughtFailure`` (on the catching one); the perceived objects (typed, e.g.
-    ``knowrob:Cup``, with ``knowrob:designator``); the designators (``CRAMDesignator``;
+    ``knowrob:Cup``, with a ``knowrob:designator`` for each perception of them: an object
+    seen several times is one individual, in the order first seen, its designators in
+    the order of the perceptions); the designators (``CRAMDesignator``;
     a perception result has ``knowrob:designatorObjectType``, ``knowrob:equationTime``
     and ``knowrob:eventOccursAt`` a pose); the poses (``RotationMatrix3D`` with
     ``knowrob:m00`` … ``knowrob:m33`` as ``xsd:double``, the row-major 4x4 matrix
@@ -667,6 +669,7 @@ class Perception:
         The result designator (``perceptionResult``).
     object_name : str
         The object individual, linked to the designator with ``knowrob:designator``.
+        Perceptions of one physical object share it (one individual, a designator each).
     object_type : str
         Its class, e.g. ``Cup``.
     position : tuple of 3 float
@@ -894,6 +897,10 @@ def _check_tree(top: LoggedTask) -> None:
     """Unique ids, sound times and failures, caught failures raised at or below the catcher."""
     seen: set[str] = set()
 
+    # An object individual is one physical object: seen again, it gets another designator,
+    # so its name recurs (with the same type) while every other id is used once.
+    object_types: dict[str, str] = {}
+
     def claim(ident: str, what: str) -> None:
         _name(ident, what)
         if ident in seen:
@@ -923,8 +930,16 @@ def _check_tree(top: LoggedTask) -> None:
             claim(p.designator_id, f"{where}: designator id")
             claim(p.request_id, f"{where}: request designator id")
             claim(p.pose_id, f"{where}: pose id")
-            claim(p.object_name, f"{where}: object name")
             _name(p.object_type, f"{where}: object type")
+            known = object_types.get(p.object_name)
+            if known is None:
+                claim(p.object_name, f"{where}: object name")
+                object_types[p.object_name] = p.object_type
+            elif known != p.object_type:
+                raise ValueError(
+                    f"{where}: object {p.object_name!r} is perceived as a {p.object_type!r}, "
+                    f"before as a {known!r}"
+                )
             _milliseconds(p.time, f"{where}: perception time")
             norm = math.sqrt(math.fsum(v * v for v in p.orientation))
             if abs(norm - 1.0) > _UNIT_TOLERANCE:
@@ -1009,10 +1024,15 @@ def _owl_lines(top: LoggedTask, epoch_note: str | None) -> Iterator[str]:
 
     yield "    <!-- Object Individuals -->"
     yield ""
+    # One individual per object, with a designator for each time it was seen, in order.
+    sightings: dict[str, list[Perception]] = {}
     for p in perceptions:
-        yield f'    <owl:namedIndividual rdf:about="&log;{p.object_name}">'
-        yield f'        <rdf:type rdf:resource="&knowrob;{p.object_type}"/>'
-        yield f'        <knowrob:designator rdf:resource="&log;{p.designator_id}"/>'
+        sightings.setdefault(p.object_name, []).append(p)
+    for name, seen in sightings.items():
+        yield f'    <owl:namedIndividual rdf:about="&log;{name}">'
+        yield f'        <rdf:type rdf:resource="&knowrob;{seen[0].object_type}"/>'
+        for p in seen:
+            yield f'        <knowrob:designator rdf:resource="&log;{p.designator_id}"/>'
         yield "    </owl:namedIndividual>"
         yield ""
 
@@ -1106,9 +1126,11 @@ def write_owl(
     Raises
     ------
     ValueError
-        On an id used twice or not a name (letters, digits, ``_ . -``), a negative or
-        non-finite time, a task ending before it starts, a caught failure not raised by
-        the catcher or below it, or a perception quaternion that is not unit.
+        On an id used twice (an object individual's name recurs only as the
+        ``object_name`` of perceptions with the same ``object_type``) or not a name
+        (letters, digits, ``_ . -``), a negative or non-finite time, a task ending before
+        it starts, a caught failure not raised by the catcher or below it, or a perception
+        quaternion that is not unit.
 
     Examples
     --------

@@ -1,7 +1,9 @@
-"""The episode simulator: a kinematic pybullet world of a Franka Panda at a table, and
-OMPL joint-space planners collision-checked in it (optional extra: needs pybullet, ompl)."""
+"""The episode simulator: a kinematic pybullet world of a Franka Panda at a table, OMPL
+joint-space planners collision-checked in it, and households whose objects someone else
+moves between episodes (optional extra: needs pybullet, ompl)."""
 
 from robomem.sim.checker import WorldChecker
+from robomem.sim.household import Area, Arrangement, Household, Timeline, make_timeline
 from robomem.sim.planning import (
     JointPath,
     RoadmapPlanner,
@@ -26,16 +28,21 @@ __all__ = [
     "HOME_CONFIGURATION",
     "SCENE_KINDS",
     "TABLE_TOP",
+    "Area",
+    "Arrangement",
+    "Household",
     "JointPath",
     "Obstacle",
     "Pose",
     "RoadmapPlanner",
     "Scene",
     "SceneObject",
+    "Timeline",
     "World",
     "WorldChecker",
     "cartesian_path",
     "make_scene",
+    "make_timeline",
     "plan_rrt_connect",
     "resample_objects",
     "time_parameterize",

@@ -14,28 +14,47 @@ time order, each sampled at 50 Hz on whole milliseconds:
    planning failure is caught and retried with more time, as CRAM's failure handling
    does; a second one fails the GRASP);
 4. *grasp*: a straight Cartesian approach, the fingers closing on the object;
-5. *lift*: straight up, the object attached (``ObjectLost`` at the configured rate);
+5. *lift*: straight up, the object attached (``ObjectLost`` at the strategy's rate);
 6. *retreat*: back home along the approach path, outside the GRASP task.
 
 The strategy (``"above"``, ``"side"``, ``"around"``) is drawn per episode from those that
 suit the scene; it is ground truth for evaluation and never an input to learning.
+
+Slipping while lifting
+----------------------
+The world is kinematic, so whether the object slips out is drawn, at a rate per strategy
+(:attr:`EpisodeConfig.p_drop`, defaults :data:`DEFAULT_P_DROP`). The defaults follow the
+grasps' geometry: from ``above`` the fingers are turned to the object's yaw and close flat
+on two opposite faces, gravity along the pads (3 %); from the ``side`` the hand is tilted
+down and the fingers close across the line from the base whatever the object's yaw, so on
+a box or a cube they mostly bite on two vertical edges, and on the cup's curved wall they
+touch along two lines: an axis about which the object pivots out as it is lifted (65 %).
+``around`` ends in the same grasp as ``side``; its rate is set low (6 %) by choice, as for
+a strategy programmed with care for cluttered tables and shelves, so that in every scene
+kind exactly one strategy, ``side``, is the failure-prone one: a known truth for the
+outcome analysis, strong enough that a side grasp is more likely to fail than not. One
+draw decides it in every episode, whatever the strategy, so the rates change which lifts
+fail, never the scenes, strategies, plans or later draws a seed gives.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
 
+from robomem.errors import UsageError
 from robomem.sim.planning import cartesian_path, plan_rrt_connect, time_parameterize
 from robomem.sim.world import Pose, Scene, World
 
 __all__ = [
+    "DEFAULT_P_DROP",
     "GRIPPER_FRAME",
     "HOME",
     "REFERENCE_FRAME",
@@ -70,6 +89,19 @@ def strategies_for(kind: str) -> tuple[Strategy, ...]:
     return ("side", "around")
 
 
+#: The default probability, per strategy, that the object slips out while lifting (see
+#: "Slipping while lifting" in the module docstring): ``side`` is the failure-prone one.
+DEFAULT_P_DROP: Mapping[str, float] = MappingProxyType(
+    {"above": 0.03, "side": 0.65, "around": 0.06}
+)
+
+
+def _probability(value: object, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value <= 1:
+        raise UsageError(f"{what} must be a probability from 0 to 1, got {value!r}")
+    return float(value)
+
+
 @dataclass(frozen=True)
 class EpisodeConfig:
     """Rates and limits of the episodes.
@@ -78,8 +110,10 @@ class EpisodeConfig:
     ----------
     p_not_found : float
         Probability that perception does not find the object (``ObjectNotFound``).
-    p_drop : float
-        Probability that the object slips out while lifting (``ObjectLost``).
+    p_drop : mapping of str to float
+        Per strategy (every one of :data:`STRATEGIES`), the probability that the object
+        slips out while lifting (``ObjectLost``); default :data:`DEFAULT_P_DROP`. Kept as
+        a read-only copy of what is passed.
     plan_time : float
         Seconds for the first planning attempt; a retry gets three times as long.
     pregrasp_offset : float
@@ -88,14 +122,67 @@ class EpisodeConfig:
         Metres lifted after the grasp.
     speed : float
         Fraction of the Panda's joint velocity limits used when executing.
+
+    Raises
+    ------
+    UsageError
+        On construction, if a probability is outside [0, 1] or ``p_drop`` does not give
+        exactly one rate for each strategy.
+
+    Examples
+    --------
+    >>> EpisodeConfig().p_drop["side"]
+    0.65
+    >>> EpisodeConfig(p_drop={"above": 0.0, "side": 1.0, "around": 0.0}).drop_rate("side")
+    1.0
     """
 
     p_not_found: float = 0.03
-    p_drop: float = 0.04
+    p_drop: Mapping[str, float] = field(default_factory=lambda: DEFAULT_P_DROP)
     plan_time: float = 1.0
     pregrasp_offset: float = 0.12
     lift: float = 0.10
     speed: float = 0.5
+
+    def __post_init__(self) -> None:
+        _probability(self.p_not_found, "p_not_found")
+        if not isinstance(self.p_drop, Mapping):
+            raise UsageError(
+                "p_drop must map every strategy (above, side, around) to a probability, "
+                f"got {self.p_drop!r}"
+            )
+        missing = [s for s in STRATEGIES if s not in self.p_drop]
+        unknown = [k for k in self.p_drop if k not in STRATEGIES]
+        if missing or unknown:
+            raise UsageError(
+                f"p_drop must give a rate for each of {', '.join(STRATEGIES)}: "
+                f"missing {missing}, unknown {unknown}"
+            )
+        rates = {s: _probability(self.p_drop[s], f"p_drop[{s!r}]") for s in STRATEGIES}
+        # A private read-only copy: the frozen config must not change when the caller's
+        # dict does.
+        object.__setattr__(self, "p_drop", MappingProxyType(rates))
+
+    def drop_rate(self, strategy: str) -> float:
+        """The probability that the object slips out while lifting with ``strategy``."""
+        try:
+            return self.p_drop[strategy]
+        except KeyError:
+            raise UsageError(
+                f"unknown strategy {strategy!r}; expected one of {', '.join(STRATEGIES)}"
+            ) from None
+
+    def __hash__(self) -> int:
+        # The generated hash would fail on the mapping; hash its items instead.
+        values = [getattr(self, f.name) for f in fields(self)]
+        return hash(
+            tuple(tuple(sorted(v.items())) if isinstance(v, Mapping) else v for v in values)
+        )
+
+    def __reduce__(self) -> tuple[type[EpisodeConfig], tuple[Any, ...]]:
+        # A mappingproxy does not pickle; configs go to worker processes as plain dicts.
+        values = [getattr(self, f.name) for f in fields(self)]
+        return (type(self), tuple(dict(v) if isinstance(v, Mapping) else v for v in values))
 
 
 @dataclass(frozen=True)
@@ -249,6 +336,7 @@ def run_episode(
     previous_base: Pose | None,
     rng: np.random.Generator,
     config: EpisodeConfig | None = None,
+    target: str | None = None,
 ) -> SimulatedEpisode:
     """Simulate one GRASP episode in ``world``; see the module docstring for the phases.
 
@@ -265,6 +353,10 @@ def run_episode(
     rng : numpy.random.Generator
         The episode's randomness (strategy, object, failures, planner seeds).
     config : EpisodeConfig, optional
+    target : str, optional
+        The object to grasp (a name in the scene); by default one is drawn from ``rng``
+        (a draw fewer when given: the household simulation chooses it before it knows
+        where the base goes).
 
     Returns
     -------
@@ -272,7 +364,10 @@ def run_episode(
     """
     cfg = config or EpisodeConfig()
     scene = world.scene
-    obj = scene.objects[int(rng.integers(len(scene.objects)))]
+    if target is None:
+        obj = scene.objects[int(rng.integers(len(scene.objects)))]
+    else:
+        obj = scene.object(target)
     choices = strategies_for(scene.kind)
     strategy = choices[int(rng.integers(len(choices)))]
     episode = SimulatedEpisode(index, scene, strategy, obj.name)
@@ -293,7 +388,8 @@ def run_episode(
     phases.append(_hold("perceive", _end(phases, start_ns), 0.5, home, FINGERS_OPEN, base_now))
     found = rng.random() >= cfg.p_not_found
     seeds = rng.integers(0, 2**31 - 1, size=4)
-    dropped = rng.random() < cfg.p_drop
+    # One draw whatever the strategy, so the rates never shift later draws.
+    dropped = rng.random() < cfg.drop_rate(strategy)
     if not found:
         return _finish(world, episode, "ObjectNotFound")
 
@@ -308,13 +404,13 @@ def run_episode(
     for k, (height, offset) in enumerate(GRASP_CANDIDATES):
         grasp_pos = np.asarray(obj.pose.position) + np.array([0.0, 0.0, height])
         pregrasp_pos = grasp_pos - offset * cfg.pregrasp_offset * approach
-        target = Pose.of(grasp_pos, quat)
+        grasp_pose = Pose.of(grasp_pos, quat)
         q_pre = world.inverse_kinematics(
             tuple(pregrasp_pos), quat, home, check_collision=True, seed=ik_seed + k
         )
         if q_pre is None:
             continue
-        straight = cartesian_path(world, q_pre, target, steps=25, ignore=ignore)
+        straight = cartesian_path(world, q_pre, grasp_pose, steps=25, ignore=ignore)
         if straight is not None:
             break
     if q_pre is None or straight is None:

@@ -20,6 +20,22 @@ An experiment is a folder, as the seed's CRAM logs were kept:
     id and window, and the simulator's own record of ``panda_hand`` in ``panda_link0`` at
     every stamp of the GRASP.
 
+Households (``household=True``, see :mod:`robomem.sim.household`) keep the same objects
+throughout, moved between episodes by someone else. The task log then has one object
+individual per physical object for the whole simulation, a designator for each sighting,
+and, besides the target's perception inside the GRASP, a top-level ``UIMAPerception``
+(in the perceive window, before the GRASP) for every other object seen. ``truth.json``
+adds at the top ``household`` (areas with centres, radii and weights, the objects with
+their individuals' ids, arrangements, rates and the view), ``moves`` (the moves into
+this experiment's episodes: ``between`` two simulation-wide episode numbers,
+``arrangement``, ``objects``, ``from``, ``to``), ``steps`` (the simulation-wide numbers
+of its episodes, ``[first, stop)``) and ``area_usage`` (per area, how many (object,
+episode) pairs it held); per episode ``step``, ``objects`` (every object's true pose,
+area, arrangement and id), ``in_view``, ``seen`` (object names) and ``sightings`` (per
+logged perception: object, id, task id, designator and the logged, noisy pose). The
+summary ``truth.json`` of :func:`simulate` carries the whole simulation's household,
+moves, steps and area usage.
+
 Everything is deterministic for a seed; experiments run in parallel, one a process.
 """
 
@@ -30,7 +46,7 @@ import math
 import os
 import string
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,7 +76,24 @@ from robomem.sim.episode import (
     SimulatedEpisode,
     run_episode,
 )
-from robomem.sim.world import SCENE_KINDS, Pose, World, make_scene
+from robomem.sim.household import (
+    HouseholdStep,
+    Observation,
+    Sighting,
+    Timeline,
+    base_spot,
+    make_timeline,
+    observe,
+)
+from robomem.sim.world import (
+    OBJECT_TYPES,
+    SCENE_KINDS,
+    Pose,
+    Scene,
+    World,
+    make_scene,
+    make_table,
+)
 
 __all__ = ["ExperimentResult", "simulate", "simulate_experiment"]
 
@@ -87,12 +120,15 @@ class ExperimentResult:
         The GRASP task id of each episode, in order.
     truth : dict
         What ``truth.json`` holds.
+    timeline : Timeline or None
+        The household's steps and moves of these episodes (household simulations).
     """
 
     folder: Path
     episodes: list[SimulatedEpisode] = field(default_factory=list)
     grasp_ids: list[str] = field(default_factory=list)
     truth: dict[str, Any] = field(default_factory=dict)
+    timeline: Timeline | None = None
 
 
 # --- quaternion arithmetic on arrays (x, y, z, w) -----------------------------------------
@@ -318,11 +354,36 @@ def _s(ns: int) -> float:
     return ns / NS
 
 
-OBJECT_TYPES = {"cube": "Cube", "cup": "Cup", "box": "Box"}
+@dataclass(frozen=True)
+class _Sightings:
+    """A household episode's perception, with the objects' stable individuals."""
+
+    observation: Observation
+    object_ids: Mapping[str, str]
 
 
-def _episode_tasks(ep: SimulatedEpisode, ids: _Ids) -> tuple[LoggedTask, LoggedTask]:
-    """The BaseMovement and the GRASP of an episode."""
+def _perception_of(
+    ids: _Ids, sighting: Sighting, object_ids: Mapping[str, str], time: float
+) -> Perception:
+    return Perception(
+        ids("designator"),
+        object_ids[sighting.object_name],
+        OBJECT_TYPES.get(sighting.kind, "Object"),
+        sighting.position,
+        sighting.orientation,
+        time,
+    )
+
+
+def _episode_tasks(
+    ep: SimulatedEpisode, ids: _Ids, sightings: _Sightings | None = None
+) -> tuple[LoggedTask, tuple[LoggedTask, ...], LoggedTask]:
+    """The BaseMovement, the perceptions of other objects (household) and the GRASP.
+
+    Without ``sightings`` the target is logged at its true pose as an object individual
+    of its own (``<Type>_object_<8>``), as before households existed; with them, each
+    sighting names the object's stable individual and carries the noisy position.
+    """
     w = ep.windows
     drive = LoggedTask(
         ids("BaseMovement"),
@@ -338,22 +399,37 @@ def _episode_tasks(ep: SimulatedEpisode, ids: _Ids) -> tuple[LoggedTask, LoggedT
     p0, p1 = w["perceive"]
     failure_cls = ep.failure
     perceived = failure_cls != "ObjectNotFound"
+    # Ids are drawn in the order the log has always drawn them (task, object, failure),
+    # so the logs of a seed stay the same.
+    perception_id = ids("UIMAPerception")
+    seen: Perception | None = None
+    if sightings is None:
+        if perceived:
+            seen = Perception(
+                designator,
+                ids(f"{object_type}_object"),
+                object_type,
+                obj.pose.position,
+                obj.pose.orientation,
+                _s(p1),
+            )
+    elif sightings.observation.target is not None:
+        t = sightings.observation.target
+        seen = Perception(
+            designator,
+            sightings.object_ids[t.object_name],
+            object_type,
+            t.position,
+            t.orientation,
+            _s(p1),
+        )
     perception = LoggedTask(
-        ids("UIMAPerception"),
+        perception_id,
         "UIMAPerception",
         "UIMA-PERCEIVE",
         _s(p0),
         _s(p1),
-        perception=Perception(
-            designator,
-            ids(f"{object_type}_object"),
-            object_type,
-            obj.pose.position,
-            obj.pose.orientation,
-            _s(p1),
-        )
-        if perceived
-        else None,
+        perception=seen,
         failures_raised=()
         if perceived
         else (LoggedFailure(ids("UIMAPerception") + "_failure_0", "ObjectNotFound", _s(p1)),),
@@ -451,10 +527,49 @@ def _episode_tasks(ep: SimulatedEpisode, ids: _Ids) -> tuple[LoggedTask, LoggedT
         subtasks=tuple(subtasks),
         objects=(designator,),
     )
-    return drive, grasp
+    # The other objects seen: one UIMAPerception each (a request and a result, as CRAM
+    # logs a perception), in the perceive window, before the GRASP.
+    others: list[LoggedTask] = []
+    for other in sightings.observation.others if sightings is not None else ():
+        assert sightings is not None
+        task_id = ids("UIMAPerception")
+        seen_other = _perception_of(ids, other, sightings.object_ids, _s(p1))
+        others.append(
+            LoggedTask(
+                task_id, "UIMAPerception", "UIMA-PERCEIVE", _s(p0), _s(p1), perception=seen_other
+            )
+        )
+    return drive, tuple(others), grasp
 
 
 # --- one experiment ------------------------------------------------------------------------
+
+#: The one scene kind a household simulation supports: areas along an open table.
+HOUSEHOLD_SCENE = "open"
+
+
+def _timeline_for(
+    household: bool | Timeline, scene: str, episodes: int, seed: int
+) -> Timeline | None:
+    if household is False:
+        return None
+    if scene != HOUSEHOLD_SCENE:
+        raise UsageError(
+            f"the household simulation supports the {HOUSEHOLD_SCENE!r} scene only, "
+            f"got scene={scene!r}"
+        )
+    if household is True:
+        return make_timeline(episodes, seed=seed)
+    if not isinstance(household, Timeline):
+        raise UsageError(
+            f"household must be True, False or a Timeline, got {type(household).__name__}"
+        )
+    if len(household) != episodes:
+        raise UsageError(
+            f"the household timeline has {len(household)} steps for {episodes} episodes; "
+            "slice it to the experiment's episodes (Timeline.slice)"
+        )
+    return household
 
 
 def simulate_experiment(
@@ -468,6 +583,7 @@ def simulate_experiment(
     bags: bool = True,
     noise: float = 0.0,
     jitter_ms: int = 0,
+    household: bool | Timeline = False,
 ) -> ExperimentResult:
     """Simulate ``episodes`` episodes in one experiment and write its folder.
 
@@ -490,27 +606,56 @@ def simulate_experiment(
     jitter_ms : int
         Logged stamps are off their 50 Hz tick by up to this many milliseconds (0–9),
         like a real logger's timing.
+    household : bool or Timeline
+        Simulate the household (:mod:`robomem.sim.household`; the ``"open"`` scene only):
+        True for a timeline of its own drawn from ``seed``, or the slice of a
+        simulation's timeline for this experiment's episodes (as :func:`simulate` passes
+        it). False (the default): a new scene every episode.
 
     Returns
     -------
     ExperimentResult
+
+    Raises
+    ------
+    UsageError
+        An unknown scene, fewer than one episode, a household in a scene other than
+        ``"open"``, or a timeline whose length is not ``episodes``.
     """
     if scene not in SCENE_KINDS:
         raise UsageError(f"scene must be one of {', '.join(SCENE_KINDS)}, got {scene!r}")
     if episodes < 1:
         raise UsageError(f"episodes must be at least 1, got {episodes}")
+    timeline = _timeline_for(household, scene, episodes, seed)
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     ids = _Ids(seed, scene)
-    result = ExperimentResult(out)
+    result = ExperimentResult(out, timeline=timeline)
     logger: _MotionLogger | None = None
     t = start_s * NS
     previous: Pose | None = None
     top_tasks: list[LoggedTask] = []
     truth_episodes: list[dict[str, Any]] = []
+    # Household perception draws come from a stream of their own, so that they never
+    # shift the episodes' draws.
+    seeing = np.random.default_rng([seed, 2])
+    object_ids = (
+        {name: timeline.object_id(name) for name, _ in timeline.household.objects}
+        if timeline is not None
+        else {}
+    )
     for index in range(episodes):
-        sc = make_scene(scene, rng)
+        target: str | None = None
+        step: HouseholdStep | None = None
+        if timeline is None:
+            sc = make_scene(scene, rng)
+        else:
+            # The target first: the base stops in front of the target's area.
+            step = timeline.steps[index]
+            target = step.objects[int(rng.integers(len(step.objects)))].name
+            area = timeline.household.area(step.area_of(target))
+            sc = Scene(HOUSEHOLD_SCENE, base_spot(area, rng), make_table(), step.objects, ())
         with World(sc) as world:
             if logger is None:
                 dynamic, fixed = _edges_of(world)
@@ -522,17 +667,37 @@ def simulate_experiment(
                     rng=np.random.default_rng([seed, 1]),
                 )
             ep = run_episode(
-                world, index=index, start_ns=t, previous_base=previous, rng=rng, config=config
+                world,
+                index=index,
+                start_ns=t,
+                previous_base=previous,
+                rng=rng,
+                config=config,
+                target=target,
             )
             for k, phase in enumerate(ep.phases):
                 logger.phase(world, phase, sc.base.position[2], dump_all=index == 0 and k == 0)
         t = int(ep.phases[-1].stamps[-1])
         previous = sc.base
-        drive, grasp = _episode_tasks(ep, ids)
-        top_tasks += [drive, grasp]
+        sightings: _Sightings | None = None
+        if timeline is not None and step is not None and target is not None:
+            observation = observe(
+                step,
+                sc.base,
+                target,
+                found=ep.failure != "ObjectNotFound",
+                rng=seeing,
+                household=timeline.household,
+            )
+            sightings = _Sightings(observation, object_ids)
+        drive, others, grasp = _episode_tasks(ep, ids, sightings)
+        top_tasks += [drive, *others, grasp]
         result.episodes.append(ep)
         result.grasp_ids.append(grasp.id)
-        truth_episodes.append(_episode_truth(ep, grasp))
+        truth = _episode_truth(ep, grasp)
+        if timeline is not None and step is not None and sightings is not None:
+            truth.update(_household_truth(timeline, step, sightings, grasp, others))
+        truth_episodes.append(truth)
     assert logger is not None
     first = min(task.start for task in top_tasks)
     top = LoggedTask(
@@ -557,6 +722,8 @@ def simulate_experiment(
         "reference_frame": BASE_FRAME,
         "episodes": truth_episodes,
     }
+    if timeline is not None:
+        result.truth.update(timeline.to_dict())
     write_truth(out / "truth.json", result.truth)
     return result
 
@@ -583,28 +750,89 @@ def _episode_truth(ep: SimulatedEpisode, grasp: LoggedTask) -> dict[str, Any]:
     }
 
 
+def _household_truth(
+    timeline: Timeline,
+    step: HouseholdStep,
+    sightings: _Sightings,
+    grasp: LoggedTask,
+    others: Sequence[LoggedTask],
+) -> dict[str, Any]:
+    """Where everything truly stood, what was in view, what was seen and how it was logged."""
+    hh = timeline.household
+    logged: list[dict[str, Any]] = []
+    perceptions = [t for t in grasp.subtasks if t.perception is not None][:1] + list(others)
+    observation = sightings.observation
+    seen = ([observation.target] if observation.target is not None else []) + list(
+        observation.others
+    )
+    for task, sighting in zip(perceptions, seen, strict=True):
+        assert task.perception is not None
+        logged.append(
+            {
+                "object": sighting.object_name,
+                "id": task.perception.object_name,
+                "task_id": task.id,
+                "designator": task.perception.designator_id,
+                "position": list(sighting.position),
+                "orientation": list(sighting.orientation),
+            }
+        )
+    return {
+        "step": step.step,
+        "objects": [
+            {
+                "name": obj.name,
+                "kind": obj.kind,
+                "id": sightings.object_ids[obj.name],
+                "area": area,
+                "arrangement": hh.arrangement_of(obj.name).name,
+                "pose": obj.pose.to_dict(),
+            }
+            for obj, area in zip(step.objects, step.areas, strict=True)
+        ],
+        "in_view": list(observation.in_view),
+        "seen": list(observation.seen),
+        "sightings": logged,
+    }
+
+
 # --- many experiments in parallel ----------------------------------------------------------
 
 
-def _run_one(
-    args: tuple[str, str, int, int, int, bool, float, int],
-) -> tuple[str, int, dict[str, int]]:
-    folder, scene, episodes, seed, start_s, bags, noise, jitter_ms = args
+@dataclass(frozen=True)
+class _Job:
+    """One experiment of a simulation, as a worker process gets it (picklable)."""
+
+    folder: str
+    scene: str
+    episodes: int
+    seed: int
+    start_s: int
+    bags: bool
+    noise: float
+    jitter_ms: int
+    config: EpisodeConfig | None
+    timeline: Timeline | None
+
+
+def _run_one(job: _Job) -> tuple[str, int, dict[str, int]]:
     result = simulate_experiment(
-        folder,
-        scene=scene,
-        episodes=episodes,
-        seed=seed,
-        start_s=start_s,
-        bags=bags,
-        noise=noise,
-        jitter_ms=jitter_ms,
+        job.folder,
+        scene=job.scene,
+        episodes=job.episodes,
+        seed=job.seed,
+        start_s=job.start_s,
+        config=job.config,
+        bags=job.bags,
+        noise=job.noise,
+        jitter_ms=job.jitter_ms,
+        household=job.timeline if job.timeline is not None else False,
     )
     counts: dict[str, int] = {}
     for ep in result.episodes:
         key = f"{ep.strategy}/{'succeeded' if ep.succeeded else ep.failure}"
         counts[key] = counts.get(key, 0) + 1
-    return folder, len(result.episodes), counts
+    return job.folder, len(result.episodes), counts
 
 
 def simulate(
@@ -618,6 +846,8 @@ def simulate(
     bags: bool = True,
     noise: float = 0.0,
     jitter_ms: int = 0,
+    household: bool = False,
+    config: EpisodeConfig | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> list[tuple[str, int, dict[str, int]]]:
     """Simulate ``episodes`` episodes as experiments of ``per_experiment`` each, in parallel.
@@ -625,23 +855,37 @@ def simulate(
     Experiment ``k`` is written to ``out/experiment-<k>`` with seed
     ``SeedSequence(seed).spawn`` ``k``, so the result does not depend on ``workers``.
     ``progress`` is called with the number of episodes of each finished experiment;
-    ``noise`` and ``jitter_ms`` are as in :func:`simulate_experiment`.
+    ``noise``, ``jitter_ms`` and ``config`` are as in :func:`simulate_experiment`.
+
+    With ``household`` (the ``"open"`` scene only) the household's timeline for all
+    ``episodes`` is drawn from ``seed`` first (:func:`~robomem.sim.household.make_timeline`)
+    and experiment ``k`` gets its slice, so it continues where experiment ``k - 1`` left
+    off; the objects keep their identities across experiments.
 
     Returns
     -------
     list of (folder, episodes, counts)
         ``counts`` maps ``strategy/outcome`` to a number of episodes.
+
+    Raises
+    ------
+    UsageError
+        Fewer than one episode or per experiment, or a household in another scene.
     """
     if episodes < 1 or per_experiment < 1:
         raise UsageError("episodes and per_experiment must be at least 1")
+    if scene not in SCENE_KINDS:
+        raise UsageError(f"scene must be one of {', '.join(SCENE_KINDS)}, got {scene!r}")
+    timeline = _timeline_for(household, scene, episodes, seed)
     root = Path(out)
     n_exp = math.ceil(episodes / per_experiment)
     seeds = [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n_exp)]
     jobs = []
     for k in range(n_exp):
-        count = min(per_experiment, episodes - k * per_experiment)
+        first = k * per_experiment
+        count = min(per_experiment, episodes - first)
         jobs.append(
-            (
+            _Job(
                 str(root / f"experiment-{k:03d}"),
                 scene,
                 count,
@@ -650,6 +894,8 @@ def simulate(
                 bags,
                 noise,
                 jitter_ms,
+                config,
+                timeline.slice(first, first + count) if timeline is not None else None,
             )
         )
     workers = workers or os.cpu_count() or 1
@@ -665,15 +911,20 @@ def simulate(
                 results.append(res)
                 if progress:
                     progress(res[1])
-    _write_summary(root, scene, seed, [Path(folder) for folder, _, _ in results])
+    _write_summary(root, scene, seed, [Path(folder) for folder, _, _ in results], timeline)
     return results
 
 
-def _write_summary(root: Path, scene: str, seed: int, folders: Sequence[Path]) -> None:
+def _write_summary(
+    root: Path, scene: str, seed: int, folders: Sequence[Path], timeline: Timeline | None
+) -> None:
     """``truth.json`` of a whole simulation: every episode, without the motion records."""
     experiments = []
     for folder in folders:
         truth = json.loads((folder / "truth.json").read_text())
         episodes = [{k: v for k, v in ep.items() if k != "record"} for ep in truth["episodes"]]
         experiments.append({"folder": folder.name, "seed": truth["seed"], "episodes": episodes})
-    write_truth(root / "truth.json", {"scene": scene, "seed": seed, "experiments": experiments})
+    summary: dict[str, Any] = {"scene": scene, "seed": seed, "experiments": experiments}
+    if timeline is not None:
+        summary.update(timeline.to_dict())
+    write_truth(root / "truth.json", summary)

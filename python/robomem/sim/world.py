@@ -28,10 +28,10 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
+from types import MappingProxyType, TracebackType
 from typing import Any, Literal
 
 import numpy as np
@@ -43,6 +43,8 @@ from robomem.errors import UsageError
 
 __all__ = [
     "HOME_CONFIGURATION",
+    "OBJECT_SIZES",
+    "OBJECT_TYPES",
     "SCENE_KINDS",
     "TABLE_TOP",
     "Obstacle",
@@ -51,6 +53,7 @@ __all__ = [
     "SceneObject",
     "World",
     "make_scene",
+    "make_table",
     "resample_objects",
 ]
 
@@ -71,6 +74,11 @@ _OBJECT_SIZES: dict[str, tuple[float, float, float]] = {
     "cup": (0.06, 0.06, 0.09),
     "box": (0.05, 0.07, 0.12),
 }
+#: Full extents (m) of each object kind along its x, y, z (the cup: diameter, diameter,
+#: height).
+OBJECT_SIZES: Mapping[str, tuple[float, float, float]] = MappingProxyType(_OBJECT_SIZES)
+#: The KnowRob class of each object kind, as the task logs type perceived objects.
+OBJECT_TYPES: Mapping[str, str] = MappingProxyType({"cube": "Cube", "cup": "Cup", "box": "Box"})
 _URDF = "franka_panda/panda.urdf"
 _N_ARM = 7
 # Link pairs the coarse collision meshes make touch although the real robot cannot collide
@@ -321,6 +329,11 @@ def _on_table(xy: tuple[float, float], margin: float) -> bool:
     )
 
 
+def make_table() -> Obstacle:
+    """The table, fixed in ``map``: top at :data:`TABLE_TOP`, x 0.5 to 1.3, y -0.7 to 0.7 m."""
+    return _box("table", _TABLE_HALF, (*_TABLE_CENTER_XY, TABLE_TOP / 2.0))
+
+
 def make_scene(kind: str, rng: np.random.Generator, *, n_objects: int = 3) -> Scene:
     """Sample a scene: robot base pose, table, objects and (per kind) obstacles.
 
@@ -341,7 +354,7 @@ def make_scene(kind: str, rng: np.random.Generator, *, n_objects: int = 3) -> Sc
     """
     if kind not in SCENE_KINDS:
         raise UsageError(f"unknown scene kind {kind!r}; expected one of {SCENE_KINDS}")
-    table = _box("table", _TABLE_HALF, (*_TABLE_CENTER_XY, TABLE_TOP / 2.0))
+    table = make_table()
     obstacles: list[Obstacle] = []
     taken: list[tuple[float, float, float]] = []  # (x, y, radius) footprints on the table
 
