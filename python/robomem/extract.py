@@ -15,27 +15,38 @@ how old the latest transform of an edge may be at a sample time and still count 
 state in force (before it, the lookup is an extrapolation and an error). Task times in
 CRAM logs are whole seconds, which is why a task's first sample usually falls between
 two logged stamps.
+
+The task's object (:func:`task_object`, :func:`attach_objects`): the sighting whose
+designator the task names as ``objectActedOn`` (else the latest sighting of an object
+individual it names, else the latest perception result in its subtree), with its
+pose moved into the trajectory's reference at the sighting time. It goes into
+``meta["object"]``; a sighting whose frame is not connected to the reference or whose
+time the motion log does not cover is counted, and the trajectory has no object.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from robomem._core import TransformBuffer
 from robomem._skips import SkipCounter, check_on_error
-from robomem.errors import TransformError, UsageError
+from robomem.errors import ConnectivityError, ExtrapolationError, TransformError, UsageError
+from robomem.io.sightings import Sighting, SightingLog
 from robomem.model import Task, Trajectory
 
 __all__ = [
     "Extraction",
+    "attach_objects",
     "extract_trajectories",
     "sample_stamps",
     "sample_stamps_ns",
     "task_meta",
+    "task_object",
+    "task_sighting",
 ]
 
 _NS = 1_000_000_000
@@ -128,6 +139,7 @@ def task_meta(task: Task, sources: Sequence[str] = ()) -> dict[str, Any]:
         "end": task.end,
         "outcome": task.outcome.label,
         "failures": list(task.outcome.failures),
+        "escaped": list(task.outcome.escaped),
         "objects": list(task.objects),
         "parent": task.parent,
         "sources": [*([task.source] if task.source else []), *sources],
@@ -204,3 +216,206 @@ def extract_trajectories(
             )
         )
     return Extraction(out, skipped.as_dict())
+
+
+# --- the task's object ------------------------------------------------------------------
+
+
+def _subtree(task: Task, tasks: Mapping[str, Task]) -> set[str]:
+    ids = {task.id}
+    stack = list(task.subtasks)
+    while stack:
+        ident = stack.pop()
+        if ident in ids:
+            continue
+        ids.add(ident)
+        child = tasks.get(ident)
+        if child is not None:
+            stack.extend(child.subtasks)
+    return ids
+
+
+def task_sighting(
+    task: Task, sightings: SightingLog | Sequence[Sighting], tasks: Mapping[str, Task]
+) -> Sighting | None:
+    """The sighting of the object a task acted on.
+
+    In this order: the latest sighting whose designator the task names as
+    ``objectActedOn``; else the latest sighting, up to the task's end, of an object
+    individual it names so; else the latest perception result (by time) of a
+    perception task in its subtree (the task and every task below it).
+
+    Parameters
+    ----------
+    task : Task
+    sightings : SightingLog or sequence of Sighting
+        The sightings of the task's log (:func:`robomem.io.sightings.read_sightings`).
+    tasks : mapping of str to Task
+        The log's tasks by id (:meth:`robomem.io.knowrob.TaskLog.by_id`), for the
+        subtree.
+
+    Returns
+    -------
+    Sighting or None
+        None when the task has no sighting of its object.
+    """
+    seen = sightings.sightings if isinstance(sightings, SightingLog) else tuple(sightings)
+    acted = set(task.objects)
+    by_designator = [s for s in seen if s.designator in acted]
+    if by_designator:
+        return max(by_designator, key=lambda s: s.time)
+    by_object = [s for s in seen if s.object in acted and s.time <= task.end]
+    if by_object:
+        return max(by_object, key=lambda s: s.time)
+    below = _subtree(task, tasks)
+    perceived = [s for s in seen if s.task in below]
+    return max(perceived, key=lambda s: s.time) if perceived else None
+
+
+def _rotate(q: np.ndarray[Any, Any], v: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    """``v`` (3,) rotated by the unit quaternion ``q`` (x, y, z, w)."""
+    u, w = q[:3], q[3]
+    t = 2.0 * np.cross(u, v)
+    out: np.ndarray[Any, Any] = v + w * t + np.cross(u, t)
+    return out
+
+
+def _multiply(a: np.ndarray[Any, Any], b: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    """The quaternion product ``a b`` (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
+
+
+def task_object(
+    task: Task,
+    sightings: SightingLog | Sequence[Sighting],
+    buffer: TransformBuffer,
+    *,
+    reference: str,
+    tasks: Mapping[str, Task],
+    lookback: float = 1.0,
+    skipped: SkipCounter | None = None,
+) -> dict[str, Any] | None:
+    """The object a task acted on, placed in ``reference`` when it was seen.
+
+    The sighting is chosen as :func:`task_sighting` does; its pose is moved from
+    its frame into ``reference`` with the buffer's transform at the sighting time
+    (held up to ``lookback`` seconds, as extraction does).
+
+    Parameters
+    ----------
+    task : Task
+    sightings : SightingLog or sequence of Sighting
+        The sightings of the task's log.
+    buffer : TransformBuffer
+        The motion of the same run.
+    reference : str
+        The frame to express the object in (a trajectory's reference).
+    tasks : mapping of str to Task
+        The log's tasks by id.
+    lookback : float
+        Seconds an edge's latest transform stays in force.
+    skipped : SkipCounter, optional
+        Counts, by reason with the task id, a sighting that could not be placed:
+        its frame is not connected to ``reference`` in the buffer, or the buffer
+        does not cover its time.
+
+    Returns
+    -------
+    dict or None
+        JSON-plain ``{"id", "kind", "designator", "time", "position" [x, y, z],
+        "orientation" [x, y, z, w], "frame"}`` with ``frame`` the reference; None
+        when the task has no sighting of its object or it could not be placed.
+    """
+    sighting = task_sighting(task, sightings, tasks)
+    if sighting is None:
+        return None
+    ref = reference.lstrip("/")
+    position = np.asarray(sighting.position, dtype=np.float64)
+    orientation = np.asarray(sighting.orientation, dtype=np.float64)
+    if sighting.frame != ref:
+        try:
+            pose = buffer.lookup(sighting.frame, ref, sighting.time, hold=lookback)
+        except TransformError as err:
+            if skipped is not None:
+                if isinstance(err, ConnectivityError):
+                    reason = "object's frame not connected to the reference in the motion log"
+                elif isinstance(err, ExtrapolationError):
+                    reason = "object's sighting time not covered by the motion log"
+                else:
+                    reason = f"object pose not placed ({type(err).__name__})"
+                skipped.add(reason, task.id)
+            return None
+        position = pose[:3] + _rotate(pose[3:], position)
+        orientation = _multiply(pose[3:], orientation)
+        orientation = orientation / np.linalg.norm(orientation)
+    return {
+        "id": sighting.object,
+        "kind": sighting.kind,
+        "designator": sighting.designator,
+        "time": sighting.time,
+        "position": [float(v) for v in position],
+        "orientation": [float(v) for v in orientation],
+        "frame": ref,
+    }
+
+
+def attach_objects(
+    trajectories: Iterable[Trajectory],
+    logs: Sequence[tuple[SightingLog, Mapping[str, Task]]],
+    buffer: TransformBuffer,
+    *,
+    lookback: float = 1.0,
+) -> tuple[list[Trajectory], dict[str, tuple[int, str]]]:
+    """Put each trajectory's object into its ``meta["object"]`` (see :func:`task_object`).
+
+    A trajectory's task is found by ``meta["task_id"]`` among the tasks of the logs
+    (the first log that has it); its object is expressed in the trajectory's
+    reference. Trajectories without a task or an object are returned unchanged.
+
+    Parameters
+    ----------
+    trajectories : iterable of Trajectory
+    logs : sequence of (SightingLog, mapping of str to Task)
+        Per task log: its sightings and its tasks by id.
+    buffer : TransformBuffer
+    lookback : float
+
+    Returns
+    -------
+    trajectories : list of Trajectory
+        In order.
+    unplaced : dict of str to (int, str)
+        Reason → (count, first task id) of objects seen but not placed.
+    """
+    unplaced = SkipCounter()
+    out = []
+    for traj in trajectories:
+        ident = traj.meta.get("task_id")
+        found = next(
+            ((seen, tasks) for seen, tasks in logs if isinstance(ident, str) and ident in tasks),
+            None,
+        )
+        if found is None:
+            out.append(traj)
+            continue
+        seen, tasks = found
+        obj = task_object(
+            tasks[str(ident)],
+            seen,
+            buffer,
+            reference=traj.reference,
+            tasks=tasks,
+            lookback=lookback,
+            skipped=unplaced,
+        )
+        out.append(traj if obj is None else replace(traj, meta={**traj.meta, "object": obj}))
+    return out, unplaced.as_dict()
