@@ -1,13 +1,17 @@
 """The main job on the bundled simulated experiments, as `make demo` runs it.
 
 ingest → learn (cluster, average, store in the motion KB) → recall for new grasp tasks →
-report, each stage the ``robomem`` command itself (run in this process, so that Python
-starts once), each timed. Outputs go to ``demo-output/`` (git-ignored):
+outcomes (motion clusters with their success rates, a success model) → predict → where
+(where the cup is likely to be) → report, each stage the ``robomem`` command itself (run in
+this process, so that Python starts once), each timed. Outputs go to ``demo-output/``
+(git-ignored):
 
 - ``episodes/``: the episode store (the GRASP trajectories of ``panda_hand`` in
-  ``panda_link0`` of the three experiments in ``examples/data/sim/``);
+  ``panda_link0`` of the four experiments in ``examples/data/sim/``: open table, clutter,
+  shelf, and the household, where someone else moves the objects between episodes);
 - ``motions.sqlite``: the motion KB, learned anew from the succeeded episodes;
 - ``recall-N.json``: what ``robomem recall --json`` answered for each new task;
+- ``success-model.json``: the decision tree ``robomem outcomes`` trained (JSON);
 - ``timings.json``: the seconds of each stage before the report;
 - ``report/``: ``index.html`` (open it in a browser; it needs no network), the same
   figures as PNG files, and ``report.json``.
@@ -39,7 +43,8 @@ from robomem.kb import MotionKB
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "examples" / "data" / "sim"
-EXPERIMENTS = ("experiment-open", "experiment-cluttered", "experiment-shelf")
+EXPERIMENTS = ("experiment-open", "experiment-cluttered", "experiment-shelf", "household-open")
+HOUSEHOLD = DATA / "household-open"
 KEY = ("--task", "GRASP", "--frame", "panda_hand")
 EPS_DELTA = 0.15
 NEW_GOALS = ((0.45, -0.15, 0.20), (0.55, 0.10, 0.18), (0.62, 0.30, 0.24))
@@ -91,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         "--mode",
         "overwrite",
     )
-    timings["ingest (robomem ingest, 3 experiments)"] = time.perf_counter() - t0
+    timings[f"ingest (robomem ingest, {len(EXPERIMENTS)} experiments)"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     robomem("learn", episodes, "--kb", kb, "--task", "GRASP")
@@ -113,12 +118,27 @@ def main(argv: Sequence[str] | None = None) -> None:
         print(f"{len(found)} candidates, best {best}; written to {answer}")
         tasks.append(" ".join([*start, *(str(v) for v in goal)]))
     timings[f"recall (robomem recall, {len(tasks)} new tasks)"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    model = out / "success-model.json"
+    robomem("outcomes", episodes, "--task", "GRASP", "-o", model)
+    timings["outcomes: motion clusters, success model (robomem outcomes)"] = (
+        time.perf_counter() - t0
+    )
+    robomem(
+        "predict", "--model", model, "--object-distance", 0.55, "--object-angle", 15,
+        "--object-height", 0.05, "--object-kind", "Cup",
+        "--start", " ".join(f"{v:.4f}" for v in home),
+    )  # fmt: skip
+    t0 = time.perf_counter()
+    robomem("where", "cup", "--memories", HOUSEHOLD)
+    timings["where is the cup (robomem where)"] = time.perf_counter() - t0
     (out / "timings.json").write_text(json.dumps(timings, indent=1) + "\n", encoding="utf-8")
 
     recall_options = [option for task in tasks for option in ("--recall-task", task)]
     robomem(
         "report", episodes, "--kb", kb, "-o", report, *recall_options,
-        "--eps-delta", EPS_DELTA, "--timings", out / "timings.json",
+        "--eps-delta", EPS_DELTA, "--timings", out / "timings.json", "--memories", HOUSEHOLD,
         "--title", "robomem demo: GRASP on the bundled simulated experiments",
     )  # fmt: skip
     total = time.perf_counter() - t_all

@@ -39,7 +39,7 @@ def episodes(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("sim") / "episodes"
     result = run(
         "ingest",
-        *sorted(SIM.glob("experiment-*")),
+        *sorted(p for p in SIM.iterdir() if p.is_dir()),
         "--task",
         "GRASP",
         "--frame",
@@ -56,6 +56,16 @@ def episodes(tmp_path_factory: pytest.TempPathFactory) -> Path:
 STORED = re.compile(r"^stored motion (\d+): ")
 
 
+def failed_in_truth() -> int:
+    """Failed episodes of the bundled experiments, by their truth.json."""
+    return sum(
+        e["outcome"] != "succeeded"
+        for f in SIM.iterdir()
+        if f.is_dir()
+        for e in json.loads((f / "truth.json").read_text())["episodes"]
+    )
+
+
 def test_learn_then_recall_on_the_bundled_episodes(episodes: Path, tmp_path: Path) -> None:
     kb_path = tmp_path / "motions.sqlite"
     result = run("learn", episodes, "--kb", kb_path, "--task", "GRASP", "--min-cluster-size", 3)
@@ -65,7 +75,7 @@ def test_learn_then_recall_on_the_bundled_episodes(episodes: Path, tmp_path: Pat
     assert ids and ids == list(range(1, len(ids) + 1))
     assert "GRASP, panda_hand in panda_link0, cluster 0 of" in lines[0]
     assert "learned" in result.stdout and f"stored {len(ids)} motions" in result.stdout
-    assert "left out: 12 outcome not succeeded" in said(result.stderr)
+    assert f"left out: {failed_in_truth()} outcome not succeeded" in said(result.stderr)
 
     succeeded = [e for e in read_episodes(episodes) if e.meta["outcome"] == "succeeded"]
     by_id = {(e.meta["sources"][0], e.meta["task_id"]): e for e in succeeded}
@@ -180,7 +190,8 @@ def test_recall_checks_paths_by_ik_on_a_urdf(episodes: Path, tmp_path: Path) -> 
 def test_learn_says_when_there_is_nothing_to_learn(episodes: Path, tmp_path: Path) -> None:
     result = run("learn", episodes, "--kb", tmp_path / "kb.sqlite", "--task", "PLACE")
     assert result.exit_code == 1
-    assert "no episode to learn from (left out: 24 other task kind)" in said(result.stderr)
+    total = len(read_episodes(episodes))
+    assert f"no episode to learn from (left out: {total} other task kind)" in said(result.stderr)
     result = run("learn", tmp_path / "nowhere", "--kb", tmp_path / "kb.sqlite")
     assert result.exit_code == 1 and "no such episode store" in said(result.stderr)
 
@@ -200,7 +211,7 @@ def test_learn_in_python(episodes: Path, tmp_path: Path) -> None:
             "GRASP",
             "panda_hand",
             "panda_link0",
-            24,
+            len(read_episodes(episodes)),
         )
         assert group.clusters == len(group.stored) == len(stored) >= 1
         # Noise is not averaged: the members of the stored motions are the rest.
@@ -209,9 +220,13 @@ def test_learn_in_python(episodes: Path, tmp_path: Path) -> None:
             n for _, _, n in stored
         ]
         assert report.ignored == {}
-        too_few = learn(episodes, kb, min_cluster_size=13)
-        assert too_few.groups[0].skipped == "fewer episodes than min_cluster_size 13"
-        assert too_few.stored == () and too_few.ignored == {"outcome not succeeded": 12}
+        succeeded = len(read_episodes(episodes)) - failed_in_truth()
+        too_few = learn(episodes, kb, min_cluster_size=succeeded + 1)
+        assert too_few.groups[0].skipped == (
+            f"fewer episodes than min_cluster_size {succeeded + 1}"
+        )
+        assert too_few.stored == ()
+        assert too_few.ignored == {"outcome not succeeded": failed_in_truth()}
 
 
 # --- a kill in the middle ---------------------------------------------------------------

@@ -20,6 +20,7 @@ negative test swaps the report's inline plotly.js for ``<script src="https://cdn
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import shutil
@@ -83,7 +84,7 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     base = tmp_path_factory.mktemp("report")
     episodes, kb, out = base / "episodes", base / "motions.sqlite", base / "report"
     result = run(
-        "ingest", *sorted(SIM.glob("experiment-*")), "--task", "GRASP", "--frame",
+        "ingest", *sorted(p for p in SIM.iterdir() if p.is_dir()), "--task", "GRASP", "--frame",
         "panda_hand", "--reference", "panda_link0", "-o", episodes,
     )  # fmt: skip
     assert result.exit_code == 0, result.output
@@ -93,11 +94,13 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     timings.write_text(json.dumps({"ingest (before)": 1.25, "learn (before)": 0.5}))
     result = run(
         "report", episodes, "--kb", kb, "-o", out, "--recall-task", NEW_TASK,
-        "--eps-delta", 0.15, "--timings", timings,
+        "--eps-delta", 0.15, "--timings", timings, "--memories", SIM / "household-open",
     )  # fmt: skip
     assert result.exit_code == 0, result.output
     assert f"report: {out / 'index.html'}" in result.stdout
-    assert "finds the same 2 clusters as the KB stores" in said(result.stdout)
+    with MotionKB(kb, readonly=True) as motions:
+        stored = len(motions)
+    assert f"finds the same {stored} clusters as the KB stores" in said(result.stdout)
     return {"episodes": episodes, "kb": kb, "out": out, "base": base}
 
 
@@ -105,6 +108,24 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 def summary(built: dict[str, Path]) -> dict[str, Any]:
     data: dict[str, Any] = json.loads((built["out"] / "report.json").read_text())
     return data
+
+
+def truth_episodes() -> list[dict[str, Any]]:
+    """Every episode of the ingested experiments, from their truth.json (not from robomem)."""
+    return [
+        e
+        for folder in sorted(p for p in SIM.iterdir() if p.is_dir())
+        for e in json.loads((folder / "truth.json").read_text())["episodes"]
+    ]
+
+
+def held_out_that_moved() -> int:
+    """Failed episodes whose recorded gripper path ends 5 cm or more from where it began."""
+    n = 0
+    for e in truth_episodes():
+        p = np.array(e["record"]["positions"])
+        n += e["outcome"] == "failed" and float(np.linalg.norm(p[-1] - p[0])) >= 0.05
+    return n
 
 
 def png_header_size(path: Path) -> tuple[int, int]:
@@ -131,7 +152,7 @@ def test_the_report_folder_has_the_page_the_pngs_and_the_json(
     assert not [s for s in scripts if s.get("src")]
     assert not tree.xpath("//link[@href] | //img[@src] | //iframe | //object | //embed")
     assert set(summary["figures"]) == {
-        "1-trajectories", "1-clustering", "1-recall", "timings",
+        "1-trajectories", "1-clustering", "1-recall", "1-outcomes", "sightings", "timings",
     }  # fmt: skip
 
 
@@ -155,7 +176,8 @@ def test_the_png_files_exist_are_not_trivial_and_have_the_stated_size(
         assert np.unique(np.round(rgb * 255).astype(np.int64) @ [65536, 256, 1]).size > 50
     # 12 × 8 inches at 100 dpi; the recall panels 4 × 4 inches, three to a row.
     assert png_size("trajectories") == (1200, 800) and png_size("clustering") == (1200, 500)
-    assert n_recall == 4 and png_size("recall", n_recall) == (1200, 800)
+    assert n_recall == min(6, held_out_that_moved()) + 1
+    assert png_size("recall", 4) == (1200, 800) and png_size("recall", 7) == (1200, 1200)
     assert png_size("recall", 2) == (800, 400)
 
 
@@ -232,7 +254,8 @@ def test_the_3d_figure_colours_each_kbs_members_and_draws_each_stereotype_in_a_t
             gaps = np.linalg.norm(ring - st.positions[:, np.newaxis], axis=2)
             assert np.allclose(gaps, st.tube_radius[:, np.newaxis])
     assert any(name.startswith("noise: ") for name in by_name)
-    assert any(name.startswith("not learned from: 12 episodes") for name in by_name)
+    failed = sum(e["outcome"] == "failed" for e in truth_episodes())
+    assert any(name.startswith(f"not learned from: {failed} episodes") for name in by_name)
 
 
 def test_recall_examples_show_the_stereotype_before_and_after(
@@ -241,8 +264,8 @@ def test_recall_examples_show_the_stereotype_before_and_after(
     rows = summary["groups"][0]["recall"]
     held = [r for r in rows if r["label"].startswith("held out: ")]
     given = [r for r in rows if r["label"].startswith("given ")]
-    # The failed episodes that moved (two dropped the object, one hit an unreachable pose).
-    assert len(held) == 3 and len(given) == 1 and len(rows) == 4
+    # The failed episodes that moved (at most 6), and the one given.
+    assert len(held) == min(6, held_out_that_moved()) and len(given) == 1
     task = parse_recall_task(NEW_TASK)
     assert given[0]["start"] == task.start.tolist() and given[0]["goal"] == task.goal.tolist()
     for r in rows:
@@ -271,12 +294,14 @@ def test_recall_examples_show_the_stereotype_before_and_after(
 
 def test_the_timings_list_every_stage(summary: dict[str, Any]) -> None:
     stages = {t["stage"]: t for t in summary["timings"]}
+    recall = summary["groups"][0]["recall"]
     assert stages["ingest (before)"] == {
         "stage": "ingest (before)", "seconds": 1.25, "measured_by": "before the report",
     }  # fmt: skip
     for stage in ("read episodes", "read the KB", "clustering (recomputed as robomem learn)",
-                  "DTW distances (for the figures)", "recall (4 tasks)", "figures (plotly)",
-                  "PNG files (matplotlib)"):  # fmt: skip
+                  "DTW distances (for the figures)", f"recall ({len(recall)} tasks)",
+                  "figures (plotly)", "PNG files (matplotlib)",
+                  "analysis (outcomes, locations)"):  # fmt: skip
         assert stages[stage]["measured_by"] == "report" and stages[stage]["seconds"] >= 0
 
 
@@ -455,7 +480,9 @@ def scene_colours(page: Path, work: Path) -> tuple[float, float, float]:
 @needs_chromium
 def test_the_3d_view_is_drawn_not_blank(built: dict[str, Path], tmp_path: Path) -> None:
     coloured, blue, orange = scene_colours(built["out"] / "index.html", tmp_path)
-    assert coloured > 0.01, f"only {coloured:.2%} coloured pixels in the 3-D view"
+    # A blank or failed WebGL canvas has none; the bundled clusters (3 episodes each, the
+    # rest grey) colour about 0.9 % of the scene.
+    assert coloured > 0.004, f"only {coloured:.2%} coloured pixels in the 3-D view"
     assert blue > 0.001 and orange > 0.001  # both clusters' colours
 
 
@@ -480,3 +507,99 @@ def test_the_network_check_catches_a_page_that_loads_plotly_from_a_cdn(
     # Without its plotly.js the page draws nothing, and the render checks say so.
     assert not rendered(dom)["plotted"]["trajectories-1"]
     assert scene_colours(tampered, tmp_path / "shot")[0] < 0.001
+
+
+# --- the analysis section -----------------------------------------------------------------
+
+
+def test_the_analysis_section_groups_the_tasks_by_outcome_as_the_truth_has_them(
+    built: dict[str, Path], summary: dict[str, Any]
+) -> None:
+    groups = summary["analysis"]["outcomes"]["groups"]
+    counts: dict[tuple[str, ...], int] = {}
+    for g in groups:
+        assert g["kind"] == "GRASP" and g["count"] == len(g["task_ids"])
+        key = (g["status"], *g["classes"])
+        counts[key] = counts.get(key, 0) + g["count"]
+    expected: dict[tuple[str, ...], int] = {}
+    for e in truth_episodes():
+        if e["outcome"] == "failed":
+            key: tuple[str, ...] = ("failed", e["failure"])
+        elif e["recovered"]:
+            key = ("recovered", *dict.fromkeys(e["recovered"]))
+        else:
+            key = ("succeeded",)
+        expected[key] = expected.get(key, 0) + 1
+    assert counts == expected
+
+
+def test_the_analysis_section_shows_each_motion_clusters_success_and_the_bad_motions(
+    built: dict[str, Path], summary: dict[str, Any]
+) -> None:
+    (motions,) = summary["analysis"]["motions"]
+    truth = {e["task_id"]: e for e in truth_episodes()}
+    page = lxml.html.fromstring((built["out"] / "index.html").read_text(encoding="utf-8"))
+    rows = page.xpath("//table[@id='motion-outcomes-1']//tr[@data-cluster]")
+    everything = [c for c in [*motions["clusters"], motions["did_not_move"]] if c is not None]
+    assert len(rows) == len(everything)
+    assert sum(c["members"] for c in everything) == len(truth)
+    for c in everything:
+        # Each cluster's success count is the truth's over its members, and the interval
+        # is Wilson's at 95 % (hand formula).
+        ok = sum(truth[i]["outcome"] == "succeeded" for i in c["member_ids"])
+        n = len(c["member_ids"])
+        assert (c["rate"]["successes"], c["rate"]["n"]) == (ok, n)
+        z, p = 1.959963984540054, ok / n
+        centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+        half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        assert c["rate"]["low"] == pytest.approx(max(0.0, centre - half), abs=1e-12)
+        assert c["rate"]["high"] == pytest.approx(min(1.0, centre + half), abs=1e-12)
+    # Every bad motion is made of failed attempts only.
+    for f in motions["failure_motions"]:
+        assert all(truth[i]["outcome"] == "failed" for i in f["member_ids"])
+    assert len(page.xpath("//table[@id='failure-motions-1']//tr")) == (
+        len(motions["failure_motions"]) + 1 if motions["failure_motions"] else 0
+    )
+    fig = summary["figures"]["1-outcomes"]
+    assert fig["file"] == "1-outcomes.png"
+
+
+def test_the_analysis_section_maps_the_sightings_and_ranks_the_areas(
+    built: dict[str, Path], summary: dict[str, Any]
+) -> None:
+    truth = json.loads((SIM / "household-open" / "truth.json").read_text())
+    kind_of = {o["id"]: o["kind"] for o in truth["household"]["objects"]}
+    seen: dict[str, int] = {}
+    for e in truth["episodes"]:
+        for s in e["sightings"]:
+            seen[kind_of[s["id"]]] = seen.get(kind_of[s["id"]], 0) + 1
+    locations = summary["analysis"]["locations"]
+    assert locations["note"] is None
+    assert {k["kind"].lower(): k["sightings"] for k in locations["kinds"]} == seen
+    centres = {a["name"]: np.array(a["centre"][:2]) for a in truth["household"]["areas"]}
+    for k in locations["kinds"]:
+        best = k["areas"][0]
+        assert best["rank"] == 1 and best["clustered"]
+        # The best area of each kind lies on one of the household's placement areas.
+        nearest = min(float(np.linalg.norm(best["centre"][:2] - c)) for c in centres.values())
+        assert nearest < 0.1
+        occasions = [a["occasions"] for a in k["areas"] if a["clustered"]]
+        assert occasions == sorted(occasions, reverse=True)
+    pair = next(p for p in locations["companions"] if {p["a"], p["b"]} >= {"Cup_ItFgCF3i"})
+    names = {o["id"]: o["name"] for o in truth["household"]["objects"]}
+    assert {names[pair["a"]], names[pair["b"]]} == {"cup0", "box1"} and pair["strength"] > 0.8
+    page = lxml.html.fromstring((built["out"] / "index.html").read_text(encoding="utf-8"))
+    assert page.xpath("//div[@id='sightings-map']") and page.xpath("//table[@class='areas']")
+    assert summary["figures"]["sightings"]["file"] == "sightings.png"
+
+
+def test_without_poses_the_section_says_so(built: dict[str, Path], tmp_path: Path) -> None:
+    shared = ROOT.parent / "shared" / "data" / "knowrob" / "pick-and-place"
+    if not shared.is_dir():
+        pytest.skip("../shared/data/knowrob is absent")
+    report = build_report(built["episodes"], built["kb"], tmp_path, memories=[shared])
+    summary = json.loads(report.json.read_text())
+    note = summary["analysis"]["locations"]["note"]
+    assert "13 perception results, none with a pose" in note
+    assert "sightings" not in summary["figures"]
+    assert "none with a pose" in report.html.read_text(encoding="utf-8")

@@ -370,10 +370,14 @@ def ingest(
     """Extract per-task trajectories of FRAME in REFERENCE into an episode store."""
 
     def body() -> None:
+        from robomem.extract import attach_objects
+        from robomem.io.sightings import SightingLog, read_sightings
+
         windows = [_parse_window(w) for w in window or []]
         experiments = find_experiments(sources)
         trajectories = []
         skipped = SkipCounter()
+        unplaced = SkipCounter()  # objects seen whose pose the motion log cannot place
         table = Table("experiment", "tasks", "extracted", "skipped", title="ingested")
         with _progress() as bar:
             job = bar.add_task("ingesting", total=len(experiments))
@@ -389,12 +393,16 @@ def ingest(
                         "the motion log into episodes"
                     )
                 chosen: list[Task] = []
+                seen: list[tuple[SightingLog, dict[str, Task]]] = []
                 for log_path in exp.task_logs:
                     log = read_tasks(log_path, on_error=on_error.value)
                     skipped.merge(log.skipped)
                     chosen += log.select(
                         type=type_, context=task, outcome=outcome.value if outcome else None
                     )
+                    sightings = read_sightings(log_path, on_error=on_error.value)
+                    skipped.merge(sightings.skipped)
+                    seen.append((sightings, log.by_id()))
                 if windows:
                     chosen = _window_tasks(windows, task)
                 buffer, motion_skips = load_buffer(exp.motion_logs, on_error=on_error.value)
@@ -410,7 +418,11 @@ def ingest(
                     on_error=on_error.value,
                 )
                 skipped.merge(result.skipped)
-                trajectories += result.trajectories
+                placed, missed = attach_objects(
+                    result.trajectories, seen, buffer, lookback=lookback
+                )
+                unplaced.merge(missed)
+                trajectories += placed
                 n_skip = len(chosen) - len(result.trajectories)
                 table.add_row(
                     exp.name, str(len(chosen)), str(len(result.trajectories)), str(n_skip)
@@ -423,6 +435,12 @@ def ingest(
         _out.print(f"wrote {len(trajectories)} trajectories ({points} points) to {where}")
         if skipped:
             _err.print(describe_skips(skipped.as_dict()), highlight=False)
+        if unplaced:
+            parts = [f"{n} {why} (first at {at})" for why, (n, at) in unplaced.as_dict().items()]
+            _err.print(
+                f"{unplaced.total} trajectories without their object's pose: " + "; ".join(parts),
+                highlight=False,
+            )
 
     _run(body)
 
@@ -457,11 +475,20 @@ def simulate(
     jitter: Annotated[
         int, typer.Option(help="Logged stamps up to this many ms off their tick.", min=0, max=9)
     ] = 0,
+    household: Annotated[
+        bool,
+        typer.Option(
+            help="The same objects throughout, moved between episodes by someone else and "
+            "seen together (open scene only)."
+        ),
+    ] = False,
 ) -> None:
     """Simulate GRASP episodes of a Franka Panda and log them as a CRAM robot would.
 
     Writes OUTPUT/experiment-NNN/ folders (task_log.owl, tf.json.gz, bags/, truth.json)
-    and OUTPUT/truth.json. Needs the optional extra: pip install 'robomem[sim]'.
+    and OUTPUT/truth.json. With --household, the objects keep their identities, someone
+    else moves them between placement areas, and every object in view is logged as a
+    sighting. Needs the optional extra: pip install 'robomem[sim]'.
     """
 
     def body() -> None:
@@ -484,9 +511,11 @@ def simulate(
                 bags=bags,
                 noise=noise,
                 jitter_ms=jitter,
+                household=household,
                 progress=lambda n: bar.advance(job, n),
             )
-        table = Table("strategy", "outcome", "episodes", title=f"simulated ({scene.value})")
+        title = f"simulated ({scene.value}{', household' if household else ''})"
+        table = Table("strategy", "outcome", "episodes", title=title)
         totals: dict[str, int] = {}
         for _, _, counts in results:
             for key, n in counts.items():
@@ -857,13 +886,25 @@ def report_command(
         typer.Option(help="A JSON object of earlier stages' seconds, shown with the report's."),
     ] = None,
     title: Annotated[str, typer.Option(help="The page's title.")] = "robomem report",
+    memories: Annotated[
+        list[Path] | None,
+        typer.Option(
+            help="Task logs (*.owl) or folders of them with perception results: the "
+            "sightings map and search areas. Repeatable."
+        ),
+    ] = None,
+    analysis: Annotated[
+        bool, typer.Option(help="Add the section on outcomes, failure clusters and locations.")
+    ] = True,
 ) -> None:
     """Write a visual report of what robomem learned: OUTPUT/index.html and PNG files.
 
     One self-contained HTML page (plotly.js inline: nothing is fetched when it is
     opened): the trajectories in 3-D coloured by the KB's clusters, the stereotypes in
     their tubes, the clustering (k-distances; eps or the HDBSCAN tree), a table per
-    cluster, recall examples before and after adaptation, and the timings; the same
+    cluster, recall examples before and after adaptation; then the tasks by outcome, the
+    motion clusters with their success rates and the stereotypical bad motions, the
+    sightings map with the search areas (with --memories), and the timings; the same
     figures as PNG files, and report.json with every number.
     """
     import time
@@ -892,6 +933,8 @@ def report_command(
                 eps_delta=eps_delta,
                 timings=before,
                 title=title,
+                memories=memories,
+                analysis=analysis,
                 progress=lambda step: bar.update(job, description=step),
             )
         for g in report.groups:
@@ -924,6 +967,235 @@ def report_command(
             f"report: {report.html} ({report.html.stat().st_size / 1e6:.1f} MB, "
             f"{time.perf_counter() - t0:.1f} s)"
         )
+
+    _run(body)
+
+
+# --- outcomes, predict, where ---------------------------------------------------------------
+
+
+def _is_store(path: Path) -> bool:
+    from robomem.io.store import MANIFEST_NAME
+
+    return path.is_dir() and (path / MANIFEST_NAME).is_file()
+
+
+def _print_json(value: Any) -> None:
+    sys.stdout.write(json.dumps(value, indent=1, allow_nan=False) + "\n")
+
+
+@app.command("outcomes")
+def outcomes_command(
+    sources: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Episode stores (robomem ingest -o) and/or task logs (*.owl, or folders of "
+            "them: outcome groups only)."
+        ),
+    ],
+    output: Annotated[
+        Path | None,
+        typer.Option("-o", "--output", help="Write the success model here (JSON)."),
+    ] = None,
+    task: Annotated[str | None, typer.Option(help="Only this task kind, e.g. GRASP.")] = None,
+    frame: Annotated[str | None, typer.Option(help="Only episodes of this moving frame.")] = None,
+    reference: Annotated[
+        str | None, typer.Option(help="Only episodes in this reference frame.")
+    ] = None,
+    clusterer: Annotated[ClustererChoice, typer.Option(help="How motions are clustered.")] = (
+        ClustererChoice.hdbscan
+    ),
+    min_cluster_size: Annotated[
+        int, typer.Option(help="The fewest episodes a cluster has.", min=2)
+    ] = 3,
+    max_depth: Annotated[int, typer.Option(help="Of the decision tree.", min=1)] = 2,
+    min_samples_leaf: Annotated[
+        int, typer.Option(help="The fewest episodes a rule (leaf) covers.", min=1)
+    ] = 5,
+    folds: Annotated[int, typer.Option(help="Cross-validation folds.", min=2)] = 5,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
+) -> None:
+    """Outcomes of the remembered tasks: groups, motion clusters, a success model.
+
+    Tasks are grouped by outcome (succeeded; succeeded after recovering from failures
+    caught inside; failed, by the failure classes that escaped). With an episode store,
+    the motions of one task kind are clustered by shape with each cluster's success rate
+    and its 95 % Wilson interval, the failed attempts are averaged into stereotypical bad
+    motions, and a decision tree learns to predict success (cross-validated against the
+    majority class; its rules printed in words). ``-o MODEL`` saves it for
+    ``robomem predict``.
+    """
+    from robomem.analysis.locations import find_task_logs
+    from robomem.analysis.outcomes import group_outcomes, motion_outcomes
+    from robomem.analysis.predict import train
+    from robomem.io.store import read_episodes
+    from robomem.model import Trajectory
+
+    def body() -> None:
+        stores = [p for p in sources if _is_store(p)]
+        others = [p for p in sources if not _is_store(p)]
+        logs = find_task_logs(others) if others else []
+        if others and not logs:
+            raise UsageError(
+                f"{', '.join(map(str, others))}: neither an episode store nor task logs (*.owl)"
+            )
+        items: list[Task | Trajectory] = []
+        for log_path in logs:
+            items += read_tasks(log_path).tasks
+        episodes: list[Trajectory] = []
+        for store in stores:
+            episodes += read_episodes(store)
+        items += episodes
+        table = group_outcomes(items, kind=task)
+        result: dict[str, Any] = {"outcomes": table.to_dict()}
+        texts = [table.render()]
+        if episodes:
+            motions = motion_outcomes(
+                episodes,
+                task=task,
+                frame=frame,
+                reference=reference,
+                clusterer=clusterer.value,
+                min_cluster_size=min_cluster_size,
+            )
+            model = train(
+                episodes,
+                motions=motions,
+                task=task,
+                frame=frame,
+                reference=reference,
+                max_depth=max_depth,
+                min_samples_leaf=min_samples_leaf,
+                folds=folds,
+                clusterer=clusterer.value,
+                min_cluster_size=min_cluster_size,
+            )
+            result["motions"] = motions.to_dict()
+            result["model"] = model.to_dict()
+            texts += [motions.render(), model.render()]
+            if output is not None:
+                written = model.save(output)
+                result["model_file"] = str(written)
+                texts.append(f"wrote the success model to {written}")
+        elif output is not None:
+            raise UsageError(
+                "a success model needs trajectories: give an episode store "
+                "(robomem ingest -o STORE) as well as task logs"
+            )
+        else:
+            texts.append(
+                "no episode store given: motion clusters and the success model need "
+                "trajectories (robomem ingest)"
+            )
+        if as_json:
+            _print_json(result)
+        else:
+            sys.stdout.write("\n\n".join(t.rstrip("\n") for t in texts) + "\n")
+
+    _run(body)
+
+
+def _start_option(text: str | None) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(v) for v in text.replace(",", " ").split())
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise UsageError(f"--start takes 'X Y Z' in metres, got {text!r}")
+    return (values[0], values[1], values[2])
+
+
+@app.command("predict")
+def predict_command(
+    model: Annotated[
+        Path, typer.Option("--model", help="A success model (robomem outcomes -o MODEL).")
+    ],
+    object_distance: Annotated[
+        float | None,
+        typer.Option(help="Metres, horizontal, from the reference frame's origin to the object."),
+    ] = None,
+    object_angle: Annotated[
+        float | None, typer.Option(help="Degrees, atan2(y, x) of the object in the reference.")
+    ] = None,
+    object_height: Annotated[
+        float | None, typer.Option(help="Metres, the object's z in the reference.")
+    ] = None,
+    object_kind: Annotated[str | None, typer.Option(help="The object's kind, e.g. Cup.")] = None,
+    cluster: Annotated[
+        str | None,
+        typer.Option(help="The approach (motion cluster); by default every one, best first."),
+    ] = None,
+    start: Annotated[
+        str | None, typer.Option(help="The gripper's start 'X Y Z' in the reference (m).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
+) -> None:
+    """The probability that a task succeeds in a new situation, from a success model.
+
+    Only the features the model's rules use must be given (it says which are missing).
+    Without --cluster, every approach the model knows is tried, best first.
+    """
+    from robomem.analysis.predict import load, predict
+
+    def body() -> None:
+        fitted = load(model)
+        answer = predict(
+            fitted,
+            object_distance=object_distance,
+            object_angle=object_angle,
+            object_height=object_height,
+            object_kind=object_kind,
+            cluster=cluster,
+            start=_start_option(start),
+        )
+        if as_json:
+            _print_json(answer.to_dict())
+        else:
+            sys.stdout.write(answer.render().rstrip("\n") + "\n")
+
+    _run(body)
+
+
+@app.command("where")
+def where_command(
+    query: Annotated[str, typer.Argument(help="An object kind (cup) or an object's id.")],
+    memories: Annotated[
+        list[Path],
+        typer.Option("--memories", help="Task logs (*.owl) or folders of them. Repeatable."),
+    ],
+    at: Annotated[
+        float | None,
+        typer.Option(help="Answer as at this time (seconds, as the logs): later memories unused."),
+    ] = None,
+    eps: Annotated[
+        float, typer.Option(help="Metres: sightings this close form one search area.", min=0)
+    ] = 0.12,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
+    on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad records.")] = (
+        OnErrorChoice.raise_
+    ),
+) -> None:
+    """Where to search for an object: areas where it was seen, best first.
+
+    Sightings (perception results with a pose) are read from the task logs; repeated
+    sightings of an object that has not moved count once; the places where the kind
+    stands are density clusters ranked by how often it was seen there. A companion
+    (an object often seen with it) seen since somewhere else is listed first. Exits
+    with status 1 when there is no place to suggest (nothing seen matches).
+    """
+    from robomem.analysis.locations import where
+
+    def body() -> None:
+        answer = where(memories, query, at=at, on_error=on_error.value, eps=eps)
+        if as_json:
+            _print_json(answer.to_dict())
+        else:
+            sys.stdout.write(answer.render().rstrip("\n") + "\n")
+        if not answer.places:
+            # Nothing to search: a script must be able to tell (exit status 1).
+            raise typer.Exit(1)
 
     _run(body)
 

@@ -60,6 +60,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure as MplFigure
 
     from robomem.kb import MotionKB, StoredMotion
+    from robomem.report_analysis import Analysis
 
 __all__ = [
     "PNG_DPI",
@@ -84,6 +85,8 @@ _INCHES: dict[str, tuple[float, float]] = {
     "trajectories": (12.0, 8.0),
     "clustering": (12.0, 5.0),
     "timings": (10.0, 4.5),
+    "outcomes": (12.0, 5.0),  # the analysis section (robomem.report_analysis)
+    "sightings": (8.0, 7.0),
 }
 _RECALL_PANEL = 4.0  # inches per recall panel, three to a row
 _RECALL_COLUMNS = 3
@@ -253,8 +256,8 @@ class Report:
 def png_size(name: str, n_recall: int = 0) -> tuple[int, int]:
     """The pixel size (width, height) of a figure's PNG file.
 
-    ``name`` is ``"trajectories"``, ``"clustering"``, ``"timings"`` or ``"recall"`` (with
-    ``n_recall`` panels, three to a row).
+    ``name`` is ``"trajectories"``, ``"clustering"``, ``"timings"``, ``"outcomes"``,
+    ``"sightings"`` or ``"recall"`` (with ``n_recall`` panels, three to a row).
 
     Examples
     --------
@@ -1505,6 +1508,8 @@ def build_report(
     eps_delta: float = 0.05,
     timings: Sequence[tuple[str, float]] | Mapping[str, float] | None = None,
     title: str = "robomem report",
+    memories: Sequence[str | os.PathLike[str]] | None = None,
+    analysis: bool = True,
     progress: Callable[[str], None] | None = None,
 ) -> Report:
     """Write the report on ``episodes`` and the motion KB ``kb`` into the folder ``output``.
@@ -1534,6 +1539,13 @@ def build_report(
         Stages measured before the report (e.g. ingest, learn), shown with its own.
     title : str
         The page's title.
+    memories : sequence of path, optional
+        Task logs (or folders of them) with perception results: the sightings map, the
+        search areas and the companions of the analysis section.
+    analysis : bool
+        Add the analysis section (:mod:`robomem.report_analysis`): tasks by outcome,
+        motion clusters with success rates and the stereotypical bad motions, and where
+        objects are (with ``memories``).
     progress : callable, optional
         Called with the name of each step as it starts.
 
@@ -1637,6 +1649,21 @@ def build_report(
         if own_kb:
             motions_kb.close()
 
+    section = None
+    if analysis:
+        from robomem.report_analysis import build_analysis
+
+        say("analysis: outcomes and locations")
+        with clock.stage("analysis (outcomes, locations)"):
+            section = build_analysis(
+                trajs,
+                [(g.task, g.frame, g.reference) for g in groups],
+                out,
+                memories=memories,
+                clusterer=clusterer,
+                min_cluster_size=min_cluster_size,
+            )
+
     say("plotly figures")
     figures: dict[str, Any] = {}
     with clock.stage("figures (plotly)"):
@@ -1660,6 +1687,8 @@ def build_report(
             if g.recall:
                 name = f"{g.number}-recall"
                 pngs[name] = _recall_png(g, out / f"{name}.png")
+    if section is not None:
+        pngs.update(section.pngs)
     stages = (*before, *clock.stages)
     figures["timings"] = _timings_figure(stages)
     pngs["timings"] = _timings_png(stages, out / "timings.png")
@@ -1690,13 +1719,25 @@ def build_report(
         stages,
         pngs,
         float(eps_delta),
+        section,
     )
     html_path = out / "index.html"
     html_path.write_text(page, encoding="utf-8")
     json_path = out / "report.json"
     json_path.write_text(
         json.dumps(
-            _json(title, created, episodes_name, kb_name, settings, reports, stages, pngs, groups),
+            _json(
+                title,
+                created,
+                episodes_name,
+                kb_name,
+                settings,
+                reports,
+                stages,
+                pngs,
+                groups,
+                section,
+            ),
             indent=1,
             allow_nan=False,
         )
@@ -1755,6 +1796,7 @@ def _json(
     stages: Sequence[tuple[str, float, str]],
     pngs: Mapping[str, Path],
     groups: Sequence[_Group],
+    section: Analysis | None = None,
 ) -> dict[str, Any]:
     def row(r: ClusterRow) -> dict[str, Any]:
         return {
@@ -1820,6 +1862,7 @@ def _json(
         ],
         "timings": [{"stage": s, "seconds": t, "measured_by": by} for s, t, by in stages],
         "figures": {name: _png_entry(name, path, groups) for name, path in pngs.items()},
+        "analysis": None if section is None else section.to_dict(),
     }
 
 
@@ -1835,6 +1878,7 @@ def _page(
     stages: Sequence[tuple[str, float, str]],
     pngs: Mapping[str, Path],
     eps_delta: float,
+    section: Analysis | None = None,
 ) -> str:
     e = html.escape
     parts = [
@@ -1908,6 +1952,8 @@ def _page(
             parts.append(_figure_html(figures[f"{n}-recall"], f"recall-{n}"))
         else:
             parts.append("<p class='note'>No recall task (no held-out episode moved).</p>")
+    if section is not None:
+        parts.append(section.html(_figure_html))
     parts.append("<h2 id='timings'>Timings</h2>")
     parts.append(_timings_table(stages))
     parts.append(_figure_html(figures["timings"], "timings-figure"))
