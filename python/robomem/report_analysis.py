@@ -463,7 +463,10 @@ def _outcomes_png(mo: MotionOutcomes, path: Path) -> Path:
     for f in mo.failure_motions:
         p = f.stereotype.positions
         ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=_mpl(_BAD), linewidth=2.0, linestyle="--")
-    ax3.set_title("stereotypes (green above, red below the overall rate; dashed: bad motions)")
+    ax3.set_title(
+        "stereotypes: green above, red below the overall rate;\ndashed red: bad motions",
+        fontsize=10,
+    )
     ax3.set_xlabel(f"x in {mo.reference} (m)")
     ax3.set_ylabel("y (m)")
     ax3.set_zlabel("z (m)")
