@@ -428,7 +428,11 @@ def test_too_few_to_cluster() -> None:
 
 def test_motion_outcomes_errors(two_shapes: list[Trajectory]) -> None:
     other = Trajectory(
-        [0.0, 1.0], [[0, 0, 0], [1, 0, 0]], frame="wrist", reference="base", meta={"outcome": True}
+        [0.0, 1.0],
+        [[0, 0, 0], [1, 0, 0]],
+        frame="wrist",
+        reference="base",
+        meta={"outcome": True, "context": "GRASP"},
     )
     with pytest.raises(UsageError, match=r"of 2 groups .*frame 'wrist'"):
         motion_outcomes([*two_shapes, other])

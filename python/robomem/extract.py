@@ -31,6 +31,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from robomem._core import TransformBuffer
 from robomem._skips import SkipCounter, check_on_error
@@ -272,28 +273,6 @@ def task_sighting(
     return max(perceived, key=lambda s: s.time) if perceived else None
 
 
-def _rotate(q: np.ndarray[Any, Any], v: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
-    """``v`` (3,) rotated by the unit quaternion ``q`` (x, y, z, w)."""
-    u, w = q[:3], q[3]
-    t = 2.0 * np.cross(u, v)
-    out: np.ndarray[Any, Any] = v + w * t + np.cross(u, t)
-    return out
-
-
-def _multiply(a: np.ndarray[Any, Any], b: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
-    """The quaternion product ``a b`` (x, y, z, w)."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
 def task_object(
     task: Task,
     sightings: SightingLog | Sequence[Sighting],
@@ -354,9 +333,9 @@ def task_object(
                     reason = f"object pose not placed ({type(err).__name__})"
                 skipped.add(reason, task.id)
             return None
-        position = pose[:3] + _rotate(pose[3:], position)
-        orientation = _multiply(pose[3:], orientation)
-        orientation = orientation / np.linalg.norm(orientation)
+        frame2ref = Rotation.from_quat(pose[3:])
+        position = pose[:3] + frame2ref.apply(position)
+        orientation = (frame2ref * Rotation.from_quat(orientation)).as_quat(canonical=True)
     return {
         "id": sighting.object,
         "kind": sighting.kind,

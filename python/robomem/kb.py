@@ -1424,6 +1424,82 @@ def _cluster_labels(
     return np.asarray(fitted.labels_, dtype=np.int64)
 
 
+def check_clustering(clusterer: object, min_cluster_size: object) -> None:
+    """Raise :class:`~robomem.errors.UsageError` unless ``clusterer`` is ``"hdbscan"`` or
+    ``"dbscan"`` and ``min_cluster_size`` an integer of at least 2."""
+    if isinstance(min_cluster_size, bool) or not isinstance(min_cluster_size, int):
+        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size!r}")
+    if min_cluster_size < 2:
+        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size}")
+    if clusterer not in ("hdbscan", "dbscan"):
+        raise UsageError(f"clusterer must be 'hdbscan' or 'dbscan', not {clusterer!r}")
+
+
+def group_episodes(
+    episodes: str | os.PathLike[str] | Iterable[Trajectory],
+    *,
+    task: str | None = None,
+    frame: str | None = None,
+    reference: str | None = None,
+    outcome: OutcomeFilter = "any",
+) -> tuple[dict[tuple[str, str, str], list[Trajectory]], dict[str, int]]:
+    """Episodes grouped by (task kind, frame, reference), and those left out by reason.
+
+    Parameters
+    ----------
+    episodes : path-like or iterable of Trajectory
+        An episode store folder (read with the frame and reference as filters) or
+        trajectories.
+    task, frame, reference : str, optional
+        Only episodes of this task kind (:func:`task_kind`), frame and reference.
+    outcome : {"succeeded", "failed", "any"}
+        Only episodes of this ``meta["outcome"]``.
+
+    Returns
+    -------
+    groups : dict of (str, str, str) to list of Trajectory
+        In input order within a group.
+    ignored : dict of str to int
+        Reason → episodes left out (another frame or reference, task kind or outcome, or
+        no task kind, frame or reference to group by).
+
+    Raises
+    ------
+    UsageError
+        If an item is not a Trajectory.
+    """
+    from robomem.io.store import iter_episodes
+
+    if isinstance(episodes, str | os.PathLike):
+        where: dict[str, str] = {}
+        if frame is not None:
+            where["frame"] = frame
+        if reference is not None:
+            where["reference"] = reference
+        source: Iterable[Trajectory] = iter_episodes(episodes, where=where)
+    else:
+        source = episodes
+    groups: dict[tuple[str, str, str], list[Trajectory]] = defaultdict(list)
+    ignored: dict[str, int] = defaultdict(int)
+    for i, traj in enumerate(source):
+        if not isinstance(traj, Trajectory):
+            raise UsageError(f"episode {i} is a {type(traj).__name__}, not a Trajectory")
+        kind = task_kind(traj)
+        if (frame is not None and traj.frame != frame) or (
+            reference is not None and traj.reference != reference
+        ):
+            ignored["other frame or reference"] += 1
+        elif task is not None and kind != task:
+            ignored["other task kind"] += 1
+        elif outcome != "any" and traj.meta.get("outcome") != outcome:
+            ignored[f"outcome not {outcome}"] += 1
+        elif not kind or not traj.frame or not traj.reference:
+            ignored["no task kind, frame or reference"] += 1
+        else:
+            groups[(kind, traj.frame, traj.reference)].append(traj)
+    return dict(groups), dict(ignored)
+
+
 def learn(
     episodes: str | os.PathLike[str] | Iterable[Trajectory],
     kb: MotionKB,
@@ -1471,44 +1547,14 @@ def learn(
         reason.
     """
     from robomem.average import stereotype
-    from robomem.io.store import iter_episodes
 
-    if isinstance(min_cluster_size, bool) or not isinstance(min_cluster_size, int):
-        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size!r}")
-    if min_cluster_size < 2:
-        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size}")
-    if clusterer not in ("hdbscan", "dbscan"):
-        raise UsageError(f"clusterer must be 'hdbscan' or 'dbscan', not {clusterer!r}")
+    check_clustering(clusterer, min_cluster_size)
     if outcome not in ("succeeded", "failed", "any"):
         raise UsageError(f"outcome must be 'succeeded', 'failed' or 'any', not {outcome!r}")
     robot = _key_text(robot, "robot", empty=True)
-    if isinstance(episodes, str | os.PathLike):
-        where: dict[str, str] = {}
-        if frame is not None:
-            where["frame"] = frame
-        if reference is not None:
-            where["reference"] = reference
-        source: Iterable[Trajectory] = iter_episodes(episodes, where=where)
-    else:
-        source = episodes
-    groups: dict[tuple[str, str, str], list[Trajectory]] = defaultdict(list)
-    ignored: dict[str, int] = defaultdict(int)
-    for i, traj in enumerate(source):
-        if not isinstance(traj, Trajectory):
-            raise UsageError(f"episode {i} is a {type(traj).__name__}, not a Trajectory")
-        kind = task_kind(traj)
-        if (frame is not None and traj.frame != frame) or (
-            reference is not None and traj.reference != reference
-        ):
-            ignored["other frame or reference"] += 1
-        elif task is not None and kind != task:
-            ignored["other task kind"] += 1
-        elif outcome != "any" and traj.meta.get("outcome") != outcome:
-            ignored[f"outcome not {outcome}"] += 1
-        elif not kind or not traj.frame or not traj.reference:
-            ignored["no task kind, frame or reference"] += 1
-        else:
-            groups[(kind, traj.frame, traj.reference)].append(traj)
+    groups, ignored = group_episodes(
+        episodes, task=task, frame=frame, reference=reference, outcome=outcome
+    )
     if on_groups is not None:
         on_groups(len(groups))
     report = []

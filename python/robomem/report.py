@@ -1554,14 +1554,9 @@ def build_report(
     Report
     """
     from robomem.io.store import iter_episodes
-    from robomem.kb import MotionKB
+    from robomem.kb import MotionKB, check_clustering
 
-    if isinstance(min_cluster_size, bool) or not isinstance(min_cluster_size, int):
-        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size!r}")
-    if min_cluster_size < 2:
-        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size}")
-    if clusterer not in ("hdbscan", "dbscan"):
-        raise UsageError(f"clusterer must be 'hdbscan' or 'dbscan', not {clusterer!r}")
+    check_clustering(clusterer, min_cluster_size)
     if outcome not in ("succeeded", "failed", "any"):
         raise UsageError(f"outcome must be 'succeeded', 'failed' or 'any', not {outcome!r}")
     if not (isinstance(eps_delta, int | float) and math.isfinite(eps_delta) and eps_delta >= 0):

@@ -1027,33 +1027,10 @@ def _select(
     reference: str | None,
 ) -> tuple[tuple[str, str, str], list[Trajectory], Counter[str]]:
     """The one group of (kind, frame, reference) to analyse, and what was left out."""
-    from robomem.io.store import iter_episodes
-    from robomem.kb import task_kind
+    from robomem.kb import group_episodes
 
-    source: Iterable[Trajectory]
-    if isinstance(episodes, str | os.PathLike):
-        where: dict[str, str] = {}
-        if frame is not None:
-            where["frame"] = frame
-        if reference is not None:
-            where["reference"] = reference
-        source = iter_episodes(episodes, where=where)
-    else:
-        source = episodes
-    groups: dict[tuple[str, str, str], list[Trajectory]] = defaultdict(list)
-    ignored: Counter[str] = Counter()
-    for i, traj in enumerate(source):
-        if not isinstance(traj, Trajectory):
-            raise UsageError(f"episode {i} is a {type(traj).__name__}, not a Trajectory")
-        kind = task_kind(traj)
-        if (frame is not None and traj.frame != frame) or (
-            reference is not None and traj.reference != reference
-        ):
-            ignored["other frame or reference"] += 1
-        elif task is not None and kind != task:
-            ignored["other task kind"] += 1
-        else:
-            groups[(kind, traj.frame, traj.reference)].append(traj)
+    groups, left_out = group_episodes(episodes, task=task, frame=frame, reference=reference)
+    ignored: Counter[str] = Counter(left_out)
     if not groups:
         wanted = ", ".join(
             f"{name} {value!r}"
@@ -1216,14 +1193,10 @@ def motion_outcomes(
         ``shape="pose"`` for episodes without orientations.
     """
     from robomem.average import stereotype
+    from robomem.kb import check_clustering
     from robomem.metrics import cdist_dtw, dtw
 
-    if isinstance(min_cluster_size, bool) or not isinstance(min_cluster_size, int):
-        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size!r}")
-    if min_cluster_size < 2:
-        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size}")
-    if clusterer not in ("hdbscan", "dbscan"):
-        raise UsageError(f"clusterer must be 'hdbscan' or 'dbscan', not {clusterer!r}")
+    check_clustering(clusterer, min_cluster_size)
     if not (isinstance(min_reach, float | int) and math.isfinite(min_reach) and min_reach >= 0):
         raise UsageError(f"min_reach must be a number >= 0 (metres), not {min_reach!r}")
     wilson_interval(1, 1, confidence)  # validates the confidence

@@ -93,7 +93,7 @@ from robomem._skips import SkipCounter, check_on_error
 from robomem.errors import FormatError, RecordError, SourceNotFoundError, UsageError
 from robomem.model import Outcome, Task
 
-__all__ = ["TaskLog", "parse_timepoint", "read_tasks"]
+__all__ = ["TaskLog", "iter_individuals", "parse_timepoint", "read_tasks"]
 
 _RDF = "{http://www.w3.org/1999/02/22-rdf-syntax-ns#}"
 _RDF_ABOUT = _RDF + "about"
@@ -282,6 +282,10 @@ class _Raw:
     def location(self) -> str:
         return f"line {self.line} ({self.id})"
 
+    def values(self, name: str) -> list[str]:
+        """The non-empty values of a property, in document order."""
+        return [v for v in self.props.get(name, ()) if v]
+
 
 class _ProblemError(Exception):
     """A record-level problem, before it is raised as RecordError or counted as a skip."""
@@ -350,6 +354,23 @@ def _stream(file: Path, source: str) -> tuple[dict[str, _Raw], dict[str, tuple[s
     """
     raws: dict[str, _Raw] = {}
     kinds: dict[str, tuple[str, int]] = {}
+    for ident, element in iter_individuals(file, source):
+        _collect(element, ident, raws, kinds)
+    return raws, kinds
+
+
+def iter_individuals(file: Path, source: str) -> Iterator[tuple[str, etree._Element]]:
+    """Stream the individuals of an OWL file: (local id, element), in document order.
+
+    Only direct children of ``rdf:RDF`` with an ``rdf:about`` or ``rdf:ID`` are
+    individuals. Each element is valid until the next one is yielded: it is then
+    cleared, and its finished siblings deleted, so that memory stays flat.
+
+    Raises
+    ------
+    FormatError
+        Malformed XML, or a document that is not ``rdf:RDF`` (with the line).
+    """
     try:
         for _event, element in _iterparse(file):
             parent = element.getparent()
@@ -357,7 +378,7 @@ def _stream(file: Path, source: str) -> tuple[dict[str, _Raw], dict[str, tuple[s
                 continue  # only direct children of rdf:RDF are individuals
             about = element.get(_RDF_ABOUT) or element.get(_RDF_ID)
             if about:
-                _collect(element, _local(about), raws, kinds)
+                yield _local(about), element
             # Free what has been read: this element's content and its finished siblings.
             element.clear()
             while element.getprevious() is not None:
@@ -376,7 +397,6 @@ def _stream(file: Path, source: str) -> tuple[dict[str, _Raw], dict[str, tuple[s
             source=source,
             location=f"line {err.line}" if err.line else None,
         ) from None
-    return raws, kinds
 
 
 def _collect(
@@ -433,7 +453,7 @@ class _Fields:
 
 
 def _values(raw: _Raw, name: str) -> list[str]:
-    return [v for v in raw.props.get(name, ()) if v]
+    return raw.values(name)
 
 
 def _single(raw: _Raw, name: str) -> str | None:

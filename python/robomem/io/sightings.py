@@ -75,13 +75,11 @@ from scipy.spatial.transform import Rotation
 from robomem._skips import SkipCounter, check_on_error
 from robomem.errors import FormatError, RecordError, SourceNotFoundError, UsageError
 from robomem.io.knowrob import (
-    _RDF_ABOUT,
-    _RDF_ID,
     _RDF_RESOURCE,
-    _iterparse,
     _line,
     _local,
-    _NotRdfError,
+    _Raw,
+    iter_individuals,
     parse_timepoint,
 )
 
@@ -226,18 +224,8 @@ class SightingLog:
         return text
 
 
-@dataclass(slots=True)
-class _Individual:
-    id: str
-    line: int
-    props: dict[str, list[str]]
-
-    @property
-    def location(self) -> str:
-        return f"line {self.line} ({self.id})"
-
-    def values(self, name: str) -> list[str]:
-        return [v for v in self.props.get(name, ()) if v]
+# An individual as read: id, line, its properties (values are local names or text).
+_Individual = _Raw
 
 
 class _ProblemError(Exception):
@@ -301,31 +289,8 @@ def read_sightings(
 def _stream(file: Path, source: str) -> dict[str, _Individual]:
     """The individuals that carry any property read here, in document order."""
     kept: dict[str, _Individual] = {}
-    try:
-        for _event, element in _iterparse(file):
-            parent = element.getparent()
-            if parent is None or parent.getparent() is not None:
-                continue  # only direct children of rdf:RDF are individuals
-            about = element.get(_RDF_ABOUT) or element.get(_RDF_ID)
-            if about:
-                _collect(element, _local(about), kept)
-            element.clear()
-            while element.getprevious() is not None:
-                del parent[0]
-    except etree.XMLSyntaxError as err:
-        line = err.lineno if err.lineno else None
-        message = err.msg if getattr(err, "msg", None) else str(err)
-        raise FormatError(
-            f"malformed XML: {message}",
-            source=source,
-            location=f"line {line}" if line else None,
-        ) from None
-    except _NotRdfError as err:
-        raise FormatError(
-            f"expected an rdf:RDF document, found root element <{err.tag}>",
-            source=source,
-            location=f"line {err.line}" if err.line else None,
-        ) from None
+    for ident, element in iter_individuals(file, source):
+        _collect(element, ident, kept)
     return kept
 
 
