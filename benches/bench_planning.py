@@ -2,9 +2,12 @@
 
 **Training.** The bench simulates GRASP episodes with ``robomem.sim`` into a temporary
 folder (``simulate(…, scene=KIND, seed=TRAIN_SEED, per_experiment=10)``, 150 episodes a
-scene, on every CPU, before the timed part), ingests them as ``robomem ingest`` does
-(``read_tasks`` → the succeeded GRASPs → ``load_buffer`` → ``extract_trajectories`` of
-``panda_hand`` in ``panda_link0`` → ``write_episodes``) and learns one MotionKB a scene
+scene, on every CPU, before the timed part; every strategy slips at ``TRAIN_P_DROP``: a
+slip comes after the reach the bench learns, and the figures in docs/benchmarks.md were
+measured at this rate, before the simulator's side grasp became failure-prone by
+default), ingests them as ``robomem ingest`` does (``read_tasks`` → the succeeded GRASPs
+→ ``load_buffer`` → ``extract_trajectories`` of ``panda_hand`` in ``panda_link0`` →
+``write_episodes``) and learns one MotionKB a scene
 kind (``learn``, task GRASP, HDBSCAN with ``min_cluster_size=2``, ``warp`` averaging):
 what the robot remembers of working at an open table, among clutter, at a shelf. (One KB
 of all three scenes was tried: at the shelf its best-ranked candidates were often
@@ -100,6 +103,9 @@ from _common import machine, pin_to_one_core
 
 SCENES = ("open", "cluttered", "shelf")
 TRAIN_SEED = 0
+#: The slip rate of every strategy in the training episodes (the simulator's default before
+#: issue 8 made the side grasp failure-prone; slips do not change the reaches learned).
+TRAIN_P_DROP = 0.04
 TRAIN_EPISODES = 150
 QUICK_TRAIN_EPISODES = 90
 MIN_CLUSTER_SIZE = 2
@@ -140,6 +146,7 @@ def train(folder: Path, episodes: int) -> tuple[dict[str, Any], dict[str, Any]]:
     from robomem.io.motion import load_buffer
     from robomem.io.store import write_episodes
     from robomem.kb import MotionKB, learn
+    from robomem.sim.episode import STRATEGIES, EpisodeConfig
     from robomem.sim.experiment import simulate
 
     saved = folder / "training.json"
@@ -157,6 +164,7 @@ def train(folder: Path, episodes: int) -> tuple[dict[str, Any], dict[str, Any]]:
             seed=TRAIN_SEED,
             per_experiment=10,
             bags=False,
+            config=EpisodeConfig(p_drop=dict.fromkeys(STRATEGIES, TRAIN_P_DROP)),
         )
         trajectories = []
         for exp in sorted((folder / kind).glob("experiment-*")):
