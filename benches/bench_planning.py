@@ -40,18 +40,23 @@ them (other seed, other workcells, other objects). The output lists every proble
     (a), simplified. Between problems only the objects move; edges of the roadmap
     checked against earlier objects are not checked again by OMPL (the referee below
     catches paths through an object);
-(c) *robomem*: ``recall`` (``MotionKB.query`` + ``adapt``, ``eps_delta``
+(c) *robomem*: what ``recall`` does, ``MotionKB.query`` (``eps_delta``
     ``EPS_DELTA``, ``limit`` ``LIMIT``) from the hand's start to the goal, both in
-    ``panda_link0``; per candidate, best first: the orientations blended onto the goal's
+    ``panda_link0``, then ``adapt`` of each candidate when it is first tried; per
+    candidate, best first: the orientations blended onto the goal's
     (the rotation taking the last orientation to the goal's, applied in proportion to
     the path's progress, as ``adapt`` blends positions), points taken every
-    ``SPACING`` m of arc length, ``validate_path`` with robomem's Rust ``SerialChain``
-    (pybullet_data's ``panda.urdf``, ``panda_link0`` → ``panda_hand``, full pose,
-    warm-started from home) with ``collision=`` the checker (every point's
-    configuration). The joint path is thinned (Douglas–Peucker, ``THIN_TOLERANCE`` rad)
-    and each motion of the thinned path checked densely by the same checker (where one
-    collides, the original points of that stretch and their motions instead). A
-    candidate free to its end is the path. If it stops short, it is validated again
+    ``SPACING`` m of arc length, IK along them by ``validate_path`` with robomem's Rust
+    ``SerialChain`` (pybullet_data's ``panda.urdf``, ``panda_link0`` → ``panda_hand``,
+    full pose, warm-started from home). First pass, for a candidate free as a whole:
+    the configurations of its last third checked from the goal back (where a grasp
+    approach meets the shelf or the clutter: a candidate that collides costs a few
+    checks), then the joint path thinned (Douglas–Peucker, ``THIN_TOLERANCE`` rad) and
+    its waypoints and motions checked densely by the same checker (where a motion
+    collides, the original points of that stretch and their motions instead); the first
+    candidate free to its end is the path. Second pass, when none is: per candidate,
+    ``validate_path`` with ``collision=`` the checker (every point's configuration), the
+    thinned motions, and where it stops short it is validated again
     from the goal back (IK warm-started from a collision-free goal configuration: the
     forward solution if free, else Rust IK from up to ``GOAL_RESTARTS`` random seeds)
     and the two are joined where a straight joint motion between the forward and the
@@ -116,8 +121,8 @@ WARMUPS = 2
 TIME_LIMIT = 5.0
 EPS_DELTA = 0.15
 LIMIT = 6
-SPACING = 0.04
-THIN_TOLERANCE = 0.1
+SPACING = 0.06
+THIN_TOLERANCE = 0.2
 POSITION_TOLERANCE = 1e-3
 ANGLE_TOLERANCE = 1e-2
 IK_RESTARTS = 20
@@ -386,16 +391,39 @@ def blend_orientations(
     ``goal`` are interpolated (slerp) by the path's progress and applied on the left, as
     :func:`robomem.recall.adapt` blends the translations of the ends.
     """
-    from scipy.spatial.transform import Rotation, Slerp
-
     from robomem.recall import progress
 
-    rot = Rotation.from_quat(orientations)
-    ends = Rotation.from_quat(np.vstack([start, goal])) * rot[[0, -1]].inv()
-    blend = Slerp([0.0, 1.0], ends)(progress(positions))
-    out = (blend * rot).as_quat()
+    # numpy quaternion algebra (x, y, z, w): scipy's Rotation and Slerp objects cost a
+    # millisecond a candidate here, a tenth of method (c)'s time on the shelf.
+    rot = np.asarray(orientations, dtype=np.float64)
+    inverse = rot[[0, -1]] * np.array([-1.0, -1.0, -1.0, 1.0])
+    e0, e1 = _qmul(np.vstack([start, goal]), inverse)
+    if float(e0 @ e1) < 0.0:
+        e1 = -e1
+    theta = math.acos(min(1.0, float(e0 @ e1)))
+    s = progress(positions)[:, np.newaxis]
+    if theta < 1e-9:
+        blend = e0 + s * (e1 - e0)
+    else:
+        blend = (np.sin((1.0 - s) * theta) * e0 + np.sin(s * theta) * e1) / math.sin(theta)
+    blend /= np.linalg.norm(blend, axis=1, keepdims=True)
+    out = _qmul(blend, rot)
     out[-1] = goal
-    return np.asarray(out, dtype=np.float64)
+    return out
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise quaternion products ``a b`` of (n, 4) arrays (x, y, z, w)."""
+    ax, ay, az, aw = a.T
+    bx, by, bz, bw = b.T
+    return np.column_stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
 
 
 def by_arc_length(positions: np.ndarray, spacing: float) -> np.ndarray:
@@ -436,10 +464,11 @@ def thin(path: np.ndarray, tolerance: float) -> list[int]:
     return sorted(keep)
 
 
-def thinned(checker: Any, joints: np.ndarray) -> tuple[np.ndarray, int]:
+def thinned(checker: Any, joints: np.ndarray, *, waypoints: bool = False) -> tuple[np.ndarray, int]:
     """The path with fewer waypoints, its motions checked densely.
 
-    The waypoints are free already (checked by ``validate_path``). Each motion of the
+    The waypoints are free already (checked by ``validate_path``), or, with
+    ``waypoints``, checked here too (the end of each motion). Each motion of the
     thinned path is checked between its ends; where one collides, the original waypoints
     of that stretch are kept and their motions checked instead. Returns the path and how
     many of the original waypoints it covers free from the start (``len(joints)``: all).
@@ -447,11 +476,11 @@ def thinned(checker: Any, joints: np.ndarray) -> tuple[np.ndarray, int]:
     keep = thin(joints, THIN_TOLERANCE)
     out = [joints[0]]
     for i, j in itertools.pairwise(keep):
-        if checker.motion_free(joints[i], joints[j], include_end=False):
+        if checker.motion_free(joints[i], joints[j], include_end=waypoints):
             out.append(joints[j])
             continue
         for k in range(i + 1, j + 1):
-            if not checker.motion_free(joints[k - 1], joints[k], include_end=False):
+            if not checker.motion_free(joints[k - 1], joints[k], include_end=waypoints):
                 return np.array(out), k
             out.append(joints[k])
     return np.array(out), len(joints)
@@ -479,7 +508,9 @@ class Robomem:
                 return q
         return None
 
-    def validate(self, points: np.ndarray, orients: np.ndarray, seed: np.ndarray) -> Any:
+    def validate(
+        self, points: np.ndarray, orients: np.ndarray, seed: np.ndarray, *, collide: bool = True
+    ) -> Any:
         from robomem.kinematics import validate_path
 
         return validate_path(
@@ -488,28 +519,67 @@ class Robomem:
             orientations=orients,
             seed=seed,
             max_unreachable=1.0,
-            collision=self.checker,
+            collision=self.checker if collide else None,
         )
 
     def __call__(self, problem: Problem, seed: int) -> Outcome:
-        from robomem.recall import recall
+        from robomem.recall import adapt
         from robomem.sim import plan_rrt_connect
 
         begin = time.perf_counter()
         goal_p, goal_q = problem.goal_position, problem.goal_orientation
-        found = recall(self.kb, self.start_p, goal_p, eps_delta=EPS_DELTA, limit=LIMIT, **KEY)
+        # recall's query, and its adaptation of each candidate when the candidate is first
+        # tried: most problems take the first or second of LIMIT.
+        found = self.kb.query(self.start_p, goal_p, eps_delta=EPS_DELTA, limit=LIMIT, **KEY)
         # the best partial answer: a free start and a free end (possibly empty)
         best: tuple[int, np.ndarray, np.ndarray] | None = None
         tried = []
-        for item in found:
-            motion = item.motion
-            positions = np.asarray(motion.positions)
-            assert motion.orientations is not None
-            quats = blend_orientations(
-                np.asarray(motion.orientations), positions, self.start_q, goal_q
-            )
-            picked = by_arc_length(positions, SPACING)
-            points, orients = positions[picked], quats[picked]
+        prepared: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+        def points_of(k: int) -> tuple[np.ndarray, np.ndarray]:
+            """Candidate k's points and orientations, computed when first asked for."""
+            if k not in prepared:
+                motion = adapt(found[k].motion.stereotype, self.start_p, goal_p)
+                positions = np.asarray(motion.positions)
+                assert motion.orientations is not None
+                quats = blend_orientations(
+                    np.asarray(motion.orientations), positions, self.start_q, goal_q
+                )
+                picked = by_arc_length(positions, SPACING)
+                prepared[k] = (positions[picked], quats[picked])
+            return prepared[k]
+
+        # Tried in the order of how far each one's last orientation is from the goal's
+        # (the rotation its adaptation must blend in), ties by the query's rank.
+        def turn(k: int) -> float:
+            last = found[k].motion.stereotype.orientations
+            if last is None:
+                return math.pi
+            return 2.0 * math.acos(min(1.0, abs(float(np.dot(last[-1], goal_q)))))
+
+        candidates = [(found[k], k) for k in sorted(range(len(found)), key=turn)]
+        # First pass, for a candidate that is free as a whole: IK along the path, the
+        # configurations of its last third checked from the goal back (where a grasp
+        # approach meets the obstacles, so that a candidate that collides costs a few
+        # checks), then the thinned path, its waypoints and motions.
+        for item, k in candidates:
+            points, orients = points_of(k)
+            fwd = self.validate(points, orients, self.home, collide=False)
+            if not fwd.reachable.all():
+                continue
+            joints = fwd.joints.copy()
+            joints[0] = self.home
+            last = joints[len(joints) - max(1, len(joints) // 4) :]
+            if any(self.checker.in_collision(q) for q in last[::-1]):
+                continue
+            path, covered = thinned(self.checker, joints, waypoints=True)
+            if covered == len(points):
+                tried.append(f"{item.id}: whole")
+                return self.finish(begin, path, tried, "whole")
+        # Second pass, none is: the longest free start and end of each, joined if they
+        # meet.
+        for item, k in candidates:
+            points, orients = points_of(k)
             n = len(points)
             # IK and collisions along the path from home (the first point is the hand at
             # home, whose solution from home is home).
@@ -520,7 +590,7 @@ class Robomem:
             if kf == n:
                 path, covered = thinned(self.checker, joints)
                 if covered == n:
-                    tried.append(f"{item.candidate.id}: whole")
+                    tried.append(f"{item.id}: whole")
                     return self.finish(begin, path, tried, "whole")
                 kf = covered
             # From the goal back, seeded with a free goal configuration.
@@ -540,10 +610,10 @@ class Robomem:
                     head, got = thinned(self.checker, joints[: i + 1]) if i else (a[None], 1)
                     tail, done = thinned(self.checker, back[i:])
                     if got == i + 1 and done == n - i:
-                        tried.append(f"{item.candidate.id}: joined at {i}/{n}")
+                        tried.append(f"{item.id}: joined at {i}/{n}")
                         path = np.vstack([head, tail[int(i == 0) :]] if i else [a[None], tail])
                         return self.finish(begin, path, tried, "joined")
-            tried.append(f"{item.candidate.id}: start {kf}/{n}, end {n - kb}/{n}")
+            tried.append(f"{item.id}: start {kf}/{n}, end {n - kb}/{n}")
             if kf > 0 and (best is None or kf + n - kb > len(best[1]) + len(best[2])):
                 best = (kf, joints[:kf], back[kb:])
         # The rest by the planner: from the end of the longest free start to its free end.

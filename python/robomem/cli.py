@@ -1023,7 +1023,8 @@ def outcomes_command(
     and its 95 % Wilson interval, the failed attempts are averaged into stereotypical bad
     motions, and a decision tree learns to predict success (cross-validated against the
     majority class; its rules printed in words). ``-o MODEL`` saves it for
-    ``robomem predict``.
+    ``robomem predict``. Give a run once: as its episode store or as its task logs (both
+    would count its tasks twice).
     """
     from robomem.analysis.locations import find_task_logs
     from robomem.analysis.outcomes import group_outcomes, motion_outcomes
