@@ -1078,8 +1078,8 @@ class MotionKB:
         UnknownKeyError
             Nothing is stored under the key (the message lists what is).
         """
-        s = _point(start, "start")
-        g = _point(goal, "goal")
+        s = check_point(start, "start")
+        g = check_point(goal, "goal")
         task = _key_text(task, "task")
         frame = _key_text(frame, "frame")
         if reference is not None:
@@ -1181,7 +1181,8 @@ class MotionKB:
         return self._insert(rows)
 
 
-def _point(value: npt.ArrayLike, name: str) -> FloatArray:
+def check_point(value: npt.ArrayLike, name: str) -> FloatArray:
+    """``value`` as a finite float64 point of shape (3,); else a UsageError naming it."""
     try:
         p = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):

@@ -51,6 +51,7 @@ import numpy.typing as npt
 
 from robomem.average import Stereotype
 from robomem.errors import UsageError
+from robomem.kb import check_point
 from robomem.model import Trajectory
 
 if TYPE_CHECKING:
@@ -101,18 +102,6 @@ def progress(positions: npt.ArrayLike) -> FloatArray:
         out[-1] = 1.0
         return np.asarray(out, dtype=np.float64)
     return np.linspace(0.0, 1.0, n)
-
-
-def _point(value: npt.ArrayLike, name: str) -> FloatArray:
-    try:
-        p = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise UsageError(f"{name} must be 3 numbers (x, y, z), not {value!r}") from None
-    if p.shape != (3,):
-        raise UsageError(f"{name} must be 3 numbers (x, y, z), got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise UsageError(f"{name} must be finite, got {p.tolist()}")
-    return p
 
 
 def _minimal_rotation(u: FloatArray, v: FloatArray) -> FloatArray | None:
@@ -209,7 +198,7 @@ def adapt(
     p = np.array(motion.positions, dtype=np.float64)
     if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] == 0:
         raise UsageError(f"adapt needs 3-D positions, got shape {p.shape}")
-    new_start, new_goal = _point(start, "start"), _point(goal, "goal")
+    new_start, new_goal = check_point(start, "start"), check_point(goal, "goal")
     quats = None if motion.orientations is None else np.array(motion.orientations)
     s = p[0].copy()
     rotvec = None
@@ -365,7 +354,7 @@ def recall(
             )
     if not (0.0 <= float(max_unreachable) <= 1.0):
         raise UsageError(f"max_unreachable must be in [0, 1], not {max_unreachable!r}")
-    s, g = _point(start, "start"), _point(goal, "goal")
+    s, g = check_point(start, "start"), check_point(goal, "goal")
     candidates = kb.query(
         s,
         g,

@@ -759,6 +759,19 @@ def _joined(
     return xs, ys, zs, cs, texts
 
 
+def line3d(go: Any, points: FloatArray, name: str, line: dict[str, Any], **options: Any) -> Any:
+    """A plotly 3-D line through ``points`` (n, 3), with ``options`` for the trace."""
+    return go.Scatter3d(
+        x=points[:, 0],
+        y=points[:, 1],
+        z=points[:, 2],
+        mode="lines",
+        name=name,
+        line=line,
+        **options,
+    )
+
+
 def _path_trace(
     go: Any,
     trajs: Sequence[Trajectory],
@@ -829,14 +842,12 @@ def _stereotype_traces(
             hoverinfo="name",
             flatshading=True,
         ),
-        go.Scatter3d(
-            x=p[:, 0],
-            y=p[:, 1],
-            z=p[:, 2],
-            mode="lines",
-            name=f"{name}: stereotype",
+        line3d(
+            go,
+            p,
+            f"{name}: stereotype",
+            {"color": _rgb(_dark(hue)), "width": 9},
             legendgroup=f"{legend}: stereotype",
-            line={"color": _rgb(_dark(hue)), "width": 9},
             text=[
                 f"{name} (stereotype)<br>t = {t:.2f} s<br>tube radius {r * 1000:.1f} mm"
                 for t, r in zip(st.times, st.tube_radius, strict=True)
@@ -1025,14 +1036,12 @@ def _recall_figure(g: _Group) -> Any | None:
             after = best.motion.positions
             name = f"motion {best.candidate.id}"
             fig.add_trace(
-                go.Scatter3d(
-                    x=stored[:, 0],
-                    y=stored[:, 1],
-                    z=stored[:, 2],
-                    mode="lines",
-                    name=f"{name} as stored (before)",
+                line3d(
+                    go,
+                    stored,
+                    f"{name} as stored (before)",
+                    {"color": _rgb(_PALETTE[0]), "width": 5, "dash": "dash"},
                     visible=visible,
-                    line={"color": _rgb(_PALETTE[0]), "width": 5, "dash": "dash"},
                 )
             )
             vertices, faces = tube_mesh(after, best.motion.tube_radius)
@@ -1053,27 +1062,23 @@ def _recall_figure(g: _Group) -> Any | None:
                 )
             )
             fig.add_trace(
-                go.Scatter3d(
-                    x=after[:, 0],
-                    y=after[:, 1],
-                    z=after[:, 2],
-                    mode="lines",
-                    name=f"{name} adapted (after)",
+                line3d(
+                    go,
+                    after,
+                    f"{name} adapted (after)",
+                    {"color": _rgb(_dark(_PALETTE[2])), "width": 7},
                     visible=visible,
-                    line={"color": _rgb(_dark(_PALETTE[2])), "width": 7},
                 )
             )
         if task.actual is not None:
             a = task.actual.positions
             fig.add_trace(
-                go.Scatter3d(
-                    x=a[:, 0],
-                    y=a[:, 1],
-                    z=a[:, 2],
-                    mode="lines",
-                    name="what the robot did",
+                line3d(
+                    go,
+                    a,
+                    "what the robot did",
+                    {"color": _rgb(_GREY), "width": 3},
                     visible=visible,
-                    line={"color": _rgb(_GREY), "width": 3},
                 )
             )
         fig.add_trace(

@@ -24,7 +24,7 @@ from __future__ import annotations
 import html
 import os
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,6 +32,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robomem.model import Trajectory
+from robomem.report import (
+    _GREY,
+    _INCHES,
+    _PALETTE,
+    _RED,
+    _mpl_colour,
+    _mpl_figure,
+    _rgb,
+    _save,
+    line3d,
+)
 
 if TYPE_CHECKING:
     from robomem.analysis.locations import Area, CoOccurrence, Memories
@@ -39,10 +50,9 @@ if TYPE_CHECKING:
 
 __all__ = ["Analysis", "KindAreas", "build_analysis"]
 
-_GOOD = (44, 160, 44)
-_BAD = (214, 39, 40)
-_NEUTRAL = (31, 119, 180)
-_GREY = (127, 127, 127)
+_GOOD = _PALETTE[2]
+_BAD = _RED
+_NEUTRAL = _PALETTE[0]
 _VERDICT_COLOUR = {"below": _BAD, "above": _GOOD, "within": _NEUTRAL}
 # Colours of the object kinds on the sightings map.
 _KIND_PALETTE = ((31, 119, 180), (255, 127, 14), (148, 103, 189), (140, 86, 75), (23, 190, 207))
@@ -190,21 +200,7 @@ def _iso(t: float) -> str:
 
 
 def _area_dict(a: Area, rank: int) -> dict[str, Any]:
-    return {
-        "rank": rank,
-        "kind": a.kind,
-        "centre": list(a.centre),
-        "spread": a.spread,
-        "spread_xyz": list(a.spread_xyz),
-        "occasions": a.occasions,
-        "count": a.count,
-        "sightings": a.sightings,
-        "first_seen": a.first_seen,
-        "last_seen": a.last_seen,
-        "objects": list(a.objects),
-        "clustered": a.clustered,
-        "frame": a.frame,
-    }
+    return {"rank": rank, **asdict(a)}
 
 
 # --- computing -----------------------------------------------------------------------------
@@ -326,14 +322,6 @@ def _cluster_name(label: str) -> str:
 # --- figures -------------------------------------------------------------------------------
 
 
-def _rgb(c: tuple[int, int, int]) -> str:
-    return f"rgb({c[0]},{c[1]},{c[2]})"
-
-
-def _mpl(c: tuple[int, int, int]) -> tuple[float, float, float]:
-    return (c[0] / 255.0, c[1] / 255.0, c[2] / 255.0)
-
-
 def _colour(c: MotionCluster) -> tuple[int, int, int]:
     if c.label in ("noise", "none"):
         return _GREY
@@ -391,30 +379,24 @@ def _outcomes_figure(mo: MotionOutcomes) -> Any:
     for c in mo.clusters:
         if c.stereotype is None:
             continue
-        p = c.stereotype.positions
         fig.add_trace(
-            go.Scatter3d(
-                x=p[:, 0],
-                y=p[:, 1],
-                z=p[:, 2],
-                mode="lines",
-                line={"width": 6, "color": _rgb(_colour(c))},
-                name=f"{_cluster_name(c.label)}: {c.rate.successes}/{c.rate.n} succeeded",
+            line3d(
+                go,
+                c.stereotype.positions,
+                f"{_cluster_name(c.label)}: {c.rate.successes}/{c.rate.n} succeeded",
+                {"width": 6, "color": _rgb(_colour(c))},
             ),
             row=1,
             col=2,
         )
     for f in mo.failure_motions:
-        p = f.stereotype.positions
         classes = ", ".join(f"{k or '?'} {v}" for k, v in f.failures.items())
         fig.add_trace(
-            go.Scatter3d(
-                x=p[:, 0],
-                y=p[:, 1],
-                z=p[:, 2],
-                mode="lines",
-                line={"width": 5, "color": _rgb(_BAD), "dash": "dash"},
-                name=f"bad motion {f.label}: {len(f.member_ids)} failures ({classes})",
+            line3d(
+                go,
+                f.stereotype.positions,
+                f"bad motion {f.label}: {len(f.member_ids)} failures ({classes})",
+                {"width": 5, "color": _rgb(_BAD), "dash": "dash"},
             ),
             row=1,
             col=2,
@@ -434,8 +416,6 @@ def _outcomes_figure(mo: MotionOutcomes) -> Any:
 
 
 def _outcomes_png(mo: MotionOutcomes, path: Path) -> Path:
-    from robomem.report import _INCHES, _mpl_figure, _save
-
     fig = _mpl_figure(*_INCHES["outcomes"])
     ax = fig.add_subplot(1, 2, 1)
     bars = _bars(mo)
@@ -446,7 +426,7 @@ def _outcomes_png(mo: MotionOutcomes, path: Path) -> Path:
             [c.rate.rate],
             yerr=[[c.rate.rate - c.rate.low], [c.rate.high - c.rate.rate]],
             fmt="o",
-            color=_mpl(_colour(c)),
+            color=_mpl_colour(_colour(c)),
             capsize=4,
         )
     if mo.overall is not None:
@@ -459,10 +439,10 @@ def _outcomes_png(mo: MotionOutcomes, path: Path) -> Path:
     for c in mo.clusters:
         if c.stereotype is not None:
             p = c.stereotype.positions
-            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=_mpl(_colour(c)), linewidth=2.5)
+            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=_mpl_colour(_colour(c)), linewidth=2.5)
     for f in mo.failure_motions:
         p = f.stereotype.positions
-        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=_mpl(_BAD), linewidth=2.0, linestyle="--")
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=_mpl_colour(_BAD), linewidth=2.0, linestyle="--")
     ax3.set_title(
         "stereotypes: green above, red below the overall rate;\ndashed red: bad motions",
         fontsize=10,
@@ -529,13 +509,11 @@ def _sightings_figure(result: Analysis, frame: str) -> Any:
 def _sightings_png(result: Analysis, frame: str, path: Path) -> Path:
     from matplotlib.patches import Circle
 
-    from robomem.report import _INCHES, _mpl_figure, _save
-
     assert result.memories is not None
     fig = _mpl_figure(*_INCHES["sightings"])
     ax = fig.add_subplot(1, 1, 1)
     for index, k in enumerate(result.locations):
-        colour = _mpl(_KIND_PALETTE[index % len(_KIND_PALETTE)])
+        colour = _mpl_colour(_KIND_PALETTE[index % len(_KIND_PALETTE)])
         seen = [s for s in result.memories.sightings if s.kind == k.kind and s.frame == frame]
         ax.scatter(
             [s.position[0] for s in seen],

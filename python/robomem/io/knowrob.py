@@ -93,7 +93,7 @@ from robomem._skips import SkipCounter, check_on_error
 from robomem.errors import FormatError, RecordError, SourceNotFoundError, UsageError
 from robomem.model import Outcome, Task
 
-__all__ = ["TaskLog", "iter_individuals", "parse_timepoint", "read_tasks"]
+__all__ = ["TaskLog", "iter_individuals", "parse_timepoint", "read_properties", "read_tasks"]
 
 _RDF = "{http://www.w3.org/1999/02/22-rdf-syntax-ns#}"
 _RDF_ABOUT = _RDF + "about"
@@ -399,23 +399,33 @@ def iter_individuals(file: Path, source: str) -> Iterator[tuple[str, etree._Elem
         ) from None
 
 
-def _collect(
-    element: etree._Element,
-    ident: str,
-    raws: dict[str, _Raw],
-    kinds: dict[str, tuple[str, int]],
-) -> None:
+def read_properties(element: etree._Element, wanted: frozenset[str]) -> dict[str, list[str]]:
+    """The ``wanted`` properties of an individual's element, by local name, in order.
+
+    A value is the local name of its ``rdf:resource`` when it has one, else its stripped
+    text.
+    """
     props: dict[str, list[str]] = {}
     for child in element:
         tag = child.tag
         if not isinstance(tag, str):
             continue
         name = tag[tag.rfind("}") + 1 :]
-        if name not in _PROPERTIES:
+        if name not in wanted:
             continue
         resource = child.get(_RDF_RESOURCE)
         value = _local(resource) if resource is not None else (child.text or "").strip()
         props.setdefault(name, []).append(value)
+    return props
+
+
+def _collect(
+    element: etree._Element,
+    ident: str,
+    raws: dict[str, _Raw],
+    kinds: dict[str, tuple[str, int]],
+) -> None:
+    props = read_properties(element, _PROPERTIES)
     line = _line(element) or 0
     known = raws.get(ident)
     if known is not None:  # RDF merges repeated descriptions of one individual

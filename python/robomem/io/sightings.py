@@ -75,12 +75,11 @@ from scipy.spatial.transform import Rotation
 from robomem._skips import SkipCounter, check_on_error
 from robomem.errors import FormatError, RecordError, SourceNotFoundError, UsageError
 from robomem.io.knowrob import (
-    _RDF_RESOURCE,
     _line,
-    _local,
     _Raw,
     iter_individuals,
     parse_timepoint,
+    read_properties,
 )
 
 __all__ = ["Manipulation", "Sighting", "SightingLog", "read_sightings"]
@@ -295,20 +294,7 @@ def _stream(file: Path, source: str) -> dict[str, _Individual]:
 
 
 def _collect(element: etree._Element, ident: str, kept: dict[str, _Individual]) -> None:
-    props: dict[str, list[str]] = {}
-    for child in element:
-        tag = child.tag
-        if not isinstance(tag, str):
-            continue
-        name = tag[tag.rfind("}") + 1 :]
-        if name not in _PROPERTIES:
-            continue
-        resource = child.get(_RDF_RESOURCE)
-        if name in _RESOURCE_PROPS:
-            value = _local(resource) if resource is not None else (child.text or "").strip()
-        else:
-            value = (child.text or "").strip() if resource is None else _local(resource)
-        props.setdefault(name, []).append(value)
+    props = read_properties(element, _PROPERTIES)
     known = kept.get(ident)
     if known is not None:  # RDF merges repeated descriptions of one individual
         for name, values in props.items():
