@@ -290,6 +290,12 @@ def series_sets(draw: st.DrawFn) -> tuple[list[Array], int | None, float, bool]:
     return xs, radius, eps, draw(st.booleans())
 
 
+def assert_same_sum(got: float, want: float, cells: int) -> None:
+    """The graph's distance of a pair is ``dtw``'s, or (swept from the pair's end) the same
+    costs summed in the other order: within 4·(n + m) units of the last place."""
+    assert got == want or abs(got - want) <= 4 * cells * np.finfo(float).eps * want, (got, want)
+
+
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(series_sets())
 def test_eps_graph_equals_the_thresholded_matrix(
@@ -374,7 +380,8 @@ def test_eps_graph_in_lane_groups_is_exact(radius: int | None, weights: list[flo
         assert np.array_equal(stored, want)
         for i, j, d in zip(coo.row, coo.col, coo.data, strict=True):
             if i != j:
-                assert d == dtw(xs[i], xs[j], sakoe_chiba_radius=radius, weights=weights)
+                want_d = dtw(xs[i], xs[j], sakoe_chiba_radius=radius, weights=weights)
+                assert_same_sum(d, want_d, len(xs[i]) + len(xs[j]))
         assert stats.pruned + stats.rejected + stats.accepted == stats.pairs
 
 
@@ -407,7 +414,8 @@ def test_eps_graph_with_cell_pruning_is_exact(radius: int | None) -> None:
             assert np.array_equal(stored, want)
             for i, j, d in zip(coo.row, coo.col, coo.data, strict=True):
                 if i != j:
-                    assert d == dtw(xs[i], xs[j], sakoe_chiba_radius=radius, weights=w)
+                    want_d = dtw(xs[i], xs[j], sakoe_chiba_radius=radius, weights=w)
+                    assert_same_sum(d, want_d, len(xs[i]) + len(xs[j]))
             assert stats.pruned + stats.rejected + stats.accepted == stats.pairs
             assert stats.abandoned > 0
 

@@ -225,11 +225,82 @@ pub fn bounding_box(b: Series<'_>) -> (Vec<f64>, Vec<f64>) {
     (lo, hi)
 }
 
+/// The bounding boxes of consecutive blocks of the points of many series, side by side
+/// in flat arrays, for [`Blocks::bound`].
+#[derive(Debug, Clone, Default)]
+pub struct Blocks {
+    /// Per block, the per-dimension minimum (`blocks × d`, row-major).
+    lo: Vec<f64>,
+    /// Per block, the per-dimension maximum.
+    hi: Vec<f64>,
+    /// Points in each block.
+    counts: Vec<f64>,
+    /// Series `s` has the blocks `offsets[s] .. offsets[s + 1]`.
+    offsets: Vec<usize>,
+    dim: usize,
+}
+
+impl Blocks {
+    /// The boxes of each series' points in blocks of `size` (its last one shorter).
+    ///
+    /// # Panics
+    /// If `size` is 0 or the dimensions differ.
+    pub fn new(series: &[Series<'_>], size: usize) -> Self {
+        assert!(size > 0, "blocks must hold points");
+        let d = series.first().map_or(1, |s| s.dim);
+        let mut out = Self {
+            dim: d,
+            offsets: vec![0],
+            ..Self::default()
+        };
+        for s in series {
+            assert_eq!(s.dim, d, "series must have the same dimension");
+            for block in s.data.chunks(size * d) {
+                let (lo, hi) = bounding_box(Series::new(block, d));
+                out.lo.extend(lo);
+                out.hi.extend(hi);
+                out.counts.push((block.len() / d) as f64);
+            }
+            out.offsets.push(out.counts.len());
+        }
+        out
+    }
+
+    /// A coarse envelope bound of series `s` against the box `lo`, `hi` (no band): each
+    /// point's term of [`box_bound_rows`] is at least its block's box's squared distance
+    /// to the box, so `Σ_blocks count · dist²` shrunk by a relative 2⁻³⁰ (for the
+    /// multiplication standing in for repeated addition) bounds [`box_bound_rows`] and
+    /// so the DTW cost from below, in a `1/size` of its work.
+    pub fn bound(&self, s: usize, lo: &[f64], hi: &[f64], weights: Option<&[f64]>) -> f64 {
+        let d = self.dim;
+        assert!(lo.len() == d && hi.len() == d, "one interval per dimension");
+        let blocks = self.offsets[s]..self.offsets[s + 1];
+        let mut total = 0.0;
+        for ((bl, bh), &count) in self.lo[blocks.start * d..blocks.end * d]
+            .chunks_exact(d)
+            .zip(self.hi[blocks.start * d..blocks.end * d].chunks_exact(d))
+            .zip(&self.counts[blocks])
+        {
+            let mut s = 0.0;
+            for k in 0..d {
+                // At most one gap is positive (the boxes' intervals are ordered).
+                let t = (bl[k] - hi[k]).max(0.0) + (lo[k] - bh[k]).max(0.0);
+                s += weights.map_or(1.0, |w| w[k]) * t * t;
+            }
+            total += count * s;
+        }
+        total * (1.0 - f64::powi(2.0, -30))
+    }
+}
+
 /// The envelope bound of `a` against one box `lo`, `hi` for every row (the envelope
-/// without a band, see [`bounding_box`]): the same terms, in the same order, as
-/// [`Envelope::bound_rows`] after [`Envelope::fill_box`]. Stops as soon as the running
-/// sum exceeds `limit` and returns it (a lower bound still, the terms being `≥ 0`);
-/// `rows`, if given, receives the terms (all of them when the sum is returned in full).
+/// without a band, see [`bounding_box`]): the same terms as [`Envelope::bound_rows`]
+/// after [`Envelope::fill_box`], bit for bit, but summed four at a time in another
+/// order (the sequential sum's chain of additions was the bound's cost) and so shrunk by
+/// a relative 2⁻³⁰, like every reordered sum here (`docs/dtw.md`). Stops after the first
+/// block of 16 points whose running sum exceeds `limit` and returns it (a lower bound
+/// still, the terms being `≥ 0`); `rows`, if given, receives the terms (all of them when
+/// the sum is returned in full).
 pub fn box_bound_rows(
     a: Series<'_>,
     lo: &[f64],
@@ -238,57 +309,66 @@ pub fn box_bound_rows(
     limit: f64,
     mut rows: Option<&mut Vec<f64>>,
 ) -> f64 {
+    const CHUNK: usize = 16;
     let d = a.dim;
     assert!(lo.len() == d && hi.len() == d, "one interval per dimension");
     if let Some(r) = rows.as_deref_mut() {
         r.clear();
     }
-    let mut total = 0.0;
+    let shrink = 1.0 - f64::powi(2.0, -30);
     // `max(x − U, 0) + min(x − L, 0)`: at most one operand is non-zero (L ≤ U) and adding
     // 0 is exact, so this is the nearest-end difference of `bound_rows`, bit for bit,
     // without branches.
     let term = |x: f64, k: usize| (x - hi[k]).max(0.0) + (x - lo[k]).min(0.0);
-    macro_rules! rows_of {
-        ($cost:expr) => {
-            for ai in a.data.chunks_exact(d) {
-                let s = $cost(ai);
-                if let Some(r) = rows.as_deref_mut() {
-                    r.push(s);
+    let mut acc = [0.0f64; 4];
+    let mut buf = [0.0f64; CHUNK];
+    for block in a.data.chunks(CHUNK * d) {
+        let count = block.len() / d;
+        let points = block.chunks_exact(d).zip(buf.iter_mut());
+        match (cfg.weights.as_deref(), d) {
+            (None, 3) => {
+                for (ai, out) in points {
+                    let (t0, t1, t2) = (term(ai[0], 0), term(ai[1], 1), term(ai[2], 2));
+                    let mut s = 0.0;
+                    s += t0 * t0;
+                    s += t1 * t1;
+                    s += t2 * t2;
+                    *out = s;
                 }
-                total += s;
-                if total > limit {
-                    return total;
+            }
+            (None, _) => {
+                for (ai, out) in points {
+                    let mut s = 0.0;
+                    for (k, &x) in ai.iter().enumerate() {
+                        let t = term(x, k);
+                        s += t * t;
+                    }
+                    *out = s;
                 }
             }
-        };
-    }
-    match (cfg.weights.as_deref(), d) {
-        (None, 3) => rows_of!(|ai: &[f64]| {
-            let (t0, t1, t2) = (term(ai[0], 0), term(ai[1], 1), term(ai[2], 2));
-            let mut s = 0.0;
-            s += t0 * t0;
-            s += t1 * t1;
-            s += t2 * t2;
-            s
-        }),
-        (None, _) => rows_of!(|ai: &[f64]| {
-            let mut s = 0.0;
-            for (k, &x) in ai.iter().enumerate() {
-                let t = term(x, k);
-                s += t * t;
+            (Some(w), _) => {
+                for (ai, out) in points {
+                    let mut s = 0.0;
+                    for (k, &x) in ai.iter().enumerate() {
+                        let t = term(x, k);
+                        s += w[k] * t * t;
+                    }
+                    *out = s;
+                }
             }
-            s
-        }),
-        (Some(w), _) => rows_of!(|ai: &[f64]| {
-            let mut s = 0.0;
-            for (k, &x) in ai.iter().enumerate() {
-                let t = term(x, k);
-                s += w[k] * t * t;
-            }
-            s
-        }),
+        }
+        if let Some(r) = rows.as_deref_mut() {
+            r.extend_from_slice(&buf[..count]);
+        }
+        for (p, &t) in buf[..count].iter().enumerate() {
+            acc[p % 4] += t;
+        }
+        let total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink;
+        if total > limit {
+            return total;
+        }
     }
-    total
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink
 }
 
 /// LB_Improved (Lemire 2009) for unequal lengths and any band, shrunk by a relative
@@ -296,7 +376,9 @@ pub fn box_bound_rows(
 /// projection of `a` onto `b`'s envelope. `forward` must be `LB(a, b)` as
 /// [`Envelope::bound_rows`] computed it. `env` and `proj` are working memory; `boxes`,
 /// if given, are the [`bounding_box`]es of `a` and `b`, used when there is no band;
-/// `terms` receives the per-row terms of `LB(b, a′)` (one per point of `b`).
+/// `terms` receives the per-row terms of `LB(b, a′)` (one per point of `b`, all of
+/// them unless the bound exceeds `limit`: then the sum may stop early, still a lower
+/// bound above `limit`).
 ///
 /// # Panics
 /// If a series is empty or the dimensions differ.
@@ -310,6 +392,7 @@ pub fn lb_improved_with(
     proj: &mut Vec<f64>,
     terms: &mut Vec<f64>,
     boxes: Option<(BoxRef<'_>, BoxRef<'_>)>,
+    limit: f64,
 ) -> f64 {
     let b_box = boxes;
     let shrink = 1.0 - f64::powi(2.0, -30);
@@ -327,7 +410,7 @@ pub fn lb_improved_with(
         };
         let lo: Vec<f64> = alo.iter().enumerate().map(|(k, &x)| clamp(x, k)).collect();
         let hi: Vec<f64> = ahi.iter().enumerate().map(|(k, &x)| clamp(x, k)).collect();
-        let second = box_bound_rows(b, &lo, &hi, cfg, f64::INFINITY, Some(terms));
+        let second = box_bound_rows(b, &lo, &hi, cfg, limit / shrink - forward, Some(terms));
         return (forward + second) * shrink;
     }
     env.compute(b, a.len, cfg.band);
@@ -344,7 +427,8 @@ pub fn lb_improved_with(
 pub fn lb_improved(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> f64 {
     let forward = lb_envelope(a, b, cfg);
     let (mut env, mut proj, mut terms) = (Envelope::new(), Vec::new(), Vec::new());
-    lb_improved_with(a, b, cfg, forward, &mut env, &mut proj, &mut terms, None)
+    let (env, proj, terms) = (&mut env, &mut proj, &mut terms);
+    lb_improved_with(a, b, cfg, forward, env, proj, terms, None, f64::INFINITY)
 }
 
 /// The envelope bound `LB(a, b)` (see the module docs). For repeated use, keep an
@@ -388,6 +472,39 @@ mod tests {
             }
         }
         (lo, hi)
+    }
+
+    #[test]
+    fn block_bound_is_below_the_box_bound() {
+        let cfg = DtwConfig::new();
+        let weighted = DtwConfig::new().with_weights(vec![0.5, 0.0, 2.0]);
+        for seed in 0..40u64 {
+            let (n, m) = (5 + (seed as usize * 7) % 40, 3 + (seed as usize * 5) % 30);
+            let mut a = series(seed, n, 3);
+            // Shift a away from b in some cases, so that the bounds are not all 0.
+            for (i, v) in a.iter_mut().enumerate() {
+                *v += (seed % 3) as f64 * (i % 3) as f64;
+            }
+            let b = series(seed + 100, m, 3);
+            let (sa, sb) = (Series::new(&a, 3), Series::new(&b, 3));
+            let (lo, hi) = bounding_box(sb);
+            for size in [1, 3, 8, 64] {
+                let blocks = Blocks::new(&[sb, sa], size);
+                for c in [&cfg, &weighted] {
+                    let coarse = blocks.bound(1, &lo, &hi, c.weights.as_deref());
+                    let fine = box_bound_rows(sa, &lo, &hi, c, f64::INFINITY, None);
+                    // Both shrunk by 2⁻³⁰, their sums of equal terms rounded differently.
+                    assert!(
+                        coarse <= fine * (1.0 + 1e-12),
+                        "{seed} {size}: {coarse} > {fine}"
+                    );
+                    assert!(coarse <= dtw_cost(sa, sb, c, f64::INFINITY));
+                    if size == 1 {
+                        assert!(coarse >= fine * (1.0 - 1e-9));
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -202,6 +202,77 @@ pub fn run_abandoning(
     }
 }
 
+/// One pair for [`run_stream`]: the swept series `a` (rows), the other series `b`, and
+/// `a.len + 1` lower bounds of what a path still pays from each row on, as for
+/// [`Cutoff::tails`].
+#[derive(Debug, Clone, Copy)]
+pub struct Pair<'t> {
+    /// The series whose points are the rows.
+    pub a: Series<'t>,
+    /// The series whose points are the columns.
+    pub b: Series<'t>,
+    /// `tail[i]` bounds what every path through a cell of row `i − 1` still pays, `i`
+    /// counted in the order swept.
+    pub tail: &'t [f64],
+    /// Sweep both series from their last points: the DTW of the reversed series, the
+    /// same sum of the same costs in the other order.
+    pub reversed: bool,
+}
+
+/// [`run_abandoning`] without a band for any number of pairs, streamed through the
+/// lanes: when a lane's pair is abandoned or finished, the next pair takes the lane at
+/// once and starts at its row 0 while the other lanes go on at their own rows. A group
+/// of [`run_abandoning`] sweeps until its last lane stops, so that lanes abandoned early
+/// idle (40 % of the lane cells on the ε-graph's random walks); here a lane idles only
+/// when no pair is left. The sweep of a step covers the union of the running lanes'
+/// live columns, and column 0 while a lane is at its row 0.
+///
+/// The contract is [`run_abandoning`]'s, pair by pair: `out[p]` is pair `p`'s cost as
+/// [`crate::dtw::dtw_cost`] computes it, bit for bit, when that is `≤ cutoff`, and
+/// otherwise some value `> cutoff` (`+∞` when abandoned). Pairs that run side by side
+/// sweep the same columns, so order them by the length of `b`.
+///
+/// # Panics
+/// If a series is empty, the dimensions differ, `out` does not hold one value per pair,
+/// a tail does not hold `a.len + 1` values, or `isa` is not [`Isa::available`].
+pub fn run_stream(
+    isa: Isa,
+    pairs: &[Pair<'_>],
+    weights: Option<&[f64]>,
+    cutoff: f64,
+    scratch: &mut Scratch,
+    out: &mut [f64],
+) {
+    assert!(isa.available(), "{isa:?} is not available on this CPU");
+    assert_eq!(out.len(), pairs.len(), "one output per pair");
+    let Some(first) = pairs.first() else {
+        return;
+    };
+    let dim = first.a.dim;
+    for p in pairs {
+        assert!(p.a.len > 0 && p.b.len > 0, "series must not be empty");
+        assert!(
+            p.a.dim == dim && p.b.dim == dim,
+            "series must have the same dimension"
+        );
+        assert_eq!(p.tail.len(), p.a.len + 1, "tail must have n + 1 entries");
+    }
+    if let Some(w) = weights {
+        assert_eq!(w.len(), dim, "one weight per dimension");
+    }
+    match isa {
+        Isa::Baseline => stream_dispatch::<LANES_BASELINE>(pairs, weights, cutoff, scratch, out),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX2.
+        Isa::Avx2 => unsafe { x86::avx2_stream(pairs, weights, cutoff, scratch, out) },
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX-512F.
+        Isa::Avx512 => unsafe { x86::avx512_stream(pairs, weights, cutoff, scratch, out) },
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => unreachable!("only the baseline kernel exists on this target"),
+    }
+}
+
 /// [`crate::dtw::dtw_path`] without a band of the shared series `a` (rows) against each
 /// of `bs` (at most `isa.lanes()`), appended to `out` in order: the same paths and
 /// costs, bit for bit. The full matrices of all lanes are swept together, row by row,
@@ -303,7 +374,9 @@ fn path_group<const L: usize>(
 
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
 mod x86 {
-    use super::{group, path_group, Cutoff, Scratch, LANES_AVX2, LANES_AVX512};
+    use super::{
+        group, path_group, stream_dispatch, Cutoff, Pair, Scratch, LANES_AVX2, LANES_AVX512,
+    };
     use crate::dtw::Series;
 
     /// The path kernel compiled for AVX2.
@@ -367,6 +440,30 @@ mod x86 {
         out: &mut [f64],
     ) {
         group::<LANES_AVX512, true>(a, b, band, weights, cut, scratch, out);
+    }
+
+    /// The streaming kernel compiled for AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn avx2_stream(
+        pairs: &[Pair<'_>],
+        weights: Option<&[f64]>,
+        cutoff: f64,
+        scratch: &mut Scratch,
+        out: &mut [f64],
+    ) {
+        stream_dispatch::<LANES_AVX2>(pairs, weights, cutoff, scratch, out);
+    }
+
+    /// The streaming kernel compiled for AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn avx512_stream(
+        pairs: &[Pair<'_>],
+        weights: Option<&[f64]>,
+        cutoff: f64,
+        scratch: &mut Scratch,
+        out: &mut [f64],
+    ) {
+        stream_dispatch::<LANES_AVX512>(pairs, weights, cutoff, scratch, out);
     }
 
     /// The generic kernel compiled for AVX-512F.
@@ -881,6 +978,247 @@ fn sweep_pruned<const L: usize, const D: usize, const W: bool, const MASK: bool>
     }
 }
 
+/// [`stream`] for the dimension and weights of `pairs`.
+#[inline(always)]
+fn stream_dispatch<const L: usize>(
+    pairs: &[Pair<'_>],
+    weights: Option<&[f64]>,
+    cutoff: f64,
+    scratch: &mut Scratch,
+    out: &mut [f64],
+) {
+    let dim = pairs[0].a.dim;
+    let w = weights.unwrap_or(&[]);
+    macro_rules! go {
+        ($d:literal) => {
+            if weights.is_some() {
+                stream::<L, $d, true>(pairs, dim, w, cutoff, scratch, out)
+            } else {
+                stream::<L, $d, false>(pairs, dim, w, cutoff, scratch, out)
+            }
+        };
+    }
+    match dim {
+        1 => go!(1),
+        2 => go!(2),
+        3 => go!(3),
+        _ => go!(0),
+    }
+}
+
+/// Puts pair `p` into lane `k`: its columns into `b` (`+∞` past its end, up to `old`, the
+/// previous pair's length, beyond which the lane already holds `+∞`), and `+∞` into the
+/// lane's DP row (no row above row 0).
+#[inline(always)]
+fn load_lane<const L: usize>(
+    pair: &Pair<'_>,
+    k: usize,
+    old: usize,
+    dims: usize,
+    b: &mut [f64],
+    row: &mut [f64],
+) {
+    let s = pair.b;
+    for j in 0..s.len.max(old) {
+        let at = if pair.reversed {
+            s.len.wrapping_sub(j + 1)
+        } else {
+            j
+        };
+        for d in 0..dims {
+            b[(j * dims + d) * L + k] = if j < s.len {
+                s.data[at * dims + d]
+            } else {
+                f64::INFINITY
+            };
+        }
+    }
+    for cell in row.chunks_exact_mut(L) {
+        cell[k] = f64::INFINITY;
+    }
+}
+
+/// The streaming sweep of [`run_stream`], PrunedDTW as in [`sweep_pruned`]: lane `k` is at
+/// its own row `at[k]`; a step computes one row of every running lane over the columns
+/// `lo ..` that the running lanes' live cells of their rows above can reach (from 0
+/// while some lane is at its row 0, whose row above is all `+∞` but for the virtual
+/// `D(−1, −1) = 0`). `row` holds each lane's last row, `+∞` outside the columns swept.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn stream<const L: usize, const D: usize, const W: bool>(
+    pairs: &[Pair<'_>],
+    dim: usize,
+    w: &[f64],
+    cutoff: f64,
+    scratch: &mut Scratch,
+    out: &mut [f64],
+) {
+    const IDLE: usize = usize::MAX;
+    let dims = if D == 0 { dim } else { D };
+    let stride = dims * L;
+    let m = pairs.iter().map(|p| p.b.len).max().unwrap_or(1);
+    let Scratch { b, row, .. } = scratch;
+    b.clear();
+    b.resize(m * stride, f64::INFINITY);
+    row.clear();
+    row.resize(m * L, f64::INFINITY);
+    let inf = [f64::INFINITY; L];
+    let (no_lo, no_hi) = (inf, inf);
+    let mut who = [IDLE; L];
+    let mut at = [0usize; L];
+    let mut ms = [0usize; L];
+    let mut queue = 0;
+    for k in 0..L.min(pairs.len()) {
+        load_lane::<L>(&pairs[queue], k, 0, dims, b, row);
+        who[k] = queue;
+        ms[k] = pairs[queue].b.len;
+        queue += 1;
+    }
+    let mut ai = vec![[0.0; L]; dims];
+    let (mut prev_lo, mut prev_stop) = (0usize, 0usize);
+    let (mut first, mut reach) = (0usize, 0usize);
+    loop {
+        let mut running = [false; L];
+        let mut fresh = false;
+        let mut m_end = 0;
+        let mut next = inf;
+        for k in 0..L {
+            let p = who[k];
+            if p == IDLE {
+                for x in ai.iter_mut() {
+                    x[k] = 0.0;
+                }
+                continue;
+            }
+            running[k] = true;
+            fresh |= at[k] == 0;
+            m_end = m_end.max(ms[k]);
+            let pair = &pairs[p];
+            let r = if pair.reversed {
+                pair.a.len - 1 - at[k]
+            } else {
+                at[k]
+            };
+            let a = &pair.a.data[r * dims..(r + 1) * dims];
+            for (x, &v) in ai.iter_mut().zip(a) {
+                x[k] = v;
+            }
+            next[k] = pairs[p].tail[at[k] + 1];
+        }
+        if m_end == 0 {
+            break;
+        }
+        let lo = if fresh { 0 } else { first };
+        let hi = m_end - 1;
+        let mut diag = inf;
+        if lo == 0 {
+            for k in 0..L {
+                if running[k] && at[k] == 0 {
+                    diag[k] = 0.0;
+                }
+            }
+        } else {
+            diag.copy_from_slice(&row[(lo - 1) * L..lo * L]);
+        }
+        if lo > prev_lo {
+            row[prev_lo * L..lo * L].fill(f64::INFINITY);
+        }
+        prev_lo = lo;
+        let run = running;
+        let alive = |d: &[f64]| any_live(d, &run, &next, cutoff);
+        let mut row_min = inf;
+        let mut left = inf;
+        let mut stop = lo;
+        // `lo > hi` only when the lanes that go on have no live cell of their own left
+        // (zero weights make their padding cells NaN, which abandons nothing): they stop
+        // below, their row minimum +∞.
+        if lo <= hi {
+            let main_hi = reach.min(hi).max(lo);
+            let cols = b[lo * stride..(main_hi + 1) * stride].chunks_exact(stride);
+            let cells = row[lo * L..(main_hi + 1) * L].chunks_exact_mut(L);
+            for (j, (bj, cell)) in (lo..).zip(cols.zip(cells)) {
+                let up: [f64; L] = (&*cell).try_into().expect("L values");
+                let d = step::<L, W, false>(&ai, bj, w, up, diag, left, j, &no_lo, &no_hi);
+                cell.copy_from_slice(&d);
+                row_min = min(row_min, d);
+                diag = up;
+                left = d;
+            }
+            stop = main_hi + 1;
+            // Past `reach` a cell is reached only from its left neighbour.
+            let mut going = alive(&left);
+            while going && stop <= hi {
+                let j = stop;
+                let bj = &b[j * stride..(j + 1) * stride];
+                let cell = &mut row[j * L..(j + 1) * L];
+                let up: [f64; L] = (&*cell).try_into().expect("L values");
+                let d = step::<L, W, false>(&ai, bj, w, up, diag, left, j, &no_lo, &no_hi);
+                cell.copy_from_slice(&d);
+                row_min = min(row_min, d);
+                going = alive(&d);
+                diag = up;
+                left = d;
+                stop += 1;
+            }
+        }
+        if stop < prev_stop {
+            row[stop * L..prev_stop * L].fill(f64::INFINITY);
+        }
+        prev_stop = stop;
+        // Lanes that stop here, and the rows of those that go on.
+        let mut cont = [false; L];
+        let mut done = [false; L];
+        for k in 0..L {
+            if !running[k] {
+                continue;
+            }
+            let p = who[k];
+            if row_min[k] + next[k] > cutoff {
+                out[p] = f64::INFINITY;
+                done[k] = true;
+            } else if at[k] + 1 == pairs[p].a.len {
+                out[p] = row[(ms[k] - 1) * L + k];
+                done[k] = true;
+            } else {
+                at[k] += 1;
+                cont[k] = true;
+            }
+        }
+        // The next step's columns, for the lanes that go on (as in `sweep_pruned`).
+        if cont.iter().any(|&c| c) {
+            let mut j = lo;
+            while j < stop && !any_live(&row[j * L..(j + 1) * L], &cont, &next, cutoff) {
+                j += 1;
+            }
+            first = j;
+            let mut j = stop;
+            while j > first && !any_live(&row[(j - 1) * L..j * L], &cont, &next, cutoff) {
+                j -= 1;
+            }
+            reach = j.max(first);
+        } else {
+            first = 0;
+            reach = 0;
+        }
+        for k in 0..L {
+            if !done[k] {
+                continue;
+            }
+            let old = ms[k];
+            if queue < pairs.len() {
+                load_lane::<L>(&pairs[queue], k, old, dims, b, row);
+                who[k] = queue;
+                at[k] = 0;
+                ms[k] = pairs[queue].b.len;
+                queue += 1;
+            } else {
+                who[k] = IDLE;
+                ms[k] = 0;
+            }
+        }
+    }
+}
+
 /// Whether cell `d` is live (`d[k] + next[k] ≤ cutoff`) in some lane `k` of `run`.
 #[inline(always)]
 fn any_live<const L: usize>(d: &[f64], run: &[bool; L], next: &[f64; L], cutoff: f64) -> bool {
@@ -1118,6 +1456,101 @@ mod tests {
         }
         // Pruning changed some finishing lane's value above the cutoff: it triggered.
         assert!(pruned_finite > 0);
+    }
+
+    /// The streaming kernel keeps [`run_abandoning`]'s contract pair by pair, on more
+    /// pairs than lanes, of mixed lengths (one-point series too), at cutoffs from every
+    /// pair's own cost, so that lanes are refilled at every row.
+    #[test]
+    fn streamed_lanes_equal_the_abandoning_scalar_kernel() {
+        use crate::bounds::{bounding_box, box_bound_rows};
+        use crate::dtw::{dtw_cost_with, Rows};
+        for isa in [Isa::Baseline, Isa::Avx2, Isa::Avx512] {
+            if !isa.available() {
+                continue;
+            }
+            for (dim, weights) in [
+                (3, None),
+                (3, Some(vec![0.5, 0.0, 2.0])),
+                (2, None),
+                (5, None),
+            ] {
+                let cfg = DtwConfig {
+                    weights: weights.clone(),
+                    ..DtwConfig::default()
+                };
+                let count = 37;
+                let len = |k: usize, salt: usize| 1 + (k * 13 + salt) % 29;
+                let da: Vec<Vec<f64>> = (0..count)
+                    .map(|k| random(k as u64 + 1, len(k, 0), dim))
+                    .collect();
+                let db: Vec<Vec<f64>> = (0..count)
+                    .map(|k| random(k as u64 + 500, len(k, 7), dim))
+                    .collect();
+                let sa: Vec<Series> = da.iter().map(|v| Series::new(v, dim)).collect();
+                let sb: Vec<Series> = db.iter().map(|v| Series::new(v, dim)).collect();
+                let tails: Vec<Vec<f64>> = (0..count)
+                    .map(|k| {
+                        let (lo, hi) = bounding_box(sb[k]);
+                        let mut terms = Vec::new();
+                        box_bound_rows(sa[k], &lo, &hi, &cfg, f64::INFINITY, Some(&mut terms));
+                        let mut t = vec![0.0; terms.len() + 1];
+                        for r in (0..terms.len()).rev() {
+                            t[r] = (t[r + 1] + terms[r]) * 0.5;
+                        }
+                        t
+                    })
+                    .collect();
+                let pairs: Vec<Pair> = (0..count)
+                    .map(|k| Pair {
+                        a: sa[k],
+                        b: sb[k],
+                        tail: &tails[k],
+                        reversed: false,
+                    })
+                    .collect();
+                let exact: Vec<f64> = (0..count)
+                    .map(|k| dtw_cost(sa[k], sb[k], &cfg, f64::INFINITY))
+                    .collect();
+                let mut cutoffs = vec![0.0, f64::INFINITY];
+                for &c in &exact {
+                    cutoffs.extend([c, c * 0.8, c * 1.25]);
+                }
+                let mut scratch = Scratch::new();
+                let mut abandoned = 0;
+                for cutoff in cutoffs {
+                    let mut out = vec![0.0; count];
+                    run_stream(
+                        isa,
+                        &pairs,
+                        weights.as_deref(),
+                        cutoff,
+                        &mut scratch,
+                        &mut out,
+                    );
+                    for k in 0..count {
+                        let what =
+                            format!("{isa:?} dim {dim} {weights:?} pair {k} cutoff {cutoff}");
+                        if exact[k] <= cutoff {
+                            assert_eq!(out[k].to_bits(), exact[k].to_bits(), "{what}");
+                        } else {
+                            assert!(out[k] > cutoff, "{what}: {}", out[k]);
+                            let scalar = dtw_cost_with(
+                                sa[k],
+                                sb[k],
+                                &cfg,
+                                cutoff,
+                                Some(&tails[k]),
+                                &mut Rows::new(),
+                            );
+                            assert!(scalar > cutoff, "{what}");
+                            abandoned += usize::from(out[k].is_infinite());
+                        }
+                    }
+                }
+                assert!(abandoned > 0);
+            }
+        }
     }
 
     #[test]

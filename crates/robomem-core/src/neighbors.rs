@@ -46,8 +46,8 @@
 
 use rayon::prelude::*;
 
-use crate::bounds::{bounding_box, box_bound_rows, lb_improved_with, lb_kim, Envelope};
-use crate::dtw::{dtw_cost_with, DtwConfig, Rows, Series};
+use crate::bounds::{bounding_box, box_bound_rows, lb_improved_with, lb_kim, Blocks, Envelope};
+use crate::dtw::{dtw_cost_with, local_cost, DtwConfig, Rows, Series};
 use crate::dtw_lanes::{self, Cutoff, Isa, Scratch as LaneScratch};
 use crate::error::{Error, Result};
 
@@ -250,12 +250,18 @@ pub fn eps_graph(
     let n = series.len();
     let pool = thread_pool(threads)?;
     let isa = Isa::detect();
-    // Without a band every envelope is a bounding box: one per series, up front.
-    let boxes: Option<Vec<BoundingBox>> = cfg
-        .band
-        .is_none()
-        .then(|| series.iter().map(|&s| bounding_box(s)).collect());
-    let boxes = boxes.as_deref();
+    let summary = Summary::new(series, cfg.band.is_none());
+    // Every series with its points in reverse order, for the pairs swept from the end.
+    // (The streaming lanes read them backwards in place; the banded group kernel needs
+    // them reversed.)
+    let flipped: Vec<Vec<f64>> = if cfg.band.is_some() {
+        series.iter().map(|&s| reversed_points(s)).collect()
+    } else {
+        Vec::new()
+    };
+    let reversed: Vec<Series<'_>> = flipped.iter().map(|d| Series::new(d, dim)).collect();
+    let longest = series.iter().map(|s| s.len).max().unwrap_or(0);
+    let ends = Ends::new(threshold, longest);
     let rows: Vec<(Vec<(usize, f64)>, PruneStats)> = pool.install(|| {
         // Row i holds n − 1 − i pairs: one row per task, so that idle threads steal
         // the short rows at the end.
@@ -263,7 +269,12 @@ pub fn eps_graph(
             .into_par_iter()
             .with_max_len(1)
             .map_init(RowScratch::default, |s, i| {
-                row_neighbors(series, i, cfg, threshold, symmetric, isa, boxes, s)
+                let sets = Sets {
+                    series,
+                    reversed: &reversed,
+                    summary: &summary,
+                };
+                row_neighbors(&sets, i, cfg, ends, symmetric, isa, s)
             })
             .collect()
     });
@@ -313,8 +324,109 @@ pub fn eps_graph(
 /// padding.
 const BUCKET: usize = 1000;
 
-/// The per-dimension minimum and maximum of a series.
-type BoundingBox = (Vec<f64>, Vec<f64>);
+/// Points per block of [`Blocks`]: on the random walks of `bench_dtw.py` blocks of 8
+/// settle 83 % of the pairs the envelope bounds discard.
+const BLOCK: usize = 8;
+
+/// What the cheap stages of the cascade read of every series, side by side in flat
+/// arrays (pair after pair of row `i` streams through them, not through the series).
+#[derive(Debug)]
+struct Summary {
+    dim: usize,
+    /// Per series, its first point then its last (`2d` values).
+    ends: Vec<f64>,
+    /// Without a band, per series its bounding box: `lo` then `hi` (`2d` values).
+    boxes: Vec<f64>,
+    /// Without a band, the [`Blocks`] of every series.
+    blocks: Option<Blocks>,
+}
+
+impl Summary {
+    fn new(series: &[Series<'_>], unbanded: bool) -> Self {
+        let dim = series[0].dim;
+        let mut ends = Vec::with_capacity(series.len() * 2 * dim);
+        let mut boxes = Vec::new();
+        for &s in series {
+            ends.extend_from_slice(s.point(0));
+            ends.extend_from_slice(s.point(s.len - 1));
+            if unbanded {
+                let (lo, hi) = bounding_box(s);
+                boxes.extend(lo);
+                boxes.extend(hi);
+            }
+        }
+        let blocks = unbanded.then(|| Blocks::new(series, BLOCK));
+        Self {
+            dim,
+            ends,
+            boxes,
+            blocks,
+        }
+    }
+
+    /// Series `s`'s bounding box, `(lo, hi)`.
+    fn bx(&self, s: usize) -> (&[f64], &[f64]) {
+        let d = self.dim;
+        let b = &self.boxes[2 * d * s..2 * d * (s + 1)];
+        (&b[..d], &b[d..])
+    }
+
+    /// `(c(0, 0), c(n − 1, m − 1))` of series `i` against `j`.
+    fn end_costs(&self, i: usize, j: usize, w: Option<&[f64]>) -> (f64, f64) {
+        let d = self.dim;
+        let (x, y) = (&self.ends[2 * d * i..], &self.ends[2 * d * j..]);
+        (
+            local_cost(&x[..d], &y[..d], w),
+            local_cost(&x[d..2 * d], &y[d..2 * d], w),
+        )
+    }
+}
+
+/// The points of `s` in reverse order.
+fn reversed_points(s: Series<'_>) -> Vec<f64> {
+    s.data
+        .chunks_exact(s.dim)
+        .rev()
+        .flatten()
+        .copied()
+        .collect()
+}
+
+/// The series of an ε-graph, as given and reversed, and their summary.
+#[derive(Debug, Clone, Copy)]
+struct Sets<'s, 'a> {
+    series: &'s [Series<'a>],
+    /// With a band, every series reversed (else empty).
+    reversed: &'s [Series<'a>],
+    summary: &'s Summary,
+}
+
+/// The thresholds a pair's swept cost is compared with.
+///
+/// A pair swept from the end computes the same sum of the same local costs as the
+/// forward recurrence, but added in the other order: the two roundings differ by at most
+/// `2γ` of the cost, `γ = (n + m)·2⁻⁵³` for a path of at most `n + m − 1` cells. So a
+/// reversed pair is abandoned only above `high = T·(1 + margin)`, accepted with its own
+/// cost only up to `low = T·(1 − margin)`, and swept forward again by the scalar kernel
+/// in between, with `margin = 4·(2·longest + 2)·2⁻⁵²`, more than `4γ` for every pair
+/// (`docs/dtw.md`).
+#[derive(Debug, Clone, Copy)]
+struct Ends {
+    threshold: f64,
+    low: f64,
+    high: f64,
+}
+
+impl Ends {
+    fn new(threshold: f64, longest: usize) -> Self {
+        let margin = 4.0 * (2 * longest + 2) as f64 * f64::EPSILON;
+        Self {
+            threshold,
+            low: threshold * (1.0 - margin),
+            high: threshold * (1.0 + margin),
+        }
+    }
+}
 
 /// A pair of row `i` that survived the bounds, waiting for DTW.
 #[derive(Debug, Clone, Copy)]
@@ -323,6 +435,9 @@ struct Candidate {
     j: usize,
     /// Whether `j` goes first (its rows are swept; the tail is of its rows).
     swapped: bool,
+    /// Whether both series are swept from their last points (the end where they differ
+    /// more, so that the cost crosses the threshold sooner).
+    reversed: bool,
     /// The larger envelope bound, for ordering.
     bound: f64,
     /// Where its tail starts in [`RowScratch::tails`].
@@ -336,6 +451,7 @@ struct RowScratch {
     lanes: LaneScratch,
     candidates: Vec<Candidate>,
     tails: Vec<f64>,
+    flipped: Vec<f64>,
 }
 
 /// The remaining-rows bounds of `terms` (see [`range_test`]) appended to `out`, each
@@ -364,41 +480,67 @@ fn push_tail(terms: &[f64], slack: f64, out: &mut Vec<f64>) {
 /// pair a value `> T` (`+∞` when abandoned), so [`range_test`] and this agree on every
 /// edge and distance, though a pair above `T` may count as abandoned in one and
 /// rejected in the other.
-#[allow(clippy::too_many_arguments)]
 fn row_neighbors(
-    series: &[Series<'_>],
+    sets: &Sets<'_, '_>,
     i: usize,
     cfg: &DtwConfig,
-    threshold: f64,
+    ends: Ends,
     symmetric: bool,
     isa: Isa,
-    boxes: Option<&[BoundingBox]>,
     s: &mut RowScratch,
 ) -> (Vec<(usize, f64)>, PruneStats) {
+    let Sets {
+        series,
+        reversed,
+        summary,
+    } = *sets;
+    let unbanded = cfg.band.is_none();
+    let w = cfg.weights.as_deref();
+    let threshold = ends.threshold;
     let mut st = PruneStats::default();
     let RowScratch {
         pair,
         lanes,
         candidates,
         tails,
+        flipped,
     } = s;
     candidates.clear();
     tails.clear();
     let a = series[i];
     for (j, &b) in series.iter().enumerate().skip(i + 1) {
         st.pairs += 1;
-        if lb_kim(a, b, cfg) > threshold {
+        // LB_Kim ([`lb_kim`], bit for bit) from the summary.
+        let (first, last) = summary.end_costs(i, j, w);
+        let kim = if a.len == 1 && b.len == 1 {
+            first
+        } else {
+            first + last
+        };
+        if kim > threshold {
             st.kim += 1;
             continue;
         }
-        let forward = match boxes {
-            Some(bx) => {
-                box_bound_rows(a, &bx[j].0, &bx[j].1, cfg, threshold, Some(&mut pair.terms))
+        if let Some(bl) = &summary.blocks {
+            // The coarse block bounds first: most of the pairs the envelope bounds
+            // discard, for an eighth of the work and no read of series j.
+            let (lo, hi) = summary.bx(j);
+            if bl.bound(i, lo, hi, w) > threshold {
+                st.envelope += 1;
+                continue;
             }
-            None => {
-                pair.env.compute(b, a.len, cfg.band);
-                pair.env.bound_rows(a, cfg, &mut pair.terms)
+            let (lo, hi) = summary.bx(i);
+            if symmetric && bl.bound(j, lo, hi, w) > threshold {
+                st.envelope_reverse += 1;
+                continue;
             }
+        }
+        let forward = if unbanded {
+            let (lo, hi) = summary.bx(j);
+            box_bound_rows(a, lo, hi, cfg, threshold, Some(&mut pair.terms))
+        } else {
+            pair.env.compute(b, a.len, cfg.band);
+            pair.env.bound_rows(a, cfg, &mut pair.terms)
         };
         if forward > threshold {
             st.envelope += 1;
@@ -407,23 +549,17 @@ fn row_neighbors(
         let mut candidate = Candidate {
             j,
             swapped: false,
+            reversed: false,
             bound: forward,
             tail: tails.len(),
         };
         if symmetric {
-            let reverse = match boxes {
-                Some(bx) => box_bound_rows(
-                    b,
-                    &bx[i].0,
-                    &bx[i].1,
-                    cfg,
-                    threshold,
-                    Some(&mut pair.reverse),
-                ),
-                None => {
-                    pair.env.compute(a, b.len, cfg.band);
-                    pair.env.bound_rows(b, cfg, &mut pair.reverse)
-                }
+            let reverse = if unbanded {
+                let (lo, hi) = summary.bx(i);
+                box_bound_rows(b, lo, hi, cfg, threshold, Some(&mut pair.reverse))
+            } else {
+                pair.env.compute(a, b.len, cfg.band);
+                pair.env.bound_rows(b, cfg, &mut pair.reverse)
             };
             if reverse > threshold {
                 st.envelope_reverse += 1;
@@ -443,11 +579,11 @@ fn row_neighbors(
                 &mut pair.env,
                 &mut pair.proj,
                 &mut pair.improved,
-                boxes.map(|bx| {
+                unbanded.then(|| {
                     let (xi, yi) = if candidate.swapped { (j, i) } else { (i, j) };
-                    let r = |k: usize| (bx[k].0.as_slice(), bx[k].1.as_slice());
-                    (r(xi), r(yi))
+                    (summary.bx(xi), summary.bx(yi))
                 }),
+                threshold,
             );
             if improved > threshold {
                 st.envelope_reverse += 1;
@@ -457,15 +593,20 @@ fn row_neighbors(
         }
         let (x, y) = if candidate.swapped { (b, a) } else { (a, b) };
         let slack = (x.len + y.len + 1) as f64 * f64::EPSILON * threshold;
-        push_tail(
-            if candidate.swapped {
-                &pair.reverse
-            } else {
-                &pair.terms
-            },
-            slack,
-            tails,
-        );
+        let terms = if candidate.swapped {
+            &pair.reverse
+        } else {
+            &pair.terms
+        };
+        // (The end costs do not depend on the orientation.)
+        candidate.reversed = last > first;
+        if candidate.reversed {
+            flipped.clear();
+            flipped.extend(terms.iter().rev());
+            push_tail(flipped, slack, tails);
+        } else {
+            push_tail(terms, slack, tails);
+        }
         candidates.push(candidate);
     }
     // Smallest bound first: lanes of similar bounds abandon together, and the scalar
@@ -473,7 +614,7 @@ fn row_neighbors(
     let bucket = |c: &Candidate| {
         // Series i is on one side of every pair: same orientation and a similar
         // length of series j make both lengths of the lanes nearly equal.
-        (c.swapped, series[c.j].len / BUCKET)
+        (c.swapped, c.reversed, series[c.j].len / BUCKET)
     };
     candidates.sort_unstable_by(|x, y| {
         bucket(x)
@@ -482,23 +623,58 @@ fn row_neighbors(
             .then(x.j.cmp(&y.j))
     });
     let mut found = Vec::new();
-    let mut settle = |j: usize, cost: f64, st: &mut PruneStats| {
+    let mut settle = |c: &Candidate, cost: f64, st: &mut PruneStats| {
+        let cost = if cost.is_infinite() || !c.reversed || cost <= ends.low || cost > ends.high {
+            cost
+        } else {
+            // Too close to the threshold to trust the reversed sum: the forward one.
+            dtw_cost_with(a, series[c.j], cfg, f64::INFINITY, None, &mut pair.rows)
+        };
         if cost.is_infinite() {
             st.abandoned += 1;
         } else if cost <= threshold {
             st.accepted += 1;
-            found.push((j, cfg.finish(cost)));
+            found.push((c.j, cfg.finish(cost)));
         } else {
             st.rejected += 1;
         }
     };
     let orient = |c: &Candidate| {
+        let set = if c.reversed { reversed } else { series };
         if c.swapped {
-            (series[c.j], a)
+            (set[c.j], set[i])
         } else {
-            (a, series[c.j])
+            (set[i], set[c.j])
         }
     };
+    if cfg.band.is_none() {
+        // Without a band, all of them through the streaming lanes: a lane freed by an
+        // abandoned pair takes the next at once.
+        let pairs: Vec<dtw_lanes::Pair<'_>> = candidates
+            .iter()
+            .map(|c| {
+                let (x, y) = if c.swapped {
+                    (series[c.j], a)
+                } else {
+                    (a, series[c.j])
+                };
+                dtw_lanes::Pair {
+                    a: x,
+                    b: y,
+                    tail: &tails[c.tail..c.tail + x.len + 1],
+                    reversed: c.reversed,
+                }
+            })
+            .collect();
+        let mut out = vec![0.0; pairs.len()];
+        let w = cfg.weights.as_deref();
+        dtw_lanes::run_stream(isa, &pairs, w, ends.high, lanes, &mut out);
+        for (c, &cost) in candidates.iter().zip(&out) {
+            settle(c, cost, &mut st);
+        }
+        found.sort_unstable_by_key(|&(j, _)| j);
+        return (found, st);
+    }
     // Every group goes to the lane kernel, the last one partial: a group of even one
     // pair costs less than the scalar kernel (about 10× slower per cell).
     let width = isa.lanes();
@@ -517,7 +693,7 @@ fn row_neighbors(
             ts.push(&tails[c.tail..c.tail + x.len + 1]);
         }
         let cut = Cutoff {
-            cutoff: threshold,
+            cutoff: ends.high,
             tails: &ts,
         };
         let out = &mut out[..chunk.len()];
@@ -532,7 +708,7 @@ fn row_neighbors(
             out,
         );
         for (c, &cost) in chunk.iter().zip(out.iter()) {
-            settle(c.j, cost, &mut st);
+            settle(c, cost, &mut st);
         }
     }
     found.sort_unstable_by_key(|&(j, _)| j);
@@ -602,7 +778,10 @@ mod tests {
                     } else {
                         dtw(series[i], series[j], cfg)
                     };
-                    assert_eq!(got, exact);
+                    // A pair swept from its end sums the same costs in the other order.
+                    let cells = (series[i].len + series[j].len) as f64;
+                    let tol = 4.0 * cells * f64::EPSILON * exact;
+                    assert!((got - exact).abs() <= tol, "{i} {j}: {got} vs {exact}");
                 }
                 edges += row.len() - 1;
             }
