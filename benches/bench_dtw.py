@@ -19,7 +19,9 @@ robomem on two threads (the process unpinned to two CPUs) against one.
 
 ε-graph: 2,000 random walks of lengths 100–300 (``default_rng(1)``), ``eps`` at the 5th
 percentile of their pairwise distances (estimated from a random sample of pairs):
-``robomem.metrics.dtw_neighbors`` against ``cdist_dtw`` of the same series, one core.
+``robomem.metrics.dtw_neighbors`` against ``cdist_dtw`` of the same series, one core,
+each the best of the same number of timings (this virtual machine's speed drifts by
+10–15 % between runs of half a minute, more than the margins here).
 
 Targets (from the issue): ≥ 1.5e9 cells/s on one core; ≥ 10× dtaidistance; ≥ 25×
 tslearn; two threads ≥ 1.8× one; the ε-graph ≥ 5× faster than the full matrix. The
@@ -184,7 +186,7 @@ def graph_bench(count: int, repeats: int, failures: list[str]) -> None:
     t_graph, (graph, stats) = best_of(
         repeats, lambda: neighbors(series, eps, n_jobs=1, return_stats=True)
     )
-    t_full, full = best_of(1, lambda: metrics.cdist_dtw(series, n_jobs=1))
+    t_full, full = best_of(repeats, lambda: metrics.cdist_dtw(series, n_jobs=1))
     want = int(np.count_nonzero(full <= eps))
     ratio = t_full / t_graph
     print(f"dtw_neighbors {t_graph:9.3f} s   cdist_dtw {t_full:9.3f} s   ratio {ratio:.1f}x")
@@ -225,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     matrix_bench(
         QUICK_MATRIX_SERIES if args.quick else MATRIX_SERIES, repeats, all_cpus, pinned, failures
     )
-    graph_bench(QUICK_GRAPH_SERIES if args.quick else GRAPH_SERIES, 1, failures)
+    graph_bench(QUICK_GRAPH_SERIES if args.quick else GRAPH_SERIES, repeats, failures)
     if failures:
         print("\nmissed: " + "; ".join(failures))
         return 1

@@ -371,11 +371,16 @@ def dtw_neighbors(
 ) -> csr_matrix | tuple[csr_matrix, PruningStats]:
     """The ε-graph: every pair of series at DTW distance ``<= eps``, as a sparse matrix.
 
-    Exact, and equal to ``cdist_dtw(X) <= eps`` (the same distances, bit for bit), but
-    most pairs are discarded by lower bounds before any DTW is computed: LB_Kim on the
-    first and last points, then an envelope bound (LB_Keogh for several dimensions and
-    unequal lengths), optionally its reverse, then DTW abandoned as soon as its cost
-    must exceed ``eps``. No ``n × n`` dense matrix is ever held. See ``docs/dtw.md``.
+    Exact, and equal to ``cdist_dtw(X) <= eps`` edge for edge, but most pairs are
+    discarded by lower bounds before any DTW is computed: LB_Kim on the first and last
+    points, then envelope bounds (LB_Keogh for several dimensions and unequal lengths,
+    coarse ones on blocks of points first), optionally the reverse ones and
+    LB_Improved, then DTW abandoned as soon as its cost must exceed ``eps``, swept from
+    the end where the two series differ more. A pair swept from its end has the same
+    cost summed in the other order, so its distance may differ from :func:`dtw`'s in the
+    last few units of the last place (at most ``4·(n + m)`` ulps relative); a pair that
+    close to ``eps`` is swept forward again, so the edges are exact. No ``n × n`` dense
+    matrix is ever held. See ``docs/dtw.md``.
 
     Parameters
     ----------

@@ -295,9 +295,10 @@ impl Blocks {
 
 /// The envelope bound of `a` against one box `lo`, `hi` for every row (the envelope
 /// without a band, see [`bounding_box`]): the same terms as [`Envelope::bound_rows`]
-/// after [`Envelope::fill_box`], bit for bit, but summed four at a time in another
-/// order (the sequential sum's chain of additions was the bound's cost) and so shrunk by
-/// a relative 2⁻³⁰, like every reordered sum here (`docs/dtw.md`). Stops after the first
+/// after [`Envelope::fill_box`], bit for bit, but summed in another order (each block of
+/// 16 terms by a fixed tree into four running sums: the sequential sum's chain of
+/// additions was the bound's cost) and so shrunk by a relative 2⁻³⁰, like every
+/// reordered sum here (`docs/dtw.md`). Stops after the first
 /// block of 16 points whose running sum exceeds `limit` and returns it (a lower bound
 /// still, the terms being `≥ 0`); `rows`, if given, receives the terms (all of them when
 /// the sum is returned in full).
@@ -357,11 +358,13 @@ pub fn box_bound_rows(
                 }
             }
         }
+        buf[count..].fill(0.0);
         if let Some(r) = rows.as_deref_mut() {
             r.extend_from_slice(&buf[..count]);
         }
-        for (p, &t) in buf[..count].iter().enumerate() {
-            acc[p % 4] += t;
+        // Zeros past `count` add nothing: a fixed tree of additions, four lanes wide.
+        for q in 0..4 {
+            acc[q] += (buf[q] + buf[4 + q]) + (buf[8 + q] + buf[12 + q]);
         }
         let total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink;
         if total > limit {
@@ -369,6 +372,121 @@ pub fn box_bound_rows(
         }
     }
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink
+}
+
+/// A series' coordinates dimension by dimension (`[dim][point]`), the layout in which
+/// [`box_bound_soa`] vectorises.
+pub fn to_columns(a: Series<'_>, out: &mut Vec<f64>) {
+    for k in 0..a.dim {
+        out.extend(a.data.iter().skip(k).step_by(a.dim));
+    }
+}
+
+/// [`box_bound_rows`] of a series given by [`to_columns`] (`n` points), the same terms
+/// and the same sum bit for bit, on `isa`'s vector registers (`cfg.band` is ignored:
+/// there is none).
+///
+/// # Panics
+/// If `columns` does not hold `n` points of `lo.len()` dimensions, or `isa` is not
+/// available.
+#[allow(clippy::too_many_arguments)]
+pub fn box_bound_soa(
+    isa: crate::dtw_lanes::Isa,
+    columns: &[f64],
+    n: usize,
+    lo: &[f64],
+    hi: &[f64],
+    cfg: &DtwConfig,
+    limit: f64,
+    rows: Option<&mut Vec<f64>>,
+) -> f64 {
+    assert_eq!(lo.len(), hi.len(), "one interval per dimension");
+    assert_eq!(columns.len(), n * lo.len(), "n points per dimension");
+    crate::dtw_lanes::box_bound_dispatch(
+        isa,
+        columns,
+        n,
+        lo,
+        hi,
+        cfg.weights.as_deref(),
+        limit,
+        rows,
+    )
+}
+
+/// The body of [`box_bound_soa`], inlined into each instruction set's wrapper.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn box_bound_columns<const W: bool>(
+    columns: &[f64],
+    n: usize,
+    lo: &[f64],
+    hi: &[f64],
+    w: &[f64],
+    limit: f64,
+    mut rows: Option<&mut Vec<f64>>,
+) -> f64 {
+    const CHUNK: usize = 16;
+    let d = lo.len();
+    if let Some(r) = rows.as_deref_mut() {
+        r.clear();
+    }
+    let shrink = 1.0 - f64::powi(2.0, -30);
+    let mut acc = [0.0f64; 4];
+    let mut start = 0;
+    while start < n {
+        let count = CHUNK.min(n - start);
+        let mut buf = [0.0f64; CHUNK];
+        for k in 0..d {
+            let xs = &columns[k * n + start..k * n + start + count];
+            let (l, h) = (lo[k], hi[k]);
+            if count == CHUNK {
+                let xs: &[f64; CHUNK] = xs.try_into().expect("a full chunk");
+                for p in 0..CHUNK {
+                    // The same operations as `box_bound_rows`, point by point.
+                    let t = (xs[p] - h).max(0.0) + (xs[p] - l).min(0.0);
+                    buf[p] += if W { w[k] * t * t } else { t * t };
+                }
+            } else {
+                for p in 0..count {
+                    let t = (xs[p] - h).max(0.0) + (xs[p] - l).min(0.0);
+                    buf[p] += if W { w[k] * t * t } else { t * t };
+                }
+            }
+        }
+        if let Some(r) = rows.as_deref_mut() {
+            r.extend_from_slice(&buf[..count]);
+        }
+        // Zeros past `count` add nothing: a fixed tree of additions, four lanes wide.
+        for q in 0..4 {
+            acc[q] += (buf[q] + buf[4 + q]) + (buf[8 + q] + buf[12 + q]);
+        }
+        let total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink;
+        if total > limit {
+            return total;
+        }
+        start += count;
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink
+}
+
+/// The bounding box of `a′`, `a` projected onto `b`'s envelope without a band: `a`'s box
+/// clamped into `b`'s (clamping is exact and monotone), for LB_Improved.
+pub fn clamped_box(a: BoxRef<'_>, b: BoxRef<'_>, lo: &mut Vec<f64>, hi: &mut Vec<f64>) {
+    let ((alo, ahi), (blo, bhi)) = (a, b);
+    let clamp = |x: f64, k: usize| {
+        if x > bhi[k] {
+            bhi[k]
+        } else if x < blo[k] {
+            blo[k]
+        } else {
+            x
+        }
+    };
+    lo.clear();
+    hi.clear();
+    lo.extend(alo.iter().enumerate().map(|(k, &x)| clamp(x, k)));
+    hi.extend(ahi.iter().enumerate().map(|(k, &x)| clamp(x, k)));
 }
 
 /// LB_Improved (Lemire 2009) for unequal lengths and any band, shrunk by a relative
@@ -396,20 +514,10 @@ pub fn lb_improved_with(
 ) -> f64 {
     let b_box = boxes;
     let shrink = 1.0 - f64::powi(2.0, -30);
-    if let (Some(((alo, ahi), (blo, bhi))), None) = (b_box, cfg.band) {
-        // Without a band the envelope of a′ is its bounding box, and clamping is exact
-        // and monotone: the box of a′ is a's box clamped into b's, no projection needed.
-        let clamp = |x: f64, k: usize| {
-            if x > bhi[k] {
-                bhi[k]
-            } else if x < blo[k] {
-                blo[k]
-            } else {
-                x
-            }
-        };
-        let lo: Vec<f64> = alo.iter().enumerate().map(|(k, &x)| clamp(x, k)).collect();
-        let hi: Vec<f64> = ahi.iter().enumerate().map(|(k, &x)| clamp(x, k)).collect();
+    if let (Some((a_box, b_box)), None) = (b_box, cfg.band) {
+        // Without a band the envelope of a′ is its bounding box: no projection needed.
+        let (mut lo, mut hi) = (Vec::new(), Vec::new());
+        clamped_box(a_box, b_box, &mut lo, &mut hi);
         let second = box_bound_rows(b, &lo, &hi, cfg, limit / shrink - forward, Some(terms));
         return (forward + second) * shrink;
     }
@@ -472,6 +580,48 @@ mod tests {
             }
         }
         (lo, hi)
+    }
+
+    #[test]
+    fn column_bound_equals_the_row_bound() {
+        use crate::dtw_lanes::Isa;
+        for isa in [Isa::Baseline, Isa::Avx2, Isa::Avx512] {
+            if !isa.available() {
+                continue;
+            }
+            for (seed, dim) in [(1u64, 3usize), (2, 3), (3, 1), (4, 2), (5, 7)] {
+                for n in [1, 5, 16, 17, 33, 100] {
+                    let mut a = series(seed * 1000 + n as u64, n, dim);
+                    for (i, v) in a.iter_mut().enumerate() {
+                        *v += (i % 5) as f64;
+                    }
+                    let b = series(seed + 77, 9, dim);
+                    let (sa, sb) = (Series::new(&a, dim), Series::new(&b, dim));
+                    let (lo, hi) = bounding_box(sb);
+                    let mut columns = Vec::new();
+                    to_columns(sa, &mut columns);
+                    let weights: Vec<f64> = (0..dim).map(|k| (k % 3) as f64 * 0.75).collect();
+                    for cfg in [DtwConfig::new(), DtwConfig::new().with_weights(weights)] {
+                        for limit in [f64::INFINITY, 3.0, 0.0] {
+                            let (mut r1, mut r2) = (Vec::new(), Vec::new());
+                            let want = box_bound_rows(sa, &lo, &hi, &cfg, limit, Some(&mut r1));
+                            let got = box_bound_soa(
+                                isa,
+                                &columns,
+                                n,
+                                &lo,
+                                &hi,
+                                &cfg,
+                                limit,
+                                Some(&mut r2),
+                            );
+                            assert_eq!(got.to_bits(), want.to_bits(), "{isa:?} {dim} {n} {limit}");
+                            assert_eq!(r1, r2);
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]

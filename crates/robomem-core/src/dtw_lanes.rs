@@ -273,6 +273,50 @@ pub fn run_stream(
     }
 }
 
+/// [`crate::bounds::box_bound_soa`] compiled for `isa`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn box_bound_dispatch(
+    isa: Isa,
+    columns: &[f64],
+    n: usize,
+    lo: &[f64],
+    hi: &[f64],
+    weights: Option<&[f64]>,
+    limit: f64,
+    rows: Option<&mut Vec<f64>>,
+) -> f64 {
+    assert!(isa.available(), "{isa:?} is not available on this CPU");
+    match isa {
+        Isa::Baseline => box_bound_any(columns, n, lo, hi, weights, limit, rows),
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX2.
+        Isa::Avx2 => unsafe { x86::avx2_box_bound(columns, n, lo, hi, weights, limit, rows) },
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX-512F.
+        Isa::Avx512 => unsafe { x86::avx512_box_bound(columns, n, lo, hi, weights, limit, rows) },
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => unreachable!("only the baseline kernel exists on this target"),
+    }
+}
+
+/// [`crate::bounds::box_bound_columns`] with or without weights.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn box_bound_any(
+    columns: &[f64],
+    n: usize,
+    lo: &[f64],
+    hi: &[f64],
+    weights: Option<&[f64]>,
+    limit: f64,
+    rows: Option<&mut Vec<f64>>,
+) -> f64 {
+    match weights {
+        Some(w) => crate::bounds::box_bound_columns::<true>(columns, n, lo, hi, w, limit, rows),
+        None => crate::bounds::box_bound_columns::<false>(columns, n, lo, hi, &[], limit, rows),
+    }
+}
+
 /// [`crate::dtw::dtw_path`] without a band of the shared series `a` (rows) against each
 /// of `bs` (at most `isa.lanes()`), appended to `out` in order: the same paths and
 /// costs, bit for bit. The full matrices of all lanes are swept together, row by row,
@@ -375,7 +419,8 @@ fn path_group<const L: usize>(
 #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
 mod x86 {
     use super::{
-        group, path_group, stream_dispatch, Cutoff, Pair, Scratch, LANES_AVX2, LANES_AVX512,
+        box_bound_any, group, path_group, stream_dispatch, Cutoff, Pair, Scratch, LANES_AVX2,
+        LANES_AVX512,
     };
     use crate::dtw::Series;
 
@@ -440,6 +485,36 @@ mod x86 {
         out: &mut [f64],
     ) {
         group::<LANES_AVX512, true>(a, b, band, weights, cut, scratch, out);
+    }
+
+    /// The column box bound compiled for AVX2.
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn avx2_box_bound(
+        columns: &[f64],
+        n: usize,
+        lo: &[f64],
+        hi: &[f64],
+        weights: Option<&[f64]>,
+        limit: f64,
+        rows: Option<&mut Vec<f64>>,
+    ) -> f64 {
+        box_bound_any(columns, n, lo, hi, weights, limit, rows)
+    }
+
+    /// The column box bound compiled for AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn avx512_box_bound(
+        columns: &[f64],
+        n: usize,
+        lo: &[f64],
+        hi: &[f64],
+        weights: Option<&[f64]>,
+        limit: f64,
+        rows: Option<&mut Vec<f64>>,
+    ) -> f64 {
+        box_bound_any(columns, n, lo, hi, weights, limit, rows)
     }
 
     /// The streaming kernel compiled for AVX2.

@@ -6,27 +6,33 @@
 //! largest cost whose distance ([`DtwConfig::finish`]) is `≤ ε`:
 //!
 //! 1. LB_Kim on the first and last points ([`crate::bounds::lb_kim`]);
-//! 2. the envelope bound `LB(a, b)` ([`crate::bounds::Envelope`]);
-//! 3. optionally the reverse envelope bound `LB(b, a)` (the two together are the
+//! 2. without a band, the coarse block bounds ([`crate::bounds::Blocks`]) both ways;
+//! 3. the envelope bound `LB(a, b)` ([`crate::bounds::Envelope`]; without a band
+//!    [`crate::bounds::box_bound_soa`], vectorised on a column-major copy);
+//! 4. optionally the reverse envelope bound `LB(b, a)` (the two together are the
 //!    symmetric bound), then LB_Improved ([`crate::bounds::lb_improved_with`]) of the
 //!    orientation with the larger bound;
-//! 4. DTW abandoned early when every cell of a row plus the envelope bound of the rows
-//!    still to come exceeds `T`, eight pairs at a time in the SIMD lane kernel
-//!    ([`crate::dtw_lanes::run_abandoning`]; `docs/dtw.md` describes the grouping),
-//!    which also skips the cells that fail the same test (PrunedDTW);
-//! 5. the pairs that survive have their exact cost, compared with `T`.
+//! 5. DTW abandoned early when every cell of a row plus the envelope bound of the rows
+//!    still to come exceeds `T`, swept from the end of the pair when its last points
+//!    differ more than its first (the reversed pair has the same cost), in the SIMD
+//!    lanes ([`crate::dtw_lanes::run_stream`] without a band, which hands a freed lane
+//!    the next pair at once; [`crate::dtw_lanes::run_abandoning`] in groups with one),
+//!    which also skip the cells that fail the same test (PrunedDTW);
+//! 6. the pairs that survive have their cost, compared with `T`.
 //!
 //! [`range_test`] runs the same cascade on one pair with the scalar kernel
-//! ([`crate::dtw::dtw_cost_with`]), without LB_Improved.
+//! ([`crate::dtw::dtw_cost_with`]), without LB_Improved, forward.
 //!
-//! Stages 1–3 and the row test of stage 4 are exact in floating point (see
-//! [`crate::bounds`]); the remaining-rows term of stage 4 is shrunk by a relative
-//! 2⁻³⁰ to absorb the rounding of its reordered sum, which is far more than the
-//! rounding of sums of fewer than a million terms (and, in the ε-graph, lowered by
-//! `(n + m + 1)·2⁻⁵²·T` for the rounding of the path's additions near `T`); LB_Improved
-//! is shrunk by 2⁻³⁰ too (`docs/dtw.md`). So the graph equals the full
-//! distance matrix thresholded at `ε`, entry for entry, and the distances in it are
-//! bit-identical to [`crate::dtw::dtw`]'s.
+//! Stages 1–4 and the row test of stage 5 are exact in floating point (see
+//! [`crate::bounds`]; the reordered sums are shrunk by a relative 2⁻³⁰); the
+//! remaining-rows term of stage 5 is shrunk by 2⁻³⁰ as well, far more than the
+//! rounding of sums of fewer than a million terms, and lowered by
+//! `(n + m + 1)·2⁻⁵²·T` for the rounding of the path's additions near `T`
+//! (`docs/dtw.md`). A pair swept from its end adds the same costs in the other order;
+//! the thresholds of [`Ends`] keep its verdict exact. So the graph equals the full
+//! distance matrix thresholded at `ε`, edge for edge; the distance of a pair swept
+//! forward is [`crate::dtw::dtw`]'s bit for bit, of one swept from its end within
+//! `4·(n + m)` units of the last place of it.
 //!
 //! Only the pairs `i < j` are examined, in parallel over rows; the result is mirrored
 //! into a symmetric CSR matrix with the diagonal stored explicitly as 0. Nothing of size
@@ -46,7 +52,10 @@
 
 use rayon::prelude::*;
 
-use crate::bounds::{bounding_box, box_bound_rows, lb_improved_with, lb_kim, Blocks, Envelope};
+use crate::bounds::{
+    bounding_box, box_bound_soa, clamped_box, lb_improved_with, lb_kim, to_columns, Blocks,
+    Envelope,
+};
 use crate::dtw::{dtw_cost_with, local_cost, DtwConfig, Rows, Series};
 use crate::dtw_lanes::{self, Cutoff, Isa, Scratch as LaneScratch};
 use crate::error::{Error, Result};
@@ -319,14 +328,16 @@ pub fn eps_graph(
     })
 }
 
-/// Candidates are grouped by orientation and the length of series `j` in buckets of this
-/// many points, then sorted by bound: lanes of nearly equal lengths sweep few cells of
-/// padding.
+/// Candidates are grouped by orientation, direction and the length of series `j` in
+/// buckets of this many points, then sorted by bound. At 1000 that is in effect by bound
+/// alone, which measured fastest on the bench's lengths 100–300, in groups (buckets of 4
+/// to 1000 the same) and streamed (buckets of 10 or 40 were 3–5 % slower).
 const BUCKET: usize = 1000;
 
-/// Points per block of [`Blocks`]: on the random walks of `bench_dtw.py` blocks of 8
-/// settle 83 % of the pairs the envelope bounds discard.
-const BLOCK: usize = 8;
+/// Points per block of [`Blocks`]: on the random walks of `bench_dtw.py` blocks of 16
+/// settle 74 % of the pairs the envelope bounds discard (8: 83 %, 32: 62 %); 8, 16 and
+/// 32 ran equally fast there, within the machine's noise.
+const BLOCK: usize = 16;
 
 /// What the cheap stages of the cascade read of every series, side by side in flat
 /// arrays (pair after pair of row `i` streams through them, not through the series).
@@ -339,6 +350,10 @@ struct Summary {
     boxes: Vec<f64>,
     /// Without a band, the [`Blocks`] of every series.
     blocks: Option<Blocks>,
+    /// Without a band, every series dimension by dimension ([`to_columns`]), series `s`
+    /// from `starts[s]`.
+    columns: Vec<f64>,
+    starts: Vec<usize>,
 }
 
 impl Summary {
@@ -346,7 +361,13 @@ impl Summary {
         let dim = series[0].dim;
         let mut ends = Vec::with_capacity(series.len() * 2 * dim);
         let mut boxes = Vec::new();
+        let mut columns = Vec::new();
+        let mut starts = Vec::new();
         for &s in series {
+            if unbanded {
+                starts.push(columns.len());
+                to_columns(s, &mut columns);
+            }
             ends.extend_from_slice(s.point(0));
             ends.extend_from_slice(s.point(s.len - 1));
             if unbanded {
@@ -361,7 +382,14 @@ impl Summary {
             ends,
             boxes,
             blocks,
+            columns,
+            starts,
         }
+    }
+
+    /// Series `s` dimension by dimension, for [`box_bound_soa`].
+    fn columns(&self, s: usize, len: usize) -> &[f64] {
+        &self.columns[self.starts[s]..self.starts[s] + len * self.dim]
     }
 
     /// Series `s`'s bounding box, `(lo, hi)`.
@@ -451,18 +479,29 @@ struct RowScratch {
     lanes: LaneScratch,
     candidates: Vec<Candidate>,
     tails: Vec<f64>,
-    flipped: Vec<f64>,
 }
 
 /// The remaining-rows bounds of `terms` (see [`range_test`]) appended to `out`, each
 /// shrunk by a relative 2⁻³⁰ and lowered by `slack` (at least 0): see `docs/dtw.md`.
-fn push_tail(terms: &[f64], slack: f64, out: &mut Vec<f64>) {
+/// `reversed`: of the rows swept from the last, `terms` still in the series' order (the
+/// rows still to come are then the first ones: prefix sums).
+fn push_tail(terms: &[f64], reversed: bool, slack: f64, out: &mut Vec<f64>) {
     let shrink = 1.0 - f64::powi(2.0, -30);
+    let n = terms.len();
     let start = out.len();
-    out.resize(start + terms.len() + 1, 0.0);
+    out.resize(start + n + 1, 0.0);
     let tail = &mut out[start..];
-    for r in (0..terms.len()).rev() {
-        tail[r] = tail[r + 1] + terms[r];
+    if reversed {
+        // Swept row r is row n − 1 − r: tail[r] = Σ_{k < n − r} terms[k].
+        let mut sum = 0.0;
+        for (k, &t) in terms.iter().enumerate() {
+            sum += t;
+            tail[n - 1 - k] = sum;
+        }
+    } else {
+        for r in (0..n).rev() {
+            tail[r] = tail[r + 1] + terms[r];
+        }
     }
     for t in tail.iter_mut() {
         *t = (*t * shrink - slack).max(0.0);
@@ -471,15 +510,15 @@ fn push_tail(terms: &[f64], slack: f64, out: &mut Vec<f64>) {
 
 /// The pairs `(i, j > i)` within the threshold and what the cascade did with the rest.
 ///
-/// Stages 1–3 run pair by pair; the survivors are sorted by their bound and their DTW
-/// computed [`Isa::lanes`] pairs at a time by the abandoning lane kernel
-/// ([`dtw_lanes::run_abandoning`]), pairs of similar bounds abandoning at about the same
-/// row; the last few go through the scalar kernel. Each pair is oriented so that the
-/// swept series is the one of the larger envelope bound, whose terms make the stronger
-/// tail. A pair of cost `≤ T` gets the scalar kernel's cost bit for bit; any other
-/// pair a value `> T` (`+∞` when abandoned), so [`range_test`] and this agree on every
-/// edge and distance, though a pair above `T` may count as abandoned in one and
-/// rejected in the other.
+/// Stages 1–4 run pair by pair; the survivors are sorted by orientation, direction and
+/// bound and their DTW computed in the lanes: streamed ([`dtw_lanes::run_stream`])
+/// without a band, in groups of [`Isa::lanes`] ([`dtw_lanes::run_abandoning`]) with one.
+/// Each pair is oriented so that the swept series is the one of the larger envelope
+/// bound, whose terms make the stronger tail, and swept from its end when its last
+/// points differ more than its first. A pair of cost `≤ T` gets its cost (the scalar
+/// kernel's bit for bit when swept forward); any other pair a value `> T` (`+∞` when
+/// abandoned), so [`range_test`] and this agree on every edge, though a pair above `T`
+/// may count as abandoned in one and rejected in the other.
 fn row_neighbors(
     sets: &Sets<'_, '_>,
     i: usize,
@@ -503,7 +542,6 @@ fn row_neighbors(
         lanes,
         candidates,
         tails,
-        flipped,
     } = s;
     candidates.clear();
     tails.clear();
@@ -523,7 +561,7 @@ fn row_neighbors(
         }
         if let Some(bl) = &summary.blocks {
             // The coarse block bounds first: most of the pairs the envelope bounds
-            // discard, for an eighth of the work and no read of series j.
+            // discard, for a sixteenth of the work and no read of series j.
             let (lo, hi) = summary.bx(j);
             if bl.bound(i, lo, hi, w) > threshold {
                 st.envelope += 1;
@@ -537,7 +575,17 @@ fn row_neighbors(
         }
         let forward = if unbanded {
             let (lo, hi) = summary.bx(j);
-            box_bound_rows(a, lo, hi, cfg, threshold, Some(&mut pair.terms))
+            let cols = summary.columns(i, a.len);
+            box_bound_soa(
+                isa,
+                cols,
+                a.len,
+                lo,
+                hi,
+                cfg,
+                threshold,
+                Some(&mut pair.terms),
+            )
         } else {
             pair.env.compute(b, a.len, cfg.band);
             pair.env.bound_rows(a, cfg, &mut pair.terms)
@@ -556,7 +604,17 @@ fn row_neighbors(
         if symmetric {
             let reverse = if unbanded {
                 let (lo, hi) = summary.bx(i);
-                box_bound_rows(b, lo, hi, cfg, threshold, Some(&mut pair.reverse))
+                let cols = summary.columns(j, b.len);
+                box_bound_soa(
+                    isa,
+                    cols,
+                    b.len,
+                    lo,
+                    hi,
+                    cfg,
+                    threshold,
+                    Some(&mut pair.reverse),
+                )
             } else {
                 pair.env.compute(a, b.len, cfg.band);
                 pair.env.bound_rows(b, cfg, &mut pair.reverse)
@@ -571,20 +629,30 @@ fn row_neighbors(
             }
             // LB_Improved of the stronger orientation (it reuses that bound).
             let (x, y) = if candidate.swapped { (b, a) } else { (a, b) };
-            let improved = lb_improved_with(
-                x,
-                y,
-                cfg,
-                candidate.bound,
-                &mut pair.env,
-                &mut pair.proj,
-                &mut pair.improved,
-                unbanded.then(|| {
-                    let (xi, yi) = if candidate.swapped { (j, i) } else { (i, j) };
-                    (summary.bx(xi), summary.bx(yi))
-                }),
-                threshold,
-            );
+            let improved = if unbanded {
+                // Its second term: y against the box of x projected onto y's, that is
+                // x's box clamped into y's ([`lb_improved_with`] without a band).
+                let (xi, yi) = if candidate.swapped { (j, i) } else { (i, j) };
+                let (lo, hi) = (&mut pair.proj, &mut pair.improved);
+                clamped_box(summary.bx(xi), summary.bx(yi), lo, hi);
+                let shrink = 1.0 - f64::powi(2.0, -30);
+                let cols = summary.columns(yi, y.len);
+                let limit = threshold / shrink - candidate.bound;
+                let second = box_bound_soa(isa, cols, y.len, lo, hi, cfg, limit, None);
+                (candidate.bound + second) * shrink
+            } else {
+                lb_improved_with(
+                    x,
+                    y,
+                    cfg,
+                    candidate.bound,
+                    &mut pair.env,
+                    &mut pair.proj,
+                    &mut pair.improved,
+                    None,
+                    threshold,
+                )
+            };
             if improved > threshold {
                 st.envelope_reverse += 1;
                 continue;
@@ -600,13 +668,7 @@ fn row_neighbors(
         };
         // (The end costs do not depend on the orientation.)
         candidate.reversed = last > first;
-        if candidate.reversed {
-            flipped.clear();
-            flipped.extend(terms.iter().rev());
-            push_tail(flipped, slack, tails);
-        } else {
-            push_tail(terms, slack, tails);
-        }
+        push_tail(terms, candidate.reversed, slack, tails);
         candidates.push(candidate);
     }
     // Smallest bound first: lanes of similar bounds abandon together, and the scalar
