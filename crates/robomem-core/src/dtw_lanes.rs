@@ -1204,6 +1204,8 @@ fn stream<const L: usize, const D: usize, const W: bool>(
         let mut row_min = inf;
         let mut left = inf;
         let mut stop = lo;
+        // The row's sweep is `sweep_pruned`'s, written out again: factored into one
+        // shared function the streaming kernel measured 15 % slower on the ε-graph bench.
         // `lo > hi` only when the lanes that go on have no live cell of their own left
         // (zero weights make their padding cells NaN, which abandons nothing): they stop
         // below, their row minimum +∞.
