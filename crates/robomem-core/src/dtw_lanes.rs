@@ -31,9 +31,12 @@
 //! `unsafe` block (the compiler cannot know the CPU has them); neither the standard
 //! library nor a dependency-free idiom offers a fully safe run-time dispatch (the
 //! `multiversion` crate hides the same `unsafe` in its macro expansion). So this module,
-//! and only this module, allows `unsafe_code` (the workspace denies it); the two calls
-//! in [`run`] are the only `unsafe` blocks, each right after the run-time check that
-//! makes it sound.
+//! and only this module, allows `unsafe_code` (the workspace denies it); the calls to
+//! the AVX2 and AVX-512 wrappers in the dispatching functions ([`run`],
+//! [`run_abandoning`], [`run_stream`], [`paths`] and the box bound's) are the only
+//! `unsafe` blocks, each right after the run-time check that makes it sound. The module
+//! also compiles [`crate::bounds::box_bound_soa`]'s body for each instruction set, for
+//! the same reason.
 #![allow(unsafe_code)]
 
 use crate::dtw::{backtrack, band_limits, Series};
@@ -228,9 +231,10 @@ pub struct Pair<'t> {
 /// live columns, and column 0 while a lane is at its row 0.
 ///
 /// The contract is [`run_abandoning`]'s, pair by pair: `out[p]` is pair `p`'s cost as
-/// [`crate::dtw::dtw_cost`] computes it, bit for bit, when that is `≤ cutoff`, and
-/// otherwise some value `> cutoff` (`+∞` when abandoned). Pairs that run side by side
-/// sweep the same columns, so order them by the length of `b`.
+/// [`crate::dtw::dtw_cost`] computes it (of the two series reversed, with
+/// [`Pair::reversed`]), bit for bit, when that is `≤ cutoff`, and otherwise some value
+/// `> cutoff` (`+∞` when abandoned). The order of the pairs only changes the speed (the
+/// ε-graph's, sorted by bound, measured faster than sorted by length).
 ///
 /// # Panics
 /// If a series is empty, the dimensions differ, `out` does not hold one value per pair,

@@ -29,7 +29,7 @@
 //! rounding of sums of fewer than a million terms, and lowered by
 //! `(n + m + 1)·2⁻⁵²·T` for the rounding of the path's additions near `T`
 //! (`docs/dtw.md`). A pair swept from its end adds the same costs in the other order;
-//! the thresholds of [`Ends`] keep its verdict exact. So the graph equals the full
+//! two thresholds around `T` keep its verdict exact. So the graph equals the full
 //! distance matrix thresholded at `ε`, edge for edge; the distance of a pair swept
 //! forward is [`crate::dtw::dtw`]'s bit for bit, of one swept from its end within
 //! `4·(n + m)` units of the last place of it.
