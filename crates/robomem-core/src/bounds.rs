@@ -492,11 +492,9 @@ pub fn clamped_box(a: BoxRef<'_>, b: BoxRef<'_>, lo: &mut Vec<f64>, hi: &mut Vec
 /// LB_Improved (Lemire 2009) for unequal lengths and any band, shrunk by a relative
 /// 2⁻³⁰ to absorb rounding (see `docs/dtw.md`): `LB(a, b) + LB(b, a′)`, `a′` the
 /// projection of `a` onto `b`'s envelope. `forward` must be `LB(a, b)` as
-/// [`Envelope::bound_rows`] computed it. `env` and `proj` are working memory; `boxes`,
-/// if given, are the [`bounding_box`]es of `a` and `b`, used when there is no band;
-/// `terms` receives the per-row terms of `LB(b, a′)` (one per point of `b`, all of
-/// them unless the bound exceeds `limit`: then the sum may stop early, still a lower
-/// bound above `limit`).
+/// [`Envelope::bound_rows`] computed it. `env` and `proj` are working memory; `terms`
+/// receives the per-row terms of `LB(b, a′)` (one per point of `b`). (Without a band
+/// the ε-graph computes it from the boxes alone: [`clamped_box`].)
 ///
 /// # Panics
 /// If a series is empty or the dimensions differ.
@@ -509,18 +507,8 @@ pub fn lb_improved_with(
     env: &mut Envelope,
     proj: &mut Vec<f64>,
     terms: &mut Vec<f64>,
-    boxes: Option<(BoxRef<'_>, BoxRef<'_>)>,
-    limit: f64,
 ) -> f64 {
-    let b_box = boxes;
     let shrink = 1.0 - f64::powi(2.0, -30);
-    if let (Some((a_box, b_box)), None) = (b_box, cfg.band) {
-        // Without a band the envelope of a′ is its bounding box: no projection needed.
-        let (mut lo, mut hi) = (Vec::new(), Vec::new());
-        clamped_box(a_box, b_box, &mut lo, &mut hi);
-        let second = box_bound_rows(b, &lo, &hi, cfg, limit / shrink - forward, Some(terms));
-        return (forward + second) * shrink;
-    }
     env.compute(b, a.len, cfg.band);
     env.project(a, proj);
     env.compute(Series::new(proj, a.dim), b.len, cfg.band);
@@ -535,8 +523,7 @@ pub fn lb_improved_with(
 pub fn lb_improved(a: Series<'_>, b: Series<'_>, cfg: &DtwConfig) -> f64 {
     let forward = lb_envelope(a, b, cfg);
     let (mut env, mut proj, mut terms) = (Envelope::new(), Vec::new(), Vec::new());
-    let (env, proj, terms) = (&mut env, &mut proj, &mut terms);
-    lb_improved_with(a, b, cfg, forward, env, proj, terms, None, f64::INFINITY)
+    lb_improved_with(a, b, cfg, forward, &mut env, &mut proj, &mut terms)
 }
 
 /// The envelope bound `LB(a, b)` (see the module docs). For repeated use, keep an

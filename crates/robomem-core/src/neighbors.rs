@@ -649,8 +649,6 @@ fn row_neighbors(
                     &mut pair.env,
                     &mut pair.proj,
                     &mut pair.improved,
-                    None,
-                    threshold,
                 )
             };
             if improved > threshold {
