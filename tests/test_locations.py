@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -531,20 +532,7 @@ def test_objects_that_cannot_be_placed_are_counted() -> None:
     tasks = log.by_id()
     placed = task_object(grasp, sightings, buffer, reference="panda_link0", tasks=tasks)
     assert placed is not None and placed["frame"] == "panda_link0"
-    elsewhere = [
-        Sighting(
-            s.object,
-            s.kind,
-            s.time,
-            s.position,
-            s.orientation,
-            "odom",
-            s.designator,
-            s.task,
-            s.source,
-        )
-        for s in sightings.sightings
-    ]
+    elsewhere = [replace(s, frame="odom") for s in sightings.sightings]
     from robomem._skips import SkipCounter
 
     counter = SkipCounter()
@@ -555,20 +543,7 @@ def test_objects_that_cannot_be_placed_are_counted() -> None:
     assert counter.as_dict() == {
         "object's frame not connected to the reference in the motion log": (1, grasp.id)
     }
-    late = [
-        Sighting(
-            s.object,
-            s.kind,
-            s.time + 1e6,
-            s.position,
-            s.orientation,
-            s.frame,
-            s.designator,
-            s.task,
-            s.source,
-        )
-        for s in sightings.sightings
-    ]
+    late = [replace(s, time=s.time + 1e6) for s in sightings.sightings]
     counter = SkipCounter()
     assert (
         task_object(grasp, late, buffer, reference="panda_link0", tasks=tasks, skipped=counter)

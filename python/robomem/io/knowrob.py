@@ -288,12 +288,14 @@ class _Raw:
 
 
 class _ProblemError(Exception):
-    """A record-level problem, before it is raised as RecordError or counted as a skip."""
+    """A record-level problem, before it is raised as RecordError or counted as a skip;
+    ``location`` names the individual it is about, when that is not the record's own."""
 
-    def __init__(self, reason: str, message: str) -> None:
+    def __init__(self, reason: str, message: str, location: str = "") -> None:
         super().__init__(message)
         self.reason = reason
         self.message = message
+        self.location = location
 
 
 def _local(uri: str) -> str:
@@ -469,7 +471,9 @@ def _values(raw: _Raw, name: str) -> list[str]:
 def _single(raw: _Raw, name: str) -> str | None:
     values = _values(raw, name)
     if len(values) > 1:
-        raise _ProblemError(f"repeated {name}", f"expected one {name}, found {len(values)}")
+        raise _ProblemError(
+            f"repeated {name}", f"expected one {name}, found {len(values)}", raw.location
+        )
     return values[0] if values else None
 
 
@@ -477,10 +481,11 @@ def _unique(values: list[str]) -> list[str]:
     return list(dict.fromkeys(values))
 
 
-def _time(raw: _Raw, name: str) -> float:
+def _timepoint(raw: _Raw, name: str) -> float | None:
+    """The time of a ``timepoint_…`` property, or None when it is absent."""
     value = _single(raw, name)
     if value is None:
-        raise _ProblemError(f"missing {name}", f"expected a {name} on this task, found none")
+        return None
     try:
         return parse_timepoint(value)
     except ValueError:
@@ -488,7 +493,15 @@ def _time(raw: _Raw, name: str) -> float:
             "bad timepoint",
             f"{name} {value!r}: expected 'timepoint_<seconds>' such as "
             "'timepoint_1396512489' or 'timepoint_11.604'",
+            raw.location,
         ) from None
+
+
+def _time(raw: _Raw, name: str) -> float:
+    time = _timepoint(raw, name)
+    if time is None:
+        raise _ProblemError(f"missing {name}", f"expected a {name} on this task, found none")
+    return time
 
 
 def _check(raw: _Raw, failure_classes: dict[str, str | None]) -> _Fields:

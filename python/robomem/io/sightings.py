@@ -76,9 +76,11 @@ from robomem._skips import SkipCounter, check_on_error
 from robomem.errors import FormatError, RecordError, SourceNotFoundError, UsageError
 from robomem.io.knowrob import (
     _line,
+    _ProblemError,
     _Raw,
+    _single,
+    _timepoint,
     iter_individuals,
-    parse_timepoint,
     read_properties,
 )
 
@@ -227,14 +229,6 @@ class SightingLog:
 _Individual = _Raw
 
 
-class _ProblemError(Exception):
-    def __init__(self, reason: str, message: str, location: str) -> None:
-        super().__init__(message)
-        self.reason = reason
-        self.message = message
-        self.location = location
-
-
 def read_sightings(
     path: str | Path, *, on_error: str = "raise", tolerance: float = 1e-5
 ) -> SightingLog:
@@ -301,30 +295,6 @@ def _collect(element: etree._Element, ident: str, kept: dict[str, _Individual]) 
             known.props.setdefault(name, []).extend(values)
     elif _KEEP.intersection(props):
         kept[ident] = _Individual(ident, _line(element) or 0, props)
-
-
-def _single(ind: _Individual, name: str) -> str | None:
-    values = ind.values(name)
-    if len(values) > 1:
-        raise _ProblemError(
-            f"repeated {name}", f"expected one {name}, found {len(values)}", ind.location
-        )
-    return values[0] if values else None
-
-
-def _timepoint(ind: _Individual, name: str) -> float | None:
-    value = _single(ind, name)
-    if value is None:
-        return None
-    try:
-        return parse_timepoint(value)
-    except ValueError:
-        raise _ProblemError(
-            "bad timepoint",
-            f"{name} {value!r}: expected 'timepoint_<seconds>' such as "
-            "'timepoint_1396512489' or 'timepoint_11.604'",
-            ind.location,
-        ) from None
 
 
 def _pose(ind: _Individual, tolerance: float) -> tuple[Vector3, Quaternion, str]:
