@@ -141,9 +141,12 @@ def methods() -> dict[str, Callable[[Any], np.ndarray]]:
         "dba (anchored)": lambda g: stereotype(g, "dba", n_jobs=1).positions,
         "dba (plain)": lambda g: stereotype(g, "dba", anchor_ends=False, n_jobs=1).positions,
         "warp": lambda g: stereotype(g, "warp", n_jobs=1).positions,
+        "curve": lambda g: stereotype(g, "curve", n_jobs=1).positions,
         # What tslearn computes: positions alone, no orientations to average.
-        "warp (positions only)": lambda g: (
-            stereotype([positions(m) for m in g], "warp", times=member_times(g), n_jobs=1).positions
+        "curve (positions only)": lambda g: (
+            stereotype(
+                [positions(m) for m in g], "curve", times=member_times(g), n_jobs=1
+            ).positions
         ),
         "tslearn dba": lambda g: tslearn_dba([positions(m) for m in g]),
     }

@@ -302,6 +302,98 @@ def test_warp_starts_and_ends_at_the_members_mean_ends_and_stays_smooth() -> Non
     assert s.params["iterations"] >= 1
 
 
+# --- curve --------------------------------------------------------------------------------
+
+
+def evenly(path: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points evenly spaced along the polyline ``path`` (written out here, not
+    robomem's)."""
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    at = np.linspace(0.0, along[-1], n)
+    return np.column_stack([np.interp(at, along, path[:, c]) for c in range(path.shape[1])])
+
+
+def lingering(seed: int, count: int) -> list[np.ndarray]:
+    """Arcs that start slowly and end slowly (smoothstep timing), each its own bend and
+    number of points, with a little noise."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(count):
+        n = int(rng.integers(25, 45))
+        u = np.linspace(0.0, 1.0, n)
+        s = u * u * (3 - 2 * u)
+        bend = rng.uniform(0.2, 0.4)
+        p = np.column_stack([s, bend * np.sin(np.pi * s), 0.1 * s])
+        out.append(p + 0.003 * rng.standard_normal(p.shape))
+    return out
+
+
+def test_curve_of_identical_evenly_spaced_members_returns_them() -> None:
+    # A helix at constant speed: its points are evenly spaced along its own polyline,
+    # so they are the curve, at distance 0, with their times and orientations.
+    u = np.linspace(0.0, 2.0, 30)
+    p = np.column_stack([np.cos(u), np.sin(u), 0.5 * u])
+    t = np.cumsum(np.r_[0.0, np.linspace(0.1, 0.3, 29)])
+    q = Rotation.from_rotvec(np.outer(u, [0.0, 0.0, 1.0])).as_quat()
+    members = [Trajectory(t + 9 * k, p, q, meta={"task_id": f"h{k}"}) for k in range(3)]
+    s = stereotype(members, "curve")
+    np.testing.assert_allclose(s.positions, p, atol=1e-9)
+    np.testing.assert_allclose(s.times, t, atol=1e-9)
+    assert s.orientations is not None
+    np.testing.assert_allclose(np.abs(np.sum(s.orientations * q, axis=1)), 1.0, atol=1e-12)
+    np.testing.assert_allclose(s.tube_radius, 0.0, atol=1e-9)
+    assert s.params["history"][0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_curve_of_members_on_one_segment_spaces_them_evenly_along_it() -> None:
+    # Every member goes from (0, 0, 0) to (2, 1, 0), lingering at both ends, in its own
+    # number of points: the curve is the segment, 30 points evenly spaced along it.
+    members = []
+    for n in (21, 30, 37):
+        u = np.linspace(0.0, 1.0, n)
+        s = u * u * (3 - 2 * u)
+        members.append(np.column_stack([2 * s, s, np.zeros(n)]))
+    s = stereotype(members, "curve", length=30)
+    segment = np.column_stack([np.linspace(0, 2, 30), np.linspace(0, 1, 30), np.zeros(30)])
+    np.testing.assert_allclose(s.positions, segment, atol=1e-9)
+    assert s.times[0] == 0.0
+    assert s.times[-1] == pytest.approx(np.mean([20, 29, 36]))
+    assert np.all(np.diff(s.times) > 0)
+
+
+def test_curve_is_closer_to_lingering_members_than_union_and_reports_its_distance() -> None:
+    members = lingering(4, 6)
+    curve = stereotype(members, "curve")
+    union = stereotype(members, "union")
+
+    def closeness(average: np.ndarray) -> float:
+        return float(
+            np.mean([np.sqrt(naive_dtw_cost(evenly(average, len(m)), m)) for m in members])
+        )
+
+    assert closeness(curve.positions) < 0.9 * closeness(union.positions)
+    # Its objective is the mean DTW distance of its points to the members, the lowest of
+    # the rounds (no point was merged here, so the points are the curve's).
+    assert curve.params["merged"] == 0
+    mean_distance = np.mean([np.sqrt(naive_dtw_cost(curve.positions, m)) for m in members])
+    assert min(curve.params["history"]) == pytest.approx(mean_distance, rel=1e-12)
+    assert curve.params["iterations"] >= 1
+
+
+def test_curve_starts_and_ends_at_the_members_mean_ends_within_their_mean_path() -> None:
+    members = lingering(5, 7) + walks(9, 3, d=3)
+    s = stereotype(members, "curve")
+    np.testing.assert_allclose(s.start, np.mean([m[0] for m in members], axis=0), atol=1e-12)
+    np.testing.assert_allclose(s.end, np.mean([m[-1] for m in members], axis=0), atol=1e-12)
+
+    def length(p: np.ndarray) -> float:
+        return float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+
+    assert length(s.positions) <= np.mean([length(m) for m in members]) + 1e-9
+    assert s.params["length"] == "mean"
+    assert s.params["n_points"] == round(np.mean([len(m) for m in members]))
+
+
 # --- the default ---------------------------------------------------------------------------
 
 
@@ -404,6 +496,8 @@ def test_simplify_a_stereotype_keeps_its_spread_aligned() -> None:
         ({"max_iter": -1}, "max_iter"),
         ({"method": "dba", "length": 0}, "length"),
         ({"method": "dba", "length": "median"}, "length must be"),
+        ({"method": "curve", "length": 1}, "at least 2 points"),
+        ({"method": "curve", "length": "medoid"}, "length must be 'mean'"),
         ({"times": [[0.0, 1.0]]}, "times has 1 entries"),
         ({"times": [[0.0, 0.0], [0.0, 1.0]]}, "strictly increasing"),
     ],

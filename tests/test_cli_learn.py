@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from robomem.average import DEFAULT_METHOD
 from robomem.cli import app
 from robomem.io.store import read_episodes, write_episodes
 from robomem.kb import MotionKB, learn
@@ -89,7 +90,7 @@ def test_learn_then_recall_on_the_bundled_episodes(episodes: Path, tmp_path: Pat
                 "panda_link0",
                 "",
             )
-            assert m.stereotype.method == "warp" and m.stereotype.success_rate == 1.0
+            assert m.stereotype.method == DEFAULT_METHOD and m.stereotype.success_rate == 1.0
             assert m.sources and all(s.startswith(str(SIM)) for s in m.sources)
             assert m.stereotype.orientations is not None
             members += len(m.stereotype.member_ids)

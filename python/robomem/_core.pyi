@@ -12,6 +12,7 @@ __all__ = [
     "__version__",
     "cdist_dtw",
     "cdist_dtw_scalar",
+    "curve",
     "dba",
     "dtw_distance",
     "dtw_lower_bounds",
@@ -165,6 +166,26 @@ def dba(
     n_jobs: int = 0,
 ) -> tuple[
     npt.NDArray[np.float64], npt.NDArray[np.float64], int, bool, list[npt.NDArray[np.int64]]
+]: ...
+def curve(
+    members: list[npt.NDArray[np.float64]],
+    init: npt.NDArray[np.float64],
+    *,
+    weights: npt.NDArray[np.float64] | list[float] | None = None,
+    band: int | None = None,
+    dim_weights: list[float] | None = None,
+    max_iter: int = 8,
+    tol: float = 3e-3,
+    step: float = 0.1,
+    membrane_tries: int = 12,
+    n_jobs: int = 0,
+) -> tuple[
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    npt.NDArray[np.float64],
+    int,
+    bool,
+    list[npt.NDArray[np.int64]],
 ]: ...
 
 # --- Serial-chain kinematics (crates/robomem-py/src/kinematics.rs) ---

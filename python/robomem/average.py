@@ -2,7 +2,7 @@
 
 A cluster of similar motions (say the GRASPs of one cluster of
 :class:`~robomem.cluster.TrajectoryDBSCAN`) becomes something a robot can follow once it
-is averaged into one motion, its *stereotype*. :func:`stereotype` does it three ways:
+is averaged into one motion, its *stereotype*. :func:`stereotype` does it five ways:
 
 ``"union"`` (the seed's method)
     Every member's times are taken relative to its own start; the stereotype's times
@@ -45,6 +45,22 @@ core)
     common clock's times: a non-linear ``"stretch"`` chosen by DTW. Every member is
     interpolated along its own path, so the average is as smooth as the members are;
     it starts and ends at the members' mean start and end.
+``"curve"`` (the DTW curve; the rounds are in the Rust core)
+    The polyline whose ``length`` points, spaced evenly along it, are closest to the
+    members: it minimises the weighted mean DTW distance from those points to the
+    members, so it judges the path a stereotype traces and not how its points are
+    spread along it (members sampled in time crowd their points where the robot moves
+    slowly). From the ``"stretch"`` average, each round aligns every member to the
+    evenly spaced points by DTW and, with those alignments fixed, solves a least
+    squares for the polyline's vertices, each member weighted by the inverse of its
+    distance (Weiszfeld's iteration: the sum of distances decreases, not of their
+    squares), the first and last vertices held at the members' mean start and end. A
+    round is damped towards the previous vertices, and kept no longer than the
+    members' mean path: the distance alone would reward zig-zags, which put more
+    evenly spaced points where the members linger. The rounds stop when one does not
+    lower the lowest distance so far by ``tol``; the best curve is returned. Its times
+    are the members' mean times aligned to each point (from 0 to their mean duration),
+    its orientations, spread and tube as DBA's.
 
 Which is the default was decided by the evaluation in ``benches/bench_average.py``
 (``docs/benchmarks.md``): see :data:`DEFAULT_METHOD`.
@@ -76,6 +92,7 @@ from robomem import _core
 from robomem._json import plain_json
 from robomem.errors import UsageError
 from robomem.model import Trajectory
+from robomem.preprocess import resample_arc_length
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -88,12 +105,12 @@ __all__ = [
 ]
 
 FloatArray = npt.NDArray[np.float64]
-Method: TypeAlias = Literal["union", "stretch", "dba", "warp"]
+Method: TypeAlias = Literal["union", "stretch", "dba", "warp", "curve"]
 Member: TypeAlias = "Trajectory | npt.ArrayLike"
 """A member: a :class:`~robomem.model.Trajectory`, or an array ``(n_points, d)``."""
 
-DEFAULT_METHOD: Method = "warp"
-"""The method :func:`stereotype` uses unless told otherwise: ``"warp"``.
+DEFAULT_METHOD: Method = "curve"
+"""The method :func:`stereotype` uses unless told otherwise: ``"curve"``.
 
 Chosen by ``benches/bench_average.py`` (figures in ``docs/benchmarks.md``): of the
 methods here it was the closest to its members on the simulated GRASPs (4.9 % closer
@@ -104,7 +121,10 @@ as smooth as its members' (a DBA barycenter traced paths 2–4× longer than its
 on the simulated GRASPs, a jagged motion no robot should follow).
 """
 
-_METHODS = ("union", "stretch", "dba", "warp")
+_METHODS = ("union", "stretch", "dba", "warp", "curve")
+# (max_iter, tol): for "dba" and "warp", then for "curve" (whose rounds cost an alignment
+# each and settle within a few; see robomem_core::curve).
+_ROUNDS = ((30, 1e-5), (8, 3e-3))
 _STRETCH = ("longest", "shortest", "mean")
 _SUCCESS = "succeeded"
 
@@ -632,17 +652,15 @@ def _stretched(times: list[FloatArray], to: str) -> list[FloatArray]:
     return [t * (target / d) if d > 0 else t for t, d in zip(times, durations, strict=True)]
 
 
-def _union(
-    m: _Members, times: list[FloatArray], coverage: float
-) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, FloatArray]:
+def _union_points(m: _Members, times: list[FloatArray]) -> tuple[FloatArray, FloatArray]:
+    """The union of ``times`` (merged within a nanosecond, see :func:`stereotype`) and
+    every member at each of those times ``(n, k, d)``, holding its ends."""
     grid = np.unique(np.concatenate(times))
     # Times equal but for rounding (members' stamps made relative to their starts) are
     # one time: a spacing below a nanosecond in a motion of seconds is noise.
     if grid.size > 1:
         close = np.diff(grid) <= 1e-9 * max(1.0, float(np.abs(grid).max()))
         grid = grid[np.concatenate([[True], ~close])]
-    w = m.weights
-    # (n, k, d): each member at every time of the union; np.interp holds the end points.
     points = np.stack(
         [
             np.column_stack([np.interp(grid, t, p[:, c]) for c in range(p.shape[1])])
@@ -650,6 +668,14 @@ def _union(
         ],
         axis=1,
     )
+    return grid, points
+
+
+def _union(
+    m: _Members, times: list[FloatArray], coverage: float
+) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, FloatArray]:
+    grid, points = _union_points(m, times)
+    w = m.weights
     mean = np.einsum("k,nkd->nd", w / w.sum(), points)
     quats = None
     if m.orientations is not None:
@@ -687,6 +713,80 @@ def _medoid(m: _Members, band: int | None, dim_weights: Sequence[float] | None, 
     return int(np.argmin(costs @ m.weights))
 
 
+def _cells(
+    m: _Members, paths: Sequence[npt.NDArray[np.int64]]
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.intp]]:
+    """The cells of all members' DTW ``paths`` at once: the average's point, the
+    member's point as a row of the members' points stacked in order, and the member."""
+    offsets = np.cumsum([0] + [p.shape[0] for p in m.positions[:-1]])
+    rows = np.concatenate([p[:, 0] for p in paths])
+    cols = np.concatenate([p[:, 1] + o for p, o in zip(paths, offsets, strict=True)])
+    owner = np.repeat(np.arange(len(paths)), [p.shape[0] for p in paths])
+    return rows, cols, owner
+
+
+def _aligned(
+    m: _Members, paths: Sequence[npt.NDArray[np.int64]], n: int, *, points: bool, orientations: bool
+) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    """Per point of an average of ``n`` points and per member: the mean of the member's
+    points (if ``points``; else an empty array), times and orientations (if
+    ``orientations`` and the members have them) that its DTW ``paths`` align to it."""
+    k_members, d = len(m.positions), m.positions[0].shape[1]
+    rows, cols, owner = _cells(m, paths)
+    at = rows * k_members + owner
+    counts = np.bincount(at, minlength=n * k_members).astype(np.float64)
+
+    def mean_of(values: FloatArray) -> FloatArray:
+        """Per (point, member) the mean of ``values`` (cells, c) over its cells."""
+        c = values.shape[1]
+        flat = (at[:, np.newaxis] * c + np.arange(c)).ravel()
+        sums = np.bincount(flat, values.ravel(), n * k_members * c).reshape(n, k_members, c)
+        return np.asarray(sums / counts.reshape(n, k_members, 1), dtype=np.float64)
+
+    t_al = mean_of(np.concatenate(m.times)[cols, np.newaxis])[:, :, 0]
+    out = mean_of(np.concatenate(m.positions)[cols]) if points else np.empty((0, k_members, d))
+    q_al = None
+    if orientations and m.orientations is not None:
+        # The member's orientations aligned to each point: a few neighbours, so the
+        # normalised sum of the sign-aligned quaternions (their chordal mean).
+        q = np.concatenate([_consistent_signs(q) for q in m.orientations])[cols]
+        q_al = mean_of(q)
+        q_al /= np.linalg.norm(q_al, axis=2, keepdims=True)
+    return out, t_al, q_al
+
+
+def _first_of_equal_times(times: FloatArray) -> npt.NDArray[np.bool_]:
+    """Which points to keep of a non-decreasing ``times``: the first of each run of equal
+    times, except that a run ending the motion keeps its last, so that the end stays."""
+    keep = np.concatenate([[True], np.diff(times) > 0])
+    if times.size > 1 and not keep[-1]:
+        last_kept = np.flatnonzero(keep)[-1]
+        keep[last_kept] = last_kept == 0
+        keep[-1] = True
+    return keep
+
+
+def _length(m: _Members, length: int | str, medoid: int | None) -> int:
+    """The number of points ``length`` asks for (``medoid``: the medoid's index, for
+    ``"medoid"``)."""
+    lengths = np.array([p.shape[0] for p in m.positions])
+    if isinstance(length, str):
+        if length == "medoid" and medoid is not None:
+            return int(lengths[medoid])
+        if length == "mean":
+            return round(float(np.average(lengths, weights=m.weights)))
+        if length == "longest":
+            return int(lengths.max())
+        raise UsageError(
+            f"length must be 'medoid', 'mean', 'longest' or a number, not {length!r}"
+            if medoid is not None
+            else f"length must be 'mean', 'longest' or a number, not {length!r}"
+        )
+    if isinstance(length, bool) or not isinstance(length, int | np.integer) or length < 1:
+        raise UsageError(f"length must be a positive integer, not {length!r}")
+    return int(length)
+
+
 def _dba(
     m: _Members,
     *,
@@ -702,22 +802,7 @@ def _dba(
 ) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, FloatArray, dict[str, Any]]:
     w = m.weights
     medoid = _medoid(m, band, dim_weights, n_jobs)
-    lengths = np.array([p.shape[0] for p in m.positions])
-    if isinstance(length, str):
-        if length == "medoid":
-            n = int(lengths[medoid])
-        elif length == "mean":
-            n = round(float(np.average(lengths, weights=w)))
-        elif length == "longest":
-            n = int(lengths.max())
-        else:
-            raise UsageError(
-                f"length must be 'medoid', 'mean', 'longest' or a number, not {length!r}"
-            )
-    else:
-        if isinstance(length, bool) or not isinstance(length, int | np.integer) or length < 1:
-            raise UsageError(f"length must be a positive integer, not {length!r}")
-        n = int(length)
+    n = _length(m, length, medoid)
     init = np.ascontiguousarray(_resample_index(m.positions[medoid], n))
     wn = w / w.sum()
     anchors: dict[str, list[float] | None] = {"anchor_start": None, "anchor_end": None}
@@ -736,25 +821,7 @@ def _dba(
         n_jobs=n_jobs,
         **anchors,
     )
-    d = bary.shape[1]
-    # Per member and barycenter point: the mean of its aligned points and times.
-    points = np.empty((n, len(m.positions), d))
-    t_al = np.empty((n, len(m.positions)))
-    q_al = None if m.orientations is None or warp else np.empty((n, len(m.positions), 4))
-    for k, path in enumerate(paths):
-        rows, cols = path[:, 0], path[:, 1]
-        counts = np.bincount(rows, minlength=n).astype(np.float64)
-        t_al[:, k] = np.bincount(rows, m.times[k][cols], minlength=n) / counts
-        if warp:
-            continue  # "warp" needs the clocks alone
-        for c in range(d):
-            points[:, k, c] = np.bincount(rows, m.positions[k][cols, c], minlength=n) / counts
-        if q_al is not None and m.orientations is not None:
-            # The member's orientations aligned to each point: a few neighbours, so the
-            # normalised sum of the sign-aligned quaternions (their chordal mean).
-            q = _consistent_signs(m.orientations[k])[cols]
-            sums = np.stack([np.bincount(rows, q[:, c], minlength=n) for c in range(4)], axis=1)
-            q_al[:, k] = sums / np.linalg.norm(sums, axis=1, keepdims=True)
+    points, t_al, q_al = _aligned(m, paths, n, points=not warp, orientations=not warp)
     times = t_al @ wn
     info = {
         "iterations": int(iterations),
@@ -767,13 +834,8 @@ def _dba(
         return (*_warped(m, t_al, coverage), info)
     quats = None if q_al is None else _consistent_signs(quaternion_mean(q_al, w))
     std, radius = _spread(bary, points, w, coverage)
-    # Points at one time are the same member points aligned twice: merge them, keeping
-    # the first (the last if the run ends the motion, so that its end stays).
-    keep = np.concatenate([[True], np.diff(times) > 0])
-    if n > 1 and not keep[-1]:
-        last_kept = np.flatnonzero(keep)[-1]
-        keep[last_kept] = last_kept == 0
-        keep[-1] = True
+    # Points at one time are the same member points aligned twice: merge them.
+    keep = _first_of_equal_times(times)
     info["merged"] = int(n - keep.sum())
     return (
         times[keep],
@@ -848,6 +910,64 @@ def _warped(
     return grid - grid[0], mean, quats, std, radius
 
 
+def _curve(
+    m: _Members,
+    *,
+    length: int | str,
+    max_iter: int,
+    tol: float,
+    band: int | None,
+    dim_weights: Sequence[float] | None,
+    coverage: float,
+    n_jobs: int,
+) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, FloatArray, dict[str, Any]]:
+    """The polyline whose evenly spaced points are closest to the members by DTW (see
+    :func:`stereotype`, method ``"curve"``; the rounds are ``robomem_core::curve``)."""
+    w = m.weights
+    wn = w / w.sum()
+    n = _length(m, length, None)
+    if n < 2:
+        raise UsageError(f'"curve" needs a length of at least 2 points, not {n}')
+    # From the seed's stretched average, n points evenly spaced along it, its ends at
+    # the members' mean start and end.
+    _, stretched = _union_points(m, _stretched(m.times, "longest"))
+    init = resample_arc_length([np.einsum("k,nkd->nd", wn, stretched)], n)[0]
+    init[0] = wn @ np.stack([p[0] for p in m.positions])
+    init[-1] = wn @ np.stack([p[-1] for p in m.positions])
+    points, _, history, iterations, converged, paths = _core.curve(
+        m.positions,
+        np.ascontiguousarray(init),
+        weights=w,
+        band=band,
+        dim_weights=None if dim_weights is None else [float(x) for x in dim_weights],
+        max_iter=max_iter,
+        tol=tol,
+        n_jobs=n_jobs,
+    )
+    spread, t_al, q_al = _aligned(m, paths, n, points=True, orientations=True)
+    # Each member's clock from its start to its end; the curve's is their mean.
+    t_al[0], t_al[-1] = 0.0, np.array([float(t[-1]) for t in m.times])
+    times = np.maximum.accumulate(t_al @ wn)
+    quats = None if q_al is None else _consistent_signs(quaternion_mean(q_al, w))
+    std, radius = _spread(points, spread, w, coverage)
+    keep = _first_of_equal_times(times)
+    info = {
+        "iterations": int(iterations),
+        "converged": bool(converged),
+        "history": [float(v) for v in history],
+        "n_points": n,
+        "merged": int(n - keep.sum()),
+    }
+    return (
+        times[keep],
+        points[keep],
+        None if quats is None else quats[keep],
+        std[keep],
+        radius[keep],
+        info,
+    )
+
+
 def stereotype(
     members: Sequence[Member],
     method: Method = DEFAULT_METHOD,
@@ -855,9 +975,9 @@ def stereotype(
     times: Sequence[npt.ArrayLike] | None = None,
     weights: npt.ArrayLike | None = None,
     stretch_to: Literal["longest", "shortest", "mean"] = "longest",
-    length: int | Literal["medoid", "mean", "longest"] = "medoid",
-    max_iter: int = 30,
-    tol: float = 1e-5,
+    length: int | Literal["medoid", "mean", "longest"] | None = None,
+    max_iter: int | None = None,
+    tol: float | None = None,
     sakoe_chiba_radius: int | None = None,
     dim_weights: Sequence[float] | None = None,
     anchor_ends: bool = True,
@@ -870,7 +990,7 @@ def stereotype(
     ----------
     members : sequence of Trajectory or array_like of shape (n_points_i, d)
         The motions to average (a cluster). Arrays take their times from ``times``.
-    method : {"union", "stretch", "dba", "warp"}
+    method : {"union", "stretch", "dba", "warp", "curve"}
         See the module docstring; the default is :data:`DEFAULT_METHOD`.
     times : sequence of array_like, optional
         For array members: each member's times (strictly increasing); by default the
@@ -879,14 +999,17 @@ def stereotype(
         Member weights (``≥ 0``, not all 0); by default all 1.
     stretch_to : {"longest", "shortest", "mean"}
         ``"stretch"`` only: the duration every member is scaled to.
-    length : int or {"medoid", "mean", "longest"}
-        ``"dba"`` and ``"warp"``: the number of points of the barycenter (before
-        merging points of equal time).
-    max_iter, tol : int, float
-        ``"dba"`` and ``"warp"``: at most ``max_iter`` rounds, stopping once the
-        objective improves by at most ``tol`` relative.
+    length : int or {"medoid", "mean", "longest"}, optional
+        ``"dba"``, ``"warp"`` and ``"curve"``: the number of points of the barycenter
+        or curve (before merging points of equal time); by default ``"medoid"`` for
+        ``"dba"`` and ``"warp"``, ``"mean"`` for ``"curve"`` (which has no medoid).
+    max_iter, tol : int, float, optional
+        ``"dba"``, ``"warp"`` and ``"curve"``: at most ``max_iter`` rounds, stopping
+        once the objective improves by at most ``tol`` relative (``"curve"``: improves
+        on its lowest so far). By default 30 and ``1e-5``, for ``"curve"`` 8 and
+        ``3e-3``.
     sakoe_chiba_radius, dim_weights : int or None, sequence of float or None
-        ``"dba"`` and ``"warp"``: the DTW Sakoe-Chiba radius and per-dimension weights
+        ``"dba"``, ``"warp"`` and ``"curve"``: the DTW Sakoe-Chiba radius and per-dimension weights
         of the alignments (see :func:`robomem.metrics.dtw`).
     anchor_ends : bool
         ``"dba"`` and ``"warp"``: hold the barycenter's first and last points at the
@@ -895,8 +1018,8 @@ def stereotype(
     coverage : float
         In ``(0, 1]``: the fraction of the members ``tube_radius`` covers.
     n_jobs : int, optional
-        Threads for DBA's alignments (``None`` for one per core), ``"dba"`` and
-        ``"warp"``.
+        Threads for the alignments of ``"dba"``, ``"warp"`` and ``"curve"`` (``None``
+        for one per core).
 
     Returns
     -------
@@ -924,6 +1047,8 @@ def stereotype(
         raise UsageError(f"stretch_to must be one of {', '.join(_STRETCH)}, not {stretch_to!r}")
     if not (0.0 < coverage <= 1.0):
         raise UsageError(f"coverage must be in (0, 1], not {coverage!r}")
+    max_iter = _ROUNDS[method == "curve"][0] if max_iter is None else max_iter
+    tol = _ROUNDS[method == "curve"][1] if tol is None else tol
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 0:
         raise UsageError(f"max_iter must be an integer >= 0, not {max_iter!r}")
     if not (np.isfinite(tol) and tol >= 0):
@@ -936,7 +1061,7 @@ def stereotype(
             raise UsageError(f"n_jobs must be >= 1 or None, not {n_jobs!r}")
         t, pos, quats, std, radius, info = _dba(
             m,
-            length=length,
+            length="medoid" if length is None else length,
             max_iter=max_iter,
             tol=tol,
             band=sakoe_chiba_radius,
@@ -947,12 +1072,34 @@ def stereotype(
             warp=method == "warp",
         )
         params.update(
-            length=length,
+            length="medoid" if length is None else length,
             max_iter=max_iter,
             tol=tol,
             sakoe_chiba_radius=sakoe_chiba_radius,
             dim_weights=None if dim_weights is None else list(dim_weights),
             anchor_ends=anchor_ends,
+            **info,
+        )
+    elif method == "curve":
+        threads = 0 if n_jobs is None else int(n_jobs)
+        if threads < 0:
+            raise UsageError(f"n_jobs must be >= 1 or None, not {n_jobs!r}")
+        t, pos, quats, std, radius, info = _curve(
+            m,
+            length="mean" if length is None else length,
+            max_iter=max_iter,
+            tol=tol,
+            band=sakoe_chiba_radius,
+            dim_weights=dim_weights,
+            coverage=coverage,
+            n_jobs=threads,
+        )
+        params.update(
+            length="mean" if length is None else length,
+            max_iter=max_iter,
+            tol=tol,
+            sakoe_chiba_radius=sakoe_chiba_radius,
+            dim_weights=None if dim_weights is None else list(dim_weights),
             **info,
         )
     else:

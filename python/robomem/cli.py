@@ -25,6 +25,7 @@ from rich.table import Table
 
 from robomem._core import TransformBuffer
 from robomem._skips import SkipCounter, describe_skips
+from robomem.average import DEFAULT_METHOD
 from robomem.errors import RobomemError, SourceNotFoundError, UsageError
 from robomem.extract import extract_trajectories, sample_stamps, sample_stamps_ns
 from robomem.io.knowrob import read_tasks
@@ -539,6 +540,10 @@ class MethodChoice(StrEnum):
     stretch = "stretch"
     dba = "dba"
     warp = "warp"
+    curve = "curve"
+
+
+_DEFAULT_METHOD = MethodChoice(DEFAULT_METHOD)
 
 
 class ClustererChoice(StrEnum):
@@ -571,7 +576,7 @@ def learn_command(
     ] = None,
     robot: Annotated[str, typer.Option(help="The robot to store the motions under.")] = "",
     method: Annotated[MethodChoice, typer.Option(help="How a cluster is averaged.")] = (
-        MethodChoice.warp
+        _DEFAULT_METHOD
     ),
     clusterer: Annotated[ClustererChoice, typer.Option(help="How a group is clustered.")] = (
         ClustererChoice.hdbscan

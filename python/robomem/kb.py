@@ -1509,7 +1509,7 @@ def learn(
     frame: str | None = None,
     reference: str | None = None,
     robot: str = "",
-    method: Literal["union", "stretch", "dba", "warp"] = "warp",
+    method: Literal["union", "stretch", "dba", "warp", "curve"] | None = None,
     clusterer: Clusterer = "hdbscan",
     min_cluster_size: int = 3,
     outcome: OutcomeFilter = "succeeded",
@@ -1526,7 +1526,8 @@ def learn(
     label-free default of ``docs/benchmarks.md``; ``"dbscan"``:
     :class:`~robomem.cluster.TrajectoryDBSCAN` at :func:`~robomem.cluster.suggest_eps`
     with ``min_samples = min_cluster_size``); noise is not averaged. Each cluster is
-    averaged (:func:`robomem.average.stereotype` with ``method``) and stored in its own
+    averaged (:func:`robomem.average.stereotype` with ``method``, by default
+    :data:`robomem.average.DEFAULT_METHOD`) and stored in its own
     transaction, with the members' ``meta["sources"]`` as its sources. Callbacks (for
     progress): ``on_groups(number of groups)`` once the episodes are read,
     ``on_stored(motion, cluster label, member count)`` after each commit, and
@@ -1547,7 +1548,7 @@ def learn(
         Per group: episodes, clusters, noise, the stored ids; the episodes left out by
         reason.
     """
-    from robomem.average import stereotype
+    from robomem.average import DEFAULT_METHOD, stereotype
 
     check_clustering(clusterer, min_cluster_size)
     if outcome not in ("succeeded", "failed", "any"):
@@ -1577,7 +1578,7 @@ def learn(
             stored = []
             for label in clusters:
                 chosen = [m for m, k in zip(members, labels, strict=True) if k == label]
-                st = stereotype(chosen, method)
+                st = stereotype(chosen, DEFAULT_METHOD if method is None else method)
                 sources: dict[str, None] = {}
                 for m in chosen:
                     for s in m.meta.get("sources", ()) or ():

@@ -139,6 +139,30 @@ fn alignment(path: Vec<(usize, usize)>, cost: f64, len: usize, x: Series<'_>) ->
     }
 }
 
+/// Every member's DTW path to `b` and its raw cost, in member order: a few members per
+/// task, as many as [`dtw_paths`] sweeps together; on the caller's thread without a
+/// `pool` (handing every round of a small alignment to a pool costs more than it saves).
+pub(crate) fn align_members(
+    members: &[Series<'_>],
+    b: Series<'_>,
+    cfg: &DtwConfig,
+    pool: Option<&rayon::ThreadPool>,
+) -> Vec<(Vec<(usize, usize)>, f64)> {
+    let group = Isa::detect().lanes();
+    match pool {
+        None => members
+            .chunks(group)
+            .flat_map(|chunk| dtw_paths(b, chunk, cfg))
+            .collect(),
+        Some(pool) => pool.install(|| {
+            members
+                .par_chunks(group)
+                .flat_map_iter(|chunk| dtw_paths(b, chunk, cfg))
+                .collect()
+        }),
+    }
+}
+
 fn check_point(values: &[f64], dim: usize, what: &str) -> Result<()> {
     if values.len() != dim {
         return Err(Error::InvalidArgument(format!(
@@ -167,7 +191,7 @@ fn check_finite(s: Series<'_>, what: &str) -> Result<()> {
 }
 
 /// Checks everything [`dba`] is given; returns the member weights.
-fn check(
+pub(crate) fn check(
     members: &[Series<'_>],
     weights: Option<&[f64]>,
     init: Series<'_>,
@@ -287,30 +311,13 @@ pub fn dba(
         (p == 0 && opts.anchor_start.is_some()) || (p == len - 1 && opts.anchor_end.is_some())
     };
 
-    // Members per task: as many as `dtw_paths` sweeps together.
-    let group = Isa::detect().lanes();
     let align_all = |b: &[f64]| -> (Vec<Alignment>, f64) {
-        let bs = Series::new(b, d);
-        let chunk_alignments = |chunk: &[Series<'_>]| -> Vec<Alignment> {
-            let found = dtw_paths(bs, chunk, cfg);
-            found
-                .into_iter()
-                .zip(chunk)
-                .map(|((path, cost), &x)| alignment(path, cost, len, x))
-                .collect()
-        };
-        // A few members per task: they share one sweep (see `dtw_paths`). One thread
-        // works on the caller's: handing every round to a pool costs more than small
-        // alignments do.
-        let aligned: Vec<Alignment> = match &pool {
-            None => members.chunks(group).flat_map(chunk_alignments).collect(),
-            Some(pool) => pool.install(|| {
-                members
-                    .par_chunks(group)
-                    .flat_map_iter(chunk_alignments)
-                    .collect()
-            }),
-        };
+        let found = align_members(members, Series::new(b, d), cfg, pool.as_ref());
+        let aligned: Vec<Alignment> = found
+            .into_iter()
+            .zip(members)
+            .map(|((path, cost), &x)| alignment(path, cost, len, x))
+            .collect();
         let mut objective = 0.0;
         for (a, &wk) in aligned.iter().zip(&w) {
             if wk != 0.0 {

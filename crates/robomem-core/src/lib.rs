@@ -10,6 +10,7 @@
 
 pub mod bounds;
 pub mod cdist;
+pub mod curve;
 pub mod dba;
 pub mod dtw;
 pub mod dtw_lanes;
