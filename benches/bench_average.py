@@ -9,7 +9,8 @@ Groups of members:
   ``../shared/data/motion``, grouped by class label (times are the sample index).
 
 For each group and each method (the seed's ``union``, ``stretch``, anchored DBA, plain
-DBA, and tslearn's ``dtw_barycenter_averaging`` with its defaults, in the same run):
+DBA, ``warp``, ``curve``, and tslearn's ``dtw_barycenter_averaging`` with its defaults,
+in the same run):
 
 - *closeness*: the mean DTW distance from the stereotype to its members, the
   stereotype first resampled by arc length to each member's number of points (so that
@@ -234,7 +235,10 @@ def main(argv: list[str] | None = None) -> int:
     import tslearn
 
     info = machine()
-    print("bench_average: stereotypes by union, stretch, DBA; tslearn's DBA in the same run")
+    print(
+        "bench_average: stereotypes by union, stretch, DBA, warp, curve; tslearn's DBA in the "
+        "same run"
+    )
     print(
         f"machine: {info.get('Model name', '?')}, {info.get('CPU(s)', '?')} CPUs; "
         f"tslearn {tslearn.__version__}; one core: {pinning}; default method {DEFAULT_METHOD}"

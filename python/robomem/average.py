@@ -113,12 +113,14 @@ DEFAULT_METHOD: Method = "curve"
 """The method :func:`stereotype` uses unless told otherwise: ``"curve"``.
 
 Chosen by ``benches/bench_average.py`` (figures in ``docs/benchmarks.md``): of the
-methods here it was the closest to its members on the simulated GRASPs (4.9 % closer
-than ``"union"``, where DBA's barycenter was 6.5 % farther and tslearn's 7.9 % farther),
-within 0.3 % of the best on ArticularyWordRecognition and LIBRAS, and it starts and
-ends exactly where ``"union"`` does, at the members' mean start and end. Its path is
-as smooth as its members' (a DBA barycenter traced paths 2–4× longer than its members'
-on the simulated GRASPs, a jagged motion no robot should follow).
+methods here it was the closest to its members everywhere, by the mean DTW distance
+after arc-length resampling: 11.0 % closer than ``"union"`` on the simulated GRASPs
+(``"warp"`` 6.2 %, DBA and tslearn's DBA 4–5 % farther than ``"union"``), 5.8 % on
+ArticularyWordRecognition and 8.7 % on LIBRAS (tslearn's DBA 5.0 % and 5.7 %), at
+12–23× tslearn's speed. It starts and ends exactly where ``"union"`` does, at the
+members' mean start and end, and its path is no longer than its members' mean path (a
+DBA barycenter traced paths 3× longer than its members' on the simulated GRASPs, a
+jagged motion no robot should follow).
 """
 
 _METHODS = ("union", "stretch", "dba", "warp", "curve")

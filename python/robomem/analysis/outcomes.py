@@ -1150,7 +1150,7 @@ def motion_outcomes(
     min_reach: float = MIN_REACH,
     clusterer: Clusterer = "hdbscan",
     min_cluster_size: int = 3,
-    method: Literal["union", "stretch", "dba", "warp"] = "warp",
+    method: Literal["union", "stretch", "dba", "warp", "curve"] = "warp",
     confidence: float = 0.95,
     shape: Shape | None = None,
     orientation_scale: float = ORIENTATION_SCALE,
@@ -1172,8 +1172,10 @@ def motion_outcomes(
         As :func:`robomem.kb.learn`.
     min_cluster_size : int
         At least 2; fewer episodes than this are not clustered.
-    method : {"union", "stretch", "dba", "warp"}
-        How clusters are averaged (:func:`robomem.average.stereotype`).
+    method : {"union", "stretch", "dba", "warp", "curve"}
+        How clusters are averaged (:func:`robomem.average.stereotype`). By default
+        ``"warp"``, the method the figures of ``docs/benchmarks.md`` for this analysis
+        were measured with (the library's default is now ``"curve"``).
     confidence : float
         Of the Wilson intervals.
     shape : {"pose", "positions"}, optional
