@@ -361,6 +361,28 @@ def test_curve_of_members_on_one_segment_spaces_them_evenly_along_it() -> None:
     assert np.all(np.diff(s.times) > 0)
 
 
+def test_curve_times_follow_the_members_progress() -> None:
+    # One segment at constant speed, traversed in 2 s and in 4 s: halfway along its path
+    # the curve is where the members are, on average, halfway along theirs, at 1.5 s.
+    u = np.linspace(0.0, 1.0, 41)
+    p = np.column_stack([u, 2 * u, -u])
+    members = [Trajectory(np.linspace(0, 2, 41), p), Trajectory(np.linspace(0, 4, 41), p)]
+    s = stereotype(members, "curve", length=21)
+    np.testing.assert_allclose(s.times, np.linspace(0.0, 3.0, 21), atol=1e-9)
+    # Members that linger at their ends: the curve moves no faster than they do.
+    lingerers = lingering(6, 5)
+    times = [np.linspace(0.0, 4.0 + k, len(m)) for k, m in enumerate(lingerers)]
+    c = stereotype(lingerers, "curve", times=times)
+
+    def top_speed(t: np.ndarray, x: np.ndarray) -> float:
+        return float(np.max(np.linalg.norm(np.diff(x, axis=0), axis=1) / np.diff(t)))
+
+    assert top_speed(c.times, c.positions) <= max(
+        top_speed(t, m) for t, m in zip(times, lingerers, strict=True)
+    )
+    assert c.times[-1] == pytest.approx(np.mean([t[-1] for t in times]))
+
+
 def test_curve_is_closer_to_lingering_members_than_union_and_reports_its_distance() -> None:
     members = lingering(4, 6)
     curve = stereotype(members, "curve")

@@ -59,8 +59,9 @@ core)
     members' mean path: the distance alone would reward zig-zags, which put more
     evenly spaced points where the members linger. The rounds stop when one does not
     lower the lowest distance so far by ``tol``; the best curve is returned. Its times
-    are the members' mean times aligned to each point (from 0 to their mean duration),
-    its orientations, spread and tube as DBA's.
+    follow the members' progress: at a fraction of its path, the members' mean time of
+    reaching that fraction of theirs (from 0 to their mean duration, at speeds like
+    theirs). Its orientations, spread and tube come from its final alignment, as DBA's.
 
 Which is the default was decided by the evaluation in ``benches/bench_average.py``
 (``docs/benchmarks.md``): see :data:`DEFAULT_METHOD`.
@@ -92,7 +93,7 @@ from robomem import _core
 from robomem._json import plain_json
 from robomem.errors import UsageError
 from robomem.model import Trajectory
-from robomem.preprocess import resample_arc_length
+from robomem.preprocess import progress, resample_arc_length
 
 __all__ = [
     "DEFAULT_METHOD",
@@ -912,6 +913,25 @@ def _warped(
     return grid - grid[0], mean, quats, std, radius
 
 
+def _progress_times(m: _Members, points: FloatArray) -> FloatArray:
+    """``"curve"``'s times: at the fraction ``σ`` of its path, the members' weighted mean
+    time of reaching the fraction ``σ`` of theirs (a member that stands still over a
+    stretch of its path counts the middle of that stay; the first stay its start, the
+    last its end)."""
+    wn = m.weights / m.weights.sum()
+    at = progress(points)
+    times = np.zeros(points.shape[0])
+    for t, p, wk in zip(m.times, m.positions, wn, strict=True):
+        if t.size == 1:
+            continue
+        f = progress(p)
+        starts = np.flatnonzero(np.concatenate([[True], np.diff(f) > 0]))
+        stays = np.add.reduceat(t, starts) / np.diff(np.append(starts, t.size))
+        stays[0], stays[-1] = t[0], t[-1]
+        times += wk * np.interp(at, f[starts], stays)
+    return times
+
+
 def _curve(
     m: _Members,
     *,
@@ -946,10 +966,8 @@ def _curve(
         tol=tol,
         n_jobs=n_jobs,
     )
-    spread, t_al, q_al = _aligned(m, paths, n, points=True, orientations=True)
-    # Each member's clock from its start to its end; the curve's is their mean.
-    t_al[0], t_al[-1] = 0.0, np.array([float(t[-1]) for t in m.times])
-    times = np.maximum.accumulate(t_al @ wn)
+    spread, _, q_al = _aligned(m, paths, n, points=True, orientations=True)
+    times = _progress_times(m, points)
     quats = None if q_al is None else _consistent_signs(quaternion_mean(q_al, w))
     std, radius = _spread(points, spread, w, coverage)
     keep = _first_of_equal_times(times)

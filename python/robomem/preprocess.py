@@ -54,6 +54,7 @@ __all__ = [
     "SeriesInput",
     "as_series",
     "inverse_variance_weights",
+    "progress",
     "relative_to_start",
     "resample_arc_length",
 ]
@@ -173,6 +174,34 @@ def resample_arc_length(X: SeriesInput, n_points: int) -> list[FloatArray]:
         )
         out.append(resampled)
     return out
+
+
+def progress(positions: npt.ArrayLike) -> FloatArray:
+    """The fraction of the path's length covered at each point, from 0 to 1.
+
+    ``p_i = L_i / L`` with ``L_i`` the length of the path up to point ``i``; a path of
+    zero length gives the index fraction ``i / (n − 1)``, a single point ``[0]``.
+
+    Examples
+    --------
+    >>> progress([[0, 0, 0], [1, 0, 0], [1, 3, 0]]).tolist()
+    [0.0, 0.25, 1.0]
+    >>> progress([[2, 2, 2], [2, 2, 2], [2, 2, 2]]).tolist()
+    [0.0, 0.5, 1.0]
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    if p.ndim != 2 or p.shape[0] == 0:
+        raise UsageError(f"positions must have shape (n_points, d), got {p.shape}")
+    n = p.shape[0]
+    if n == 1:
+        return np.zeros(1)
+    cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+    total = float(cumulative[-1])
+    if total > 0.0:
+        out = cumulative / total
+        out[-1] = 1.0
+        return np.asarray(out, dtype=np.float64)
+    return np.linspace(0.0, 1.0, n)
 
 
 def relative_to_start(X: SeriesInput) -> list[FloatArray]:

@@ -53,6 +53,7 @@ from robomem.average import Stereotype
 from robomem.errors import UsageError
 from robomem.kb import check_point
 from robomem.model import Trajectory
+from robomem.preprocess import progress
 
 if TYPE_CHECKING:
     from robomem.kb import Candidate, MotionKB
@@ -74,34 +75,6 @@ MIN_DIRECTION = 1e-9
 
 
 # --- adaptation --------------------------------------------------------------------------
-
-
-def progress(positions: npt.ArrayLike) -> FloatArray:
-    """The fraction of the path's length covered at each point, from 0 to 1.
-
-    ``p_i = L_i / L`` with ``L_i`` the length of the path up to point ``i``; a path of
-    zero length gives the index fraction ``i / (n − 1)``, a single point ``[0]``.
-
-    Examples
-    --------
-    >>> progress([[0, 0, 0], [1, 0, 0], [1, 3, 0]]).tolist()
-    [0.0, 0.25, 1.0]
-    >>> progress([[2, 2, 2], [2, 2, 2], [2, 2, 2]]).tolist()
-    [0.0, 0.5, 1.0]
-    """
-    p = np.asarray(positions, dtype=np.float64)
-    if p.ndim != 2 or p.shape[0] == 0:
-        raise UsageError(f"positions must have shape (n_points, d), got {p.shape}")
-    n = p.shape[0]
-    if n == 1:
-        return np.zeros(1)
-    cumulative = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-    total = float(cumulative[-1])
-    if total > 0.0:
-        out = cumulative / total
-        out[-1] = 1.0
-        return np.asarray(out, dtype=np.float64)
-    return np.linspace(0.0, 1.0, n)
 
 
 def _minimal_rotation(u: FloatArray, v: FloatArray) -> FloatArray | None:
