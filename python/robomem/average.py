@@ -1075,47 +1075,30 @@ def stereotype(
         raise UsageError(f"tol must be a number >= 0, not {tol!r}")
     m = _members(members, times, weights)
     params: dict[str, Any] = {"method": method}
-    if method in ("dba", "warp"):
+    if method in ("dba", "warp", "curve"):
         threads = 0 if n_jobs is None else int(n_jobs)
         if threads < 0:
             raise UsageError(f"n_jobs must be >= 1 or None, not {n_jobs!r}")
-        t, pos, quats, std, radius, info = _dba(
-            m,
-            length="medoid" if length is None else length,
-            max_iter=max_iter,
-            tol=tol,
-            band=sakoe_chiba_radius,
-            dim_weights=dim_weights,
-            anchor_ends=anchor_ends,
-            coverage=coverage,
-            n_jobs=threads,
-            warp=method == "warp",
-        )
+        if length is None:
+            length = "mean" if method == "curve" else "medoid"
+        shared: dict[str, Any] = {
+            "length": length,
+            "max_iter": max_iter,
+            "tol": tol,
+            "band": sakoe_chiba_radius,
+            "dim_weights": dim_weights,
+            "coverage": coverage,
+            "n_jobs": threads,
+        }
+        if method == "curve":
+            t, pos, quats, std, radius, info = _curve(m, **shared)
+        else:
+            t, pos, quats, std, radius, info = _dba(
+                m, **shared, anchor_ends=anchor_ends, warp=method == "warp"
+            )
+            info["anchor_ends"] = anchor_ends
         params.update(
-            length="medoid" if length is None else length,
-            max_iter=max_iter,
-            tol=tol,
-            sakoe_chiba_radius=sakoe_chiba_radius,
-            dim_weights=None if dim_weights is None else list(dim_weights),
-            anchor_ends=anchor_ends,
-            **info,
-        )
-    elif method == "curve":
-        threads = 0 if n_jobs is None else int(n_jobs)
-        if threads < 0:
-            raise UsageError(f"n_jobs must be >= 1 or None, not {n_jobs!r}")
-        t, pos, quats, std, radius, info = _curve(
-            m,
-            length="mean" if length is None else length,
-            max_iter=max_iter,
-            tol=tol,
-            band=sakoe_chiba_radius,
-            dim_weights=dim_weights,
-            coverage=coverage,
-            n_jobs=threads,
-        )
-        params.update(
-            length="mean" if length is None else length,
+            length=length,
             max_iter=max_iter,
             tol=tol,
             sakoe_chiba_radius=sakoe_chiba_radius,

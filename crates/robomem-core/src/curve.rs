@@ -90,7 +90,8 @@ pub struct CurveResult {
     pub paths: Vec<Vec<(usize, usize)>>,
 }
 
-fn path_length(v: &[f64], d: usize) -> f64 {
+/// The lengths of the segments of the polyline `v` (`d` values a vertex).
+fn steps(v: &[f64], d: usize) -> Vec<f64> {
     v.chunks_exact(d)
         .zip(v.chunks_exact(d).skip(1))
         .map(|(a, b)| {
@@ -100,7 +101,11 @@ fn path_length(v: &[f64], d: usize) -> f64 {
                 .sum::<f64>()
                 .sqrt()
         })
-        .sum()
+        .collect()
+}
+
+fn path_length(v: &[f64], d: usize) -> f64 {
+    steps(v, d).iter().sum()
 }
 
 /// `n` points evenly spaced along the polyline `v` (`≥ 2` vertices), as blends
@@ -108,17 +113,7 @@ fn path_length(v: &[f64], d: usize) -> f64 {
 /// every point on the first vertex.
 pub fn evenly_along(v: &[f64], d: usize, n: usize) -> Vec<(usize, f64)> {
     let len = v.len() / d;
-    let steps: Vec<f64> = v
-        .chunks_exact(d)
-        .zip(v.chunks_exact(d).skip(1))
-        .map(|(a, b)| {
-            a.iter()
-                .zip(b)
-                .map(|(x, y)| (y - x) * (y - x))
-                .sum::<f64>()
-                .sqrt()
-        })
-        .collect();
+    let steps = steps(v, d);
     let total: f64 = steps.iter().sum();
     let mut out = Vec::with_capacity(n);
     let (mut a, mut along) = (0, 0.0);
