@@ -790,6 +790,38 @@ def _length(m: _Members, length: int | str, medoid: int | None) -> int:
     return int(length)
 
 
+def _aligned_average(
+    m: _Members,
+    times: FloatArray,
+    positions: FloatArray,
+    aligned: FloatArray,
+    aligned_orientations: FloatArray | None,
+    coverage: float,
+    info: dict[str, Any],
+) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray, FloatArray, dict[str, Any]]:
+    """An average of ``positions`` at ``times`` with its members' ``aligned`` points and
+    orientations (from :func:`_aligned`): its mean orientations, spread and tube, the
+    points of equal time merged (in DBA, the same member points aligned twice), and
+    ``info`` with the number merged."""
+    w = m.weights
+    quats = (
+        None
+        if aligned_orientations is None
+        else _consistent_signs(quaternion_mean(aligned_orientations, w))
+    )
+    std, radius = _spread(positions, aligned, w, coverage)
+    keep = _first_of_equal_times(times)
+    info["merged"] = int(times.size - keep.sum())
+    return (
+        times[keep],
+        positions[keep],
+        None if quats is None else quats[keep],
+        std[keep],
+        radius[keep],
+        info,
+    )
+
+
 def _dba(
     m: _Members,
     *,
@@ -835,19 +867,7 @@ def _dba(
     }
     if warp:
         return (*_warped(m, t_al, coverage), info)
-    quats = None if q_al is None else _consistent_signs(quaternion_mean(q_al, w))
-    std, radius = _spread(bary, points, w, coverage)
-    # Points at one time are the same member points aligned twice: merge them.
-    keep = _first_of_equal_times(times)
-    info["merged"] = int(n - keep.sum())
-    return (
-        times[keep],
-        bary[keep],
-        None if quats is None else quats[keep],
-        std[keep],
-        radius[keep],
-        info,
-    )
+    return _aligned_average(m, times, bary, points, q_al, coverage, info)
 
 
 def _runs_kept(t: FloatArray) -> npt.NDArray[np.bool_]:
@@ -968,24 +988,13 @@ def _curve(
     )
     spread, _, q_al = _aligned(m, paths, n, points=True, orientations=True)
     times = _progress_times(m, points)
-    quats = None if q_al is None else _consistent_signs(quaternion_mean(q_al, w))
-    std, radius = _spread(points, spread, w, coverage)
-    keep = _first_of_equal_times(times)
     info = {
         "iterations": int(iterations),
         "converged": bool(converged),
         "history": [float(v) for v in history],
         "n_points": n,
-        "merged": int(n - keep.sum()),
     }
-    return (
-        times[keep],
-        points[keep],
-        None if quats is None else quats[keep],
-        std[keep],
-        radius[keep],
-        info,
-    )
+    return _aligned_average(m, times, points, spread, q_al, coverage, info)
 
 
 def stereotype(
