@@ -118,7 +118,7 @@ methods here it was the closest to its members everywhere, by the mean DTW dista
 after arc-length resampling: 11.0 % closer than ``"union"`` on the simulated GRASPs
 (``"warp"`` 6.2 %, DBA and tslearn's DBA 4–5 % farther than ``"union"``), 5.8 % on
 ArticularyWordRecognition and 8.7 % on LIBRAS (tslearn's DBA 5.0 % and 5.7 %), at
-12–23× tslearn's speed. It starts and ends exactly where ``"union"`` does, at the
+11–18× tslearn's speed. It starts and ends exactly where ``"union"`` does, at the
 members' mean start and end, and its path is no longer than its members' mean path (a
 DBA barycenter traced paths 3× longer than its members' on the simulated GRASPs, a
 jagged motion no robot should follow).
@@ -664,14 +664,17 @@ def _union_points(m: _Members, times: list[FloatArray]) -> tuple[FloatArray, Flo
     if grid.size > 1:
         close = np.diff(grid) <= 1e-9 * max(1.0, float(np.abs(grid).max()))
         grid = grid[np.concatenate([[True], ~close])]
-    points = np.stack(
-        [
-            np.column_stack([np.interp(grid, t, p[:, c]) for c in range(p.shape[1])])
-            for t, p in zip(times, m.positions, strict=True)
-        ],
-        axis=1,
-    )
-    return grid, points
+    # All members in one interpolation a coordinate: member k's times shifted by k·gap
+    # (beyond every duration) and the grid clipped to its times, so that it holds its
+    # first and last points outside them.
+    k_members = len(times)
+    gap = 2.0 * (float(grid[-1]) - float(grid[0])) + 1.0
+    shift = gap * np.arange(k_members)
+    xp = np.concatenate([t + o for t, o in zip(times, shift, strict=True)])
+    at = np.concatenate([np.clip(grid, t[0], t[-1]) + o for t, o in zip(times, shift, strict=True)])
+    stacked = np.concatenate(m.positions)
+    points = np.stack([np.interp(at, xp, stacked[:, c]) for c in range(stacked.shape[1])], axis=1)
+    return grid, points.reshape(k_members, grid.size, -1).transpose(1, 0, 2)
 
 
 def _union(
@@ -940,16 +943,22 @@ def _progress_times(m: _Members, points: FloatArray) -> FloatArray:
     last its end)."""
     wn = m.weights / m.weights.sum()
     at = progress(points)
-    times = np.zeros(points.shape[0])
-    for t, p, wk in zip(m.times, m.positions, wn, strict=True):
-        if t.size == 1:
-            continue
-        f = progress(p)
-        starts = np.flatnonzero(np.concatenate([[True], np.diff(f) > 0]))
-        stays = np.add.reduceat(t, starts) / np.diff(np.append(starts, t.size))
-        stays[0], stays[-1] = t[0], t[-1]
-        times += wk * np.interp(at, f[starts], stays)
-    return times
+    # Every member's progress, shifted by 2k so that one interpolation serves them all.
+    sizes = np.array([t.size for t in m.times])
+    owner = np.repeat(np.arange(sizes.size), sizes)
+    f = np.concatenate([progress(p) for p in m.positions]) + 2.0 * owner
+    t = np.concatenate(m.times)
+    starts = np.flatnonzero(np.concatenate([[True], np.diff(f) > 0]))
+    stays = np.add.reduceat(t, starts) / np.diff(np.append(starts, t.size))
+    first = np.concatenate([[True], owner[starts[1:]] != owner[starts[:-1]]])
+    last = np.concatenate([first[1:], [True]])
+    stays[first] = t[starts[first]]
+    ends = np.cumsum(sizes) - 1
+    stays[last] = t[ends]
+    reached = np.interp(
+        (at[np.newaxis, :] + 2.0 * np.arange(sizes.size)[:, np.newaxis]).ravel(), f[starts], stays
+    ).reshape(sizes.size, at.size)
+    return np.asarray(wn @ reached, dtype=np.float64)
 
 
 def _curve(
