@@ -139,8 +139,8 @@ class Stereotype:
     Attributes
     ----------
     times : ndarray of shape (n,)
-        Seconds from the start, strictly increasing, ``times[0] == 0`` for "union" and
-        "stretch".
+        Seconds from the start, strictly increasing, ``times[0] == 0`` for "union",
+        "stretch", "warp" and "curve".
     positions : ndarray of shape (n, d)
         The average motion (``d = 3`` for trajectories).
     orientations : ndarray of shape (n, 4) or None
@@ -151,16 +151,16 @@ class Stereotype:
     tube_radius : ndarray of shape (n,)
         At each point, the least radius within which members of total weight at least
         ``coverage`` of all lie (each member represented by its point at that time, or
-        in DBA by the mean of its points aligned to it).
+        in DBA and "curve" by the mean of its points aligned to it).
     coverage : float
         The fraction ``tube_radius`` covers.
     member_ids : tuple of str
         Each member's ``meta["task_id"]``, or its index for arrays.
     method : str
-        ``"union"``, ``"stretch"``, ``"dba"`` or ``"warp"``.
+        ``"union"``, ``"stretch"``, ``"dba"``, ``"warp"`` or ``"curve"``.
     params : mapping
-        The parameters that produced it (and, for DBA, ``iterations``, ``converged`` and
-        the objective ``history``).
+        The parameters that produced it (and, for DBA, "warp" and "curve",
+        ``iterations``, ``converged`` and the objective ``history``).
     success_rate : float or None
         The (unweighted) fraction of members whose ``meta["outcome"]`` is
         ``"succeeded"``, among members that have an outcome; ``None`` if none has.
