@@ -20,11 +20,13 @@
 //! - `s` is the mean diagonal of the data term, `μ` = [`CurveOptions::step`] damps the
 //!   round (the blends move with the vertices, so a full step can overshoot);
 //! - `λ` is 0 unless the solution's path is longer than `budget` (the members' weighted
-//!   mean path length): then `λ` grows (`10⁻³`, ×4, at most
-//!   [`CurveOptions::membrane_tries`] times; from 0 again each round) until the path
-//!   fits. Without it the objective rewards zig-zags: a longer path puts more evenly
-//!   spaced points where the members linger (on the simulated grasps, the unconstrained
-//!   curve traced paths 4–10× its members').
+//!   mean path length): then `λ` grows (`10⁻³`, ×4, …; from 0 again each round, and
+//!   [`CurveOptions::membrane_tries`] solves a round at most) until the path fits. Should
+//!   it still not, the last solution is taken: by then the membrane has all but
+//!   straightened the curve between its held ends, whose distance is no more than the
+//!   budget when they are the members' mean ends. Without `λ` the objective rewards
+//!   zig-zags: a longer path puts more evenly spaced points where the members linger (on
+//!   the simulated grasps, the unconstrained curve traced paths 4–10× its members').
 //!
 //! **Stopping.** The rounds are not guaranteed to lower `J` (the blends change with `v`),
 //! and on real motions `J` sometimes rises for a round and then falls below its earlier
@@ -56,7 +58,8 @@ pub struct CurveOptions {
     pub tol: f64,
     /// `μ`, the weight of the proximal term relative to the data's mean diagonal (`> 0`).
     pub step: f64,
-    /// How many times `λ` may grow in a round to keep the path within the budget.
+    /// How many solves a round may make (the first with `λ = 0`) to keep the path within
+    /// the budget; at least 1.
     pub membrane_tries: usize,
 }
 
