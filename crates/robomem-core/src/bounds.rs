@@ -293,6 +293,25 @@ impl Blocks {
     }
 }
 
+/// The points a block of the box bounds holds.
+const BOX_BLOCK: usize = 16;
+
+/// Adds a block of [`BOX_BLOCK`] terms into the four running sums of the box bounds and
+/// returns their total, by one fixed tree of additions (zeros past a short block add
+/// nothing), so that the row and column layouts sum bit for bit alike.
+#[inline(always)]
+fn fold_block(acc: &mut [f64; 4], buf: &[f64; BOX_BLOCK]) -> f64 {
+    for q in 0..4 {
+        acc[q] += (buf[q] + buf[4 + q]) + (buf[8 + q] + buf[12 + q]);
+    }
+    total_of(acc)
+}
+
+#[inline(always)]
+fn total_of(acc: &[f64; 4]) -> f64 {
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
 /// The envelope bound of `a` against one box `lo`, `hi` for every row (the envelope
 /// without a band, see [`bounding_box`]): the same terms as [`Envelope::bound_rows`]
 /// after [`Envelope::fill_box`], bit for bit, but summed in another order (each block of
@@ -310,7 +329,6 @@ pub fn box_bound_rows(
     limit: f64,
     mut rows: Option<&mut Vec<f64>>,
 ) -> f64 {
-    const CHUNK: usize = 16;
     let d = a.dim;
     assert!(lo.len() == d && hi.len() == d, "one interval per dimension");
     if let Some(r) = rows.as_deref_mut() {
@@ -322,8 +340,8 @@ pub fn box_bound_rows(
     // without branches.
     let term = |x: f64, k: usize| (x - hi[k]).max(0.0) + (x - lo[k]).min(0.0);
     let mut acc = [0.0f64; 4];
-    let mut buf = [0.0f64; CHUNK];
-    for block in a.data.chunks(CHUNK * d) {
+    let mut buf = [0.0f64; BOX_BLOCK];
+    for block in a.data.chunks(BOX_BLOCK * d) {
         let count = block.len() / d;
         let points = block.chunks_exact(d).zip(buf.iter_mut());
         match (cfg.weights.as_deref(), d) {
@@ -362,16 +380,12 @@ pub fn box_bound_rows(
         if let Some(r) = rows.as_deref_mut() {
             r.extend_from_slice(&buf[..count]);
         }
-        // Zeros past `count` add nothing: a fixed tree of additions, four lanes wide.
-        for q in 0..4 {
-            acc[q] += (buf[q] + buf[4 + q]) + (buf[8 + q] + buf[12 + q]);
-        }
-        let total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink;
+        let total = fold_block(&mut acc, &buf) * shrink;
         if total > limit {
             return total;
         }
     }
-    ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink
+    total_of(&acc) * shrink
 }
 
 /// A series' coordinates dimension by dimension (`[dim][point]`), the layout in which
@@ -426,7 +440,6 @@ pub(crate) fn box_bound_columns<const W: bool>(
     limit: f64,
     mut rows: Option<&mut Vec<f64>>,
 ) -> f64 {
-    const CHUNK: usize = 16;
     let d = lo.len();
     if let Some(r) = rows.as_deref_mut() {
         r.clear();
@@ -435,14 +448,14 @@ pub(crate) fn box_bound_columns<const W: bool>(
     let mut acc = [0.0f64; 4];
     let mut start = 0;
     while start < n {
-        let count = CHUNK.min(n - start);
-        let mut buf = [0.0f64; CHUNK];
+        let count = BOX_BLOCK.min(n - start);
+        let mut buf = [0.0f64; BOX_BLOCK];
         for k in 0..d {
             let xs = &columns[k * n + start..k * n + start + count];
             let (l, h) = (lo[k], hi[k]);
-            if count == CHUNK {
-                let xs: &[f64; CHUNK] = xs.try_into().expect("a full chunk");
-                for p in 0..CHUNK {
+            if count == BOX_BLOCK {
+                let xs: &[f64; BOX_BLOCK] = xs.try_into().expect("a full chunk");
+                for p in 0..BOX_BLOCK {
                     // The same operations as `box_bound_rows`, point by point.
                     let t = (xs[p] - h).max(0.0) + (xs[p] - l).min(0.0);
                     buf[p] += if W { w[k] * t * t } else { t * t };
@@ -457,17 +470,13 @@ pub(crate) fn box_bound_columns<const W: bool>(
         if let Some(r) = rows.as_deref_mut() {
             r.extend_from_slice(&buf[..count]);
         }
-        // Zeros past `count` add nothing: a fixed tree of additions, four lanes wide.
-        for q in 0..4 {
-            acc[q] += (buf[q] + buf[4 + q]) + (buf[8 + q] + buf[12 + q]);
-        }
-        let total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink;
+        let total = fold_block(&mut acc, &buf) * shrink;
         if total > limit {
             return total;
         }
         start += count;
     }
-    ((acc[0] + acc[1]) + (acc[2] + acc[3])) * shrink
+    total_of(&acc) * shrink
 }
 
 /// The bounding box of `a′`, `a` projected onto `b`'s envelope without a band: `a`'s box
