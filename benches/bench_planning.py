@@ -49,12 +49,19 @@ them (other seed, other workcells, other objects). The output lists every proble
     ``SPACING`` m of arc length, IK along them by ``validate_path`` with robomem's Rust
     ``SerialChain`` (pybullet_data's ``panda.urdf``, ``panda_link0`` → ``panda_hand``,
     full pose, warm-started from home). First pass, for a candidate free as a whole:
-    the configurations of its last third checked from the goal back (where a grasp
+    the configurations of its last quarter checked from the goal back (where a grasp
     approach meets the shelf or the clutter: a candidate that collides costs a few
     checks), then the joint path thinned (Douglas–Peucker, ``THIN_TOLERANCE`` rad) and
     its waypoints and motions checked densely by the same checker (where a motion
     collides, the original points of that stretch and their motions instead); the first
-    candidate free to its end is the path. Second pass, when none is: per candidate,
+    candidate free to its end is the path. Posture pass, when none is: the arm's
+    posture tracked from home is often what meets the shelf, not the hand's path; for
+    each candidate whose last quarter collided, the same hand path is solved backward
+    from up to ``POSTURES`` other collision-free goal configurations (Rust IK from
+    random seeds), its thinned motions checked from the goal back, and it is joined to
+    the forward solution at one of its first half's waypoints (the ``JOIN_TRIES``
+    nearest in joint space) by a straight joint motion. Second pass, when that fails
+    too: per candidate,
     ``validate_path`` with ``collision=`` the checker (every point's configuration), the
     thinned motions, and where it stops short it is validated again
     from the goal back (IK warm-started from a collision-free goal configuration: the
@@ -120,13 +127,15 @@ QUICK_PROBLEMS = 20
 WARMUPS = 2
 TIME_LIMIT = 5.0
 EPS_DELTA = 0.15
-LIMIT = 6
+LIMIT = 10
 SPACING = 0.06
 THIN_TOLERANCE = 0.2
 POSITION_TOLERANCE = 1e-3
 ANGLE_TOLERANCE = 1e-2
 IK_RESTARTS = 20
 GOAL_RESTARTS = 20
+POSTURES = 3
+JOIN_TRIES = 3
 
 TARGET_SHELF_MEDIAN = 10.0
 TARGET_SHELF_P95 = 30.0
@@ -508,6 +517,22 @@ class Robomem:
                 return q
         return None
 
+    def goal_postures(self, goal_p: np.ndarray, goal_q: np.ndarray) -> list[np.ndarray]:
+        """Up to ``POSTURES`` distinct collision-free IK solutions of the goal, from random
+        seeds."""
+        rng = np.random.default_rng(0)
+        lo, hi = self.chain.lower, self.chain.upper
+        found: list[np.ndarray] = []
+        for attempt in range(GOAL_RESTARTS):
+            if len(found) == POSTURES:
+                break
+            q = self.chain.solve(goal_p, goal_q, rng.uniform(lo, hi), rng_seed=attempt)
+            if q is None or any(np.linalg.norm(q - f) < 0.3 for f in found):
+                continue
+            if not self.checker.in_collision(q):
+                found.append(q)
+        return found
+
     def validate(
         self, points: np.ndarray, orients: np.ndarray, seed: np.ndarray, *, collide: bool = True
     ) -> Any:
@@ -558,8 +583,9 @@ class Robomem:
             return 2.0 * math.acos(min(1.0, abs(float(np.dot(last[-1], goal_q)))))
 
         candidates = [(found[k], k) for k in sorted(range(len(found)), key=turn)]
+        ends_collide: list[tuple[Any, int, np.ndarray]] = []
         # First pass, for a candidate that is free as a whole: IK along the path, the
-        # configurations of its last third checked from the goal back (where a grasp
+        # configurations of its last quarter checked from the goal back (where a grasp
         # approach meets the obstacles, so that a candidate that collides costs a few
         # checks), then the thinned path, its waypoints and motions.
         for item, k in candidates:
@@ -569,13 +595,58 @@ class Robomem:
                 continue
             joints = fwd.joints.copy()
             joints[0] = self.home
-            last = joints[len(joints) - max(1, len(joints) // 4) :]
-            if any(self.checker.in_collision(q) for q in last[::-1]):
+            n = len(joints)
+            quarter = max(1, n // 4)
+            if not any(self.checker.in_collision(q) for q in joints[n - quarter :][::-1]):
+                path, covered = thinned(self.checker, joints, waypoints=True)
+                if covered == n:
+                    tried.append(f"{item.id}: whole")
+                    return self.finish(begin, path, tried, "whole")
                 continue
-            path, covered = thinned(self.checker, joints, waypoints=True)
-            if covered == len(points):
-                tried.append(f"{item.id}: whole")
-                return self.finish(begin, path, tried, "whole")
+            ends_collide.append((item, k, joints))
+        # Then, for the candidates whose end collided with the arm's posture from home:
+        # the same hand path from other free goal configurations backward, joined to the
+        # forward one near the start, where the two postures are closest.
+        postures: list[np.ndarray] | None = None
+        for item, k, joints in ends_collide if POSTURES else ():
+            points, orients = points_of(k)
+            n = len(joints)
+            quarter = max(1, n // 4)
+            if postures is None:
+                postures = self.goal_postures(goal_p, goal_q)
+            for q_goal in postures:
+                bwd = self.validate(points[::-1], orients[::-1], q_goal, collide=False)
+                if not bwd.reachable.all():
+                    continue
+                back = bwd.joints[::-1].copy()
+                back[-1] = q_goal
+                if any(self.checker.in_collision(q) for q in back[n - quarter : n - 1][::-1]):
+                    continue
+                # From the goal back: how much of the path is free in this posture (the
+                # thinned motions checked; the waypoints kept are the joins offered).
+                keep = thin(back, THIN_TOLERANCE)
+                free = n - 1
+                for i, j in itertools.pairwise(keep[::-1]):
+                    if not self.checker.motion_free(back[i], back[j], include_end=True):
+                        break
+                    free = j
+                joins = [i for i in keep if free <= i <= n // 2]
+                joins.sort(key=lambda i: float(np.linalg.norm(back[i] - joints[i])))
+                for i in joins[:JOIN_TRIES]:
+                    a = joints[i]
+                    if i and self.checker.in_collision(a):
+                        continue
+                    if not self.checker.motion_free(a, back[i]):
+                        continue
+                    head, got = (
+                        thinned(self.checker, joints[: i + 1], waypoints=True)
+                        if i
+                        else (a[None], 1)
+                    )
+                    if got == i + 1:
+                        tail = back[[j for j in keep if j >= i]]
+                        tried.append(f"{item.id}: posture joined at {i}/{n}")
+                        return self.finish(begin, np.vstack([head, tail]), tried, "posture")
         # Second pass, none is: the longest free start and end of each, joined if they
         # meet.
         for item, k in candidates:
