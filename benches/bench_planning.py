@@ -922,7 +922,8 @@ def main(argv: list[str] | None = None) -> int:
         f"settings: {count} problems a scene (+{WARMUPS} warm-ups), problem seed "
         f"{PROBLEM_SEED}; planner time limit {TIME_LIMIT:g} s a query for (a), (b) and (c)'s "
         f"fallback; recall eps_delta {EPS_DELTA} m, limit {LIMIT}, points every "
-        f"{SPACING} m, thinning {THIN_TOLERANCE} rad, {GOAL_RESTARTS} goal IK restarts; "
+        f"{SPACING} m, thinning {THIN_TOLERANCE} rad, {GOAL_RESTARTS} goal IK restarts, "
+        f"{POSTURES} other goal postures, {JOIN_TRIES} joins tried each; "
         f"(a)/(b) goal IK: pybullet, {IK_RESTARTS} restarts; every motion checked at most "
         "0.065 rad apart (OMPL's resolution, 0.5 % of the joint box's diagonal)"
     )
