@@ -42,26 +42,29 @@ them (other seed, other workcells, other objects). The output lists every proble
     catches paths through an object);
 (c) *robomem*: what ``recall`` does, ``MotionKB.query`` (``eps_delta``
     ``EPS_DELTA``, ``limit`` ``LIMIT``) from the hand's start to the goal, both in
-    ``panda_link0``, then ``adapt`` of each candidate when it is first tried; per
-    candidate, best first: the orientations blended onto the goal's
-    (the rotation taking the last orientation to the goal's, applied in proportion to
-    the path's progress, as ``adapt`` blends positions), points taken every
-    ``SPACING`` m of arc length, IK along them by ``validate_path`` with robomem's Rust
+    ``panda_link0``, then ``adapt`` of each candidate when it is first needed, in the
+    order of how far its last orientation is from the goal's: the orientations blended
+    onto the goal's (the rotation taking the last orientation to the goal's, applied in
+    proportion to the path's progress, as ``adapt`` blends positions), points taken
+    every ``SPACING`` m of arc length, IK along them with robomem's Rust
     ``SerialChain`` (pybullet_data's ``panda.urdf``, ``panda_link0`` → ``panda_hand``,
-    full pose, warm-started from home). First pass, for a candidate free as a whole:
-    the configurations of its last quarter checked from the goal back (where a grasp
-    approach meets the shelf or the clutter: a candidate that collides costs a few
-    checks), then the joint path thinned (Douglas–Peucker, ``THIN_TOLERANCE`` rad) and
-    its waypoints and motions checked densely by the same checker (where a motion
-    collides, the original points of that stretch and their motions instead); the first
-    candidate free to its end is the path. Posture pass, when none is: the arm's
-    posture tracked from home is often what meets the shelf, not the hand's path; for
-    each candidate whose last quarter collided, the same hand path is solved backward
-    from up to ``POSTURES`` other collision-free goal configurations (Rust IK from
-    random seeds), its thinned motions checked from the goal back, and it is joined to
-    the forward solution at one of its first half's waypoints (the ``JOIN_TRIES``
-    nearest in joint space) by a straight joint motion. Second pass, when that fails
-    too: per candidate,
+    full pose). The arm is redundant, and on the shelf it is mostly the arm's posture,
+    not the hand's path, that meets the shelf; so each candidate gives several joint
+    paths: IK forward from home, and IK backward from each of ``POSTURES`` collision-free
+    goal configurations, entered at the point of the path's first half that makes the
+    joint path shortest, by a straight joint motion from home or from the forward
+    solution there. The goal configurations are found by Rust IK seeded first with the
+    goal postures of the paths (c) found before in this workcell (a posture is
+    remembered when it is 0.3 rad from all remembered; the latest ``POSTURES`` are the
+    seeds), then with random configurations. First pass: the first candidate forward
+    from home; then, in batches of ``BATCH`` candidates, their joint paths shortest
+    first; then the same with ``EXTRA`` more goal postures. Per path, the
+    configurations of its last quarter from the goal back (where a grasp approach meets
+    the shelf or the clutter: a path that collides costs a few checks), then the path
+    thinned (Douglas–Peucker, ``THIN_TOLERANCE`` rad) and its motions checked by the
+    same checker, every ``COARSE``-th configuration first (the motion out of home, where
+    most of them collide, before the others), then the rest; the first path free to its
+    end is the answer. Second pass, when none is: per candidate,
     ``validate_path`` with ``collision=`` the checker (every point's configuration), the
     thinned motions, and where it stops short it is validated again
     from the goal back (IK warm-started from a collision-free goal configuration: the
@@ -134,8 +137,10 @@ POSITION_TOLERANCE = 1e-3
 ANGLE_TOLERANCE = 1e-2
 IK_RESTARTS = 20
 GOAL_RESTARTS = 20
-POSTURES = 3
-JOIN_TRIES = 3
+POSTURES = 2
+BATCH = 2
+COARSE = 4
+EXTRA = 3
 
 TARGET_SHELF_MEDIAN = 10.0
 TARGET_SHELF_P95 = 30.0
@@ -448,6 +453,35 @@ def by_arc_length(positions: np.ndarray, spacing: float) -> np.ndarray:
     return np.unique(picked)
 
 
+def coarse_to_fine(checker: Any, path: np.ndarray, every: int) -> bool:
+    """Whether the motions between ``path``'s waypoints (the first known free) are free.
+
+    Each motion is cut as :meth:`WorldChecker.motion_free` cuts it; every ``every``-th
+    configuration of every motion (and its end) is checked first, then the others: a
+    path that collides is found at a fraction of the dense checks. The last motion goes
+    first (``path`` runs from the goal back: the straight joint motion out of home,
+    where most paths that collide do), then the others in order.
+    """
+    motions = []
+    for a, b in itertools.pairwise(path):
+        m = max(1, math.ceil(float(np.linalg.norm(b - a)) / checker.step))
+        motions.append((a, b, m))
+    motions = motions[-1:] + motions[:-1]
+    for coarse in (True, False):
+        for a, b, m in motions:
+            for t in range(1, m + 1):
+                if (t % every == 0 or t == m) != coarse:
+                    continue
+                if checker.in_collision(b if t == m else a + (t / m) * (b - a)):
+                    return False
+    return True
+
+
+def joint_length(path: np.ndarray) -> float:
+    """The length of a joint path (rad, Euclidean)."""
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
 def thin(path: np.ndarray, tolerance: float) -> list[int]:
     """Douglas–Peucker in joint space: indices of the waypoints to keep."""
     keep = {0, len(path) - 1}
@@ -504,6 +538,9 @@ class Robomem:
         self.kb, self.chain, self.world, self.checker = kb, chain, world, checker
         self.home = np.asarray(HOME, dtype=np.float64)
         self.start_p, self.start_q = chain.fk(self.home)
+        #: the goal configurations of the paths found, each at least 0.3 rad from those
+        #: before it, the latest first: the postures this workcell has let the arm use
+        self.worked: list[np.ndarray] = []
 
     def free_goal(self, goal_p: np.ndarray, goal_q: np.ndarray, first: np.ndarray | None) -> Any:
         """A collision-free IK solution of the goal: ``first`` if free, else restarts."""
@@ -517,21 +554,85 @@ class Robomem:
                 return q
         return None
 
-    def goal_postures(self, goal_p: np.ndarray, goal_q: np.ndarray) -> list[np.ndarray]:
-        """Up to ``POSTURES`` distinct collision-free IK solutions of the goal, from random
-        seeds."""
+    def goal_postures(self, goal_p: np.ndarray, goal_q: np.ndarray, count: int) -> list[np.ndarray]:
+        """Up to ``count`` distinct collision-free IK solutions of the goal.
+
+        Seeded first from the latest ``POSTURES`` postures remembered (goal
+        configurations of earlier paths in this workcell), then from random ones.
+        """
         rng = np.random.default_rng(0)
         lo, hi = self.chain.lower, self.chain.upper
         found: list[np.ndarray] = []
-        for attempt in range(GOAL_RESTARTS):
-            if len(found) == POSTURES:
+        seeds = list(self.worked[:POSTURES])
+        for attempt in range(GOAL_RESTARTS + len(seeds)):
+            if len(found) == count:
                 break
-            q = self.chain.solve(goal_p, goal_q, rng.uniform(lo, hi), rng_seed=attempt)
+            seed = seeds[attempt] if attempt < len(seeds) else rng.uniform(lo, hi)
+            q = self.chain.solve(goal_p, goal_q, seed, rng_seed=attempt)
             if q is None or any(np.linalg.norm(q - f) < 0.3 for f in found):
                 continue
             if not self.checker.in_collision(q):
                 found.append(q)
         return found
+
+    def options(
+        self,
+        item: Any,
+        points: np.ndarray,
+        orients: np.ndarray,
+        fwd: np.ndarray | None,
+        postures: list[np.ndarray],
+        *,
+        forward: bool = True,
+    ) -> list[tuple[float, Any, np.ndarray, str]]:
+        """The joint paths that follow one candidate's hand path, with their lengths.
+
+        ``fwd``, the IK solution forward from home (None: unreachable), unless not
+        ``forward``; and backward from each goal posture, entered at the point
+        of the path's first half that makes the whole shortest, either by a straight
+        joint motion from home or by one from the forward solution of that point (the
+        second half, the approach, is always followed in the goal's posture).
+        """
+        n = len(points)
+        out = []
+        if fwd is not None and forward:
+            out.append((joint_length(fwd), item, fwd, "forward"))
+        for g, q in enumerate(postures):
+            bj, bok = self.chain.solve_path(points[::-1], orients[::-1], q)
+            if not np.all(bok):
+                continue
+            back = np.array(bj)[::-1]
+            back[-1] = q
+            seg = np.linalg.norm(np.diff(back, axis=0), axis=1)
+            rest = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
+            cost = (np.linalg.norm(back - self.home, axis=1) + rest)[: n // 2 + 1]
+            i = int(np.argmin(cost))
+            path = np.vstack([self.home[np.newaxis, :], back[i:]])
+            out.append((float(cost[i]), item, path, f"posture {g} from {i}/{n}"))
+            if fwd is not None:
+                fseg = np.linalg.norm(np.diff(fwd, axis=0), axis=1)
+                head = np.concatenate([[0.0], np.cumsum(fseg)])
+                via = (head + np.linalg.norm(back - fwd, axis=1) + rest)[1 : n // 2 + 1]
+                j = 1 + int(np.argmin(via))
+                path = np.vstack([fwd[: j + 1], back[j:]])
+                out.append((float(via[j - 1]), item, path, f"posture {g} switched at {j}/{n}"))
+        return out
+
+    def free(self, path: np.ndarray, *, goal_free: bool) -> np.ndarray | None:
+        """The path thinned, if it is free; else None.
+
+        The configurations of its last quarter are checked first, from the goal back
+        (the goal's own too unless ``goal_free``): where a grasp approach meets the shelf
+        or the clutter, so that a path that collides costs a few checks. Then the
+        thinned path's motions, coarse to fine (:func:`coarse_to_fine`).
+        """
+        n = len(path)
+        quarter = max(1, (n - 1) // 4)
+        screen = path[n - quarter : n - 1] if goal_free else path[n - quarter :]
+        if any(self.checker.in_collision(q) for q in screen[::-1]):
+            return None
+        kept = path[thin(path, THIN_TOLERANCE)]
+        return kept if coarse_to_fine(self.checker, kept[::-1], COARSE) else None
 
     def validate(
         self, points: np.ndarray, orients: np.ndarray, seed: np.ndarray, *, collide: bool = True
@@ -559,10 +660,11 @@ class Robomem:
         # the best partial answer: a free start and a free end (possibly empty)
         best: tuple[int, np.ndarray, np.ndarray] | None = None
         tried = []
-        prepared: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        prepared: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray | None]] = {}
 
-        def points_of(k: int) -> tuple[np.ndarray, np.ndarray]:
-            """Candidate k's points and orientations, computed when first asked for."""
+        def points_of(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+            """Candidate k's points, orientations and IK forward from home (None when a
+            point is unreachable), computed when first asked for."""
             if k not in prepared:
                 motion = adapt(found[k].motion.stereotype, self.start_p, goal_p)
                 positions = np.asarray(motion.positions)
@@ -571,7 +673,12 @@ class Robomem:
                     np.asarray(motion.orientations), positions, self.start_q, goal_q
                 )
                 picked = by_arc_length(positions, SPACING)
-                prepared[k] = (positions[picked], quats[picked])
+                points, orients = positions[picked], quats[picked]
+                joints, ok = self.chain.solve_path(points, orients, self.home)
+                fwd = np.array(joints) if np.all(ok) else None
+                if fwd is not None:
+                    fwd[0] = self.home
+                prepared[k] = (points, orients, fwd)
             return prepared[k]
 
         # Tried in the order of how far each one's last orientation is from the goal's
@@ -583,74 +690,45 @@ class Robomem:
             return 2.0 * math.acos(min(1.0, abs(float(np.dot(last[-1], goal_q)))))
 
         candidates = [(found[k], k) for k in sorted(range(len(found)), key=turn)]
-        ends_collide: list[tuple[Any, int, np.ndarray]] = []
-        # First pass, for a candidate that is free as a whole: IK along the path, the
-        # configurations of its last quarter checked from the goal back (where a grasp
-        # approach meets the obstacles, so that a candidate that collides costs a few
-        # checks), then the thinned path, its waypoints and motions.
-        for item, k in candidates:
-            points, orients = points_of(k)
-            fwd = self.validate(points, orients, self.home, collide=False)
-            if not fwd.reachable.all():
-                continue
-            joints = fwd.joints.copy()
-            joints[0] = self.home
-            n = len(joints)
-            quarter = max(1, n // 4)
-            if not any(self.checker.in_collision(q) for q in joints[n - quarter :][::-1]):
-                path, covered = thinned(self.checker, joints, waypoints=True)
-                if covered == n:
-                    tried.append(f"{item.id}: whole")
-                    return self.finish(begin, path, tried, "whole")
-                continue
-            ends_collide.append((item, k, joints))
-        # Then, for the candidates whose end collided with the arm's posture from home:
-        # the same hand path from other free goal configurations backward, joined to the
-        # forward one near the start, where the two postures are closest.
-        postures: list[np.ndarray] | None = None
-        for item, k, joints in ends_collide if POSTURES else ():
-            points, orients = points_of(k)
-            n = len(joints)
-            quarter = max(1, n // 4)
-            if postures is None:
-                postures = self.goal_postures(goal_p, goal_q)
-            for q_goal in postures:
-                bwd = self.validate(points[::-1], orients[::-1], q_goal, collide=False)
-                if not bwd.reachable.all():
-                    continue
-                back = bwd.joints[::-1].copy()
-                back[-1] = q_goal
-                if any(self.checker.in_collision(q) for q in back[n - quarter : n - 1][::-1]):
-                    continue
-                # From the goal back: how much of the path is free in this posture (the
-                # thinned motions checked; the waypoints kept are the joins offered).
-                keep = thin(back, THIN_TOLERANCE)
-                free = n - 1
-                for i, j in itertools.pairwise(keep[::-1]):
-                    if not self.checker.motion_free(back[i], back[j], include_end=True):
-                        break
-                    free = j
-                joins = [i for i in keep if free <= i <= n // 2]
-                joins.sort(key=lambda i: float(np.linalg.norm(back[i] - joints[i])))
-                for i in joins[:JOIN_TRIES]:
-                    a = joints[i]
-                    if i and self.checker.in_collision(a):
-                        continue
-                    if not self.checker.motion_free(a, back[i]):
-                        continue
-                    head, got = (
-                        thinned(self.checker, joints[: i + 1], waypoints=True)
-                        if i
-                        else (a[None], 1)
-                    )
-                    if got == i + 1:
-                        tail = back[[j for j in keep if j >= i]]
-                        tried.append(f"{item.id}: posture joined at {i}/{n}")
-                        return self.finish(begin, np.vstack([head, tail]), tried, "posture")
+        # First pass, for a joint path free as a whole: the first candidate forward from
+        # home (most problems of the open table and the clutter end there); then, in
+        # batches of BATCH candidates, every joint path that follows one (forward, or
+        # backward from a goal posture), shortest first; then the same with EXTRA more
+        # postures.
+        forwarded: set[int] = set()
+
+        def first_free(group: Sequence[tuple[Any, int]], postures: list[np.ndarray]) -> Any:
+            options = []
+            for item, k in group:
+                options += self.options(item, *points_of(k), postures, forward=k not in forwarded)
+                forwarded.add(k)
+            options.sort(key=lambda o: o[0])
+            for _, item, path, how in options:
+                kept = self.free(path, goal_free=how != "forward")
+                if kept is not None:
+                    tried.append(f"{item.id}: {how}")
+                    return kept
+            return None
+
+        path = first_free(candidates[:1], [])
+        postures = self.goal_postures(goal_p, goal_q, POSTURES) if path is None else []
+        for start in range(0, len(candidates), BATCH) if path is None else ():
+            path = first_free(candidates[start : start + BATCH], postures)
+            if path is not None:
+                break
+        if path is None and EXTRA:
+            more = self.goal_postures(goal_p, goal_q, POSTURES + EXTRA)
+            extra = [q for q in more if all(np.linalg.norm(q - f) >= 0.3 for f in postures)]
+            for start in range(0, len(candidates), BATCH) if extra else ():
+                path = first_free(candidates[start : start + BATCH], extra)
+                if path is not None:
+                    break
+        if path is not None:
+            return self.finish(begin, path, tried, "whole")
         # Second pass, none is: the longest free start and end of each, joined if they
         # meet.
         for item, k in candidates:
-            points, orients = points_of(k)
+            points, orients, _ = points_of(k)
             n = len(points)
             # IK and collisions along the path from home (the first point is the hand at
             # home, whose solution from home is home).
@@ -713,9 +791,12 @@ class Robomem:
         return self.finish(begin, path, tried, "planned")
 
     def finish(self, begin: float, path: np.ndarray, tried: list[str], how: str) -> Outcome:
-        """Stop the clock."""
+        """Stop the clock; remember the path's goal configuration."""
+        seconds = time.perf_counter() - begin
+        if not any(np.linalg.norm(path[-1] - w) < 0.3 for w in self.worked):
+            self.worked.insert(0, path[-1])
         return Outcome(
-            time.perf_counter() - begin,
+            seconds,
             path,
             fallback=how == "planned",
             extra={"how": how, "tried": tried},
@@ -923,7 +1004,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{PROBLEM_SEED}; planner time limit {TIME_LIMIT:g} s a query for (a), (b) and (c)'s "
         f"fallback; recall eps_delta {EPS_DELTA} m, limit {LIMIT}, points every "
         f"{SPACING} m, thinning {THIN_TOLERANCE} rad, {GOAL_RESTARTS} goal IK restarts, "
-        f"{POSTURES} other goal postures, {JOIN_TRIES} joins tried each; "
+        f"{POSTURES} goal postures (+{EXTRA}), candidates in batches of {BATCH}, motions "
+        f"checked every {COARSE}th configuration first; "
         f"(a)/(b) goal IK: pybullet, {IK_RESTARTS} restarts; every motion checked at most "
         "0.065 rad apart (OMPL's resolution, 0.5 % of the joint box's diagonal)"
     )
