@@ -634,9 +634,8 @@ class Robomem:
         kept = path[thin(path, THIN_TOLERANCE)]
         return kept if coarse_to_fine(self.checker, kept[::-1], COARSE) else None
 
-    def validate(
-        self, points: np.ndarray, orients: np.ndarray, seed: np.ndarray, *, collide: bool = True
-    ) -> Any:
+    def validate(self, points: np.ndarray, orients: np.ndarray, seed: np.ndarray) -> Any:
+        """IK along the points from ``seed``, every configuration collision-checked."""
         from robomem.kinematics import validate_path
 
         return validate_path(
@@ -645,7 +644,7 @@ class Robomem:
             orientations=orients,
             seed=seed,
             max_unreachable=1.0,
-            collision=self.checker if collide else None,
+            collision=self.checker,
         )
 
     def __call__(self, problem: Problem, seed: int) -> Outcome:
