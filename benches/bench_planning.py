@@ -477,11 +477,6 @@ def coarse_to_fine(checker: Any, path: np.ndarray, every: int) -> bool:
     return True
 
 
-def joint_length(path: np.ndarray) -> float:
-    """The length of a joint path (rad, Euclidean)."""
-    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-
-
 def thin(path: np.ndarray, tolerance: float) -> list[int]:
     """Douglas–Peucker in joint space: indices of the waypoints to keep."""
     keep = {0, len(path) - 1}
@@ -546,24 +541,22 @@ class Robomem:
         """A collision-free IK solution of the goal: ``first`` if free, else restarts."""
         if first is not None and not self.checker.in_collision(first):
             return first
-        rng = np.random.default_rng(0)
-        lo, hi = self.chain.lower, self.chain.upper
-        for attempt in range(GOAL_RESTARTS):
-            q = self.chain.solve(goal_p, goal_q, rng.uniform(lo, hi), rng_seed=attempt)
-            if q is not None and not self.checker.in_collision(q):
-                return q
-        return None
+        found = self.goal_postures(goal_p, goal_q, 1, remembered=False)
+        return found[0] if found else None
 
-    def goal_postures(self, goal_p: np.ndarray, goal_q: np.ndarray, count: int) -> list[np.ndarray]:
+    def goal_postures(
+        self, goal_p: np.ndarray, goal_q: np.ndarray, count: int, *, remembered: bool = True
+    ) -> list[np.ndarray]:
         """Up to ``count`` distinct collision-free IK solutions of the goal.
 
-        Seeded first from the latest ``POSTURES`` postures remembered (goal
-        configurations of earlier paths in this workcell), then from random ones.
+        Seeded first (unless not ``remembered``) from the latest ``POSTURES`` postures
+        remembered (goal configurations of earlier paths in this workcell), then from up
+        to ``GOAL_RESTARTS`` random ones.
         """
         rng = np.random.default_rng(0)
         lo, hi = self.chain.lower, self.chain.upper
         found: list[np.ndarray] = []
-        seeds = list(self.worked[:POSTURES])
+        seeds = list(self.worked[:POSTURES]) if remembered else []
         for attempt in range(GOAL_RESTARTS + len(seeds)):
             if len(found) == count:
                 break
@@ -595,8 +588,11 @@ class Robomem:
         """
         n = len(points)
         out = []
-        if fwd is not None and forward:
-            out.append((joint_length(fwd), item, fwd, "forward"))
+        if fwd is not None:
+            # the forward solution's length from home to each point
+            head = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(fwd, axis=0), axis=1))])
+            if forward:
+                out.append((float(head[-1]), item, fwd, "forward"))
         for g, q in enumerate(postures):
             bj, bok = self.chain.solve_path(points[::-1], orients[::-1], q)
             if not np.all(bok):
@@ -610,8 +606,6 @@ class Robomem:
             path = np.vstack([self.home[np.newaxis, :], back[i:]])
             out.append((float(cost[i]), item, path, f"posture {g} from {i}/{n}"))
             if fwd is not None:
-                fseg = np.linalg.norm(np.diff(fwd, axis=0), axis=1)
-                head = np.concatenate([[0.0], np.cumsum(fseg)])
                 via = (head + np.linalg.norm(back - fwd, axis=1) + rest)[1 : n // 2 + 1]
                 j = 1 + int(np.argmin(via))
                 path = np.vstack([fwd[: j + 1], back[j:]])

@@ -825,6 +825,11 @@ def _aligned_average(
     )
 
 
+def _mean_point(m: _Members, wn: FloatArray, index: int) -> FloatArray:
+    """The members' point ``index`` (0: the starts, -1: the ends), averaged by ``wn``."""
+    return np.asarray(wn @ np.stack([p[index] for p in m.positions]), dtype=np.float64)
+
+
 def _dba(
     m: _Members,
     *,
@@ -845,9 +850,9 @@ def _dba(
     wn = w / w.sum()
     anchors: dict[str, list[float] | None] = {"anchor_start": None, "anchor_end": None}
     if anchor_ends:
-        anchors["anchor_start"] = [float(v) for v in wn @ np.stack([p[0] for p in m.positions])]
+        anchors["anchor_start"] = [float(v) for v in _mean_point(m, wn, 0)]
         if n > 1:
-            anchors["anchor_end"] = [float(v) for v in wn @ np.stack([p[-1] for p in m.positions])]
+            anchors["anchor_end"] = [float(v) for v in _mean_point(m, wn, -1)]
     bary, history, iterations, converged, paths = _core.dba(
         m.positions,
         init,
@@ -983,8 +988,8 @@ def _curve(
     # the members' mean start and end.
     _, stretched = _union_points(m, _stretched(m.times, "longest"))
     init = resample_arc_length([np.einsum("k,nkd->nd", wn, stretched)], n)[0]
-    init[0] = wn @ np.stack([p[0] for p in m.positions])
-    init[-1] = wn @ np.stack([p[-1] for p in m.positions])
+    init[0] = _mean_point(m, wn, 0)
+    init[-1] = _mean_point(m, wn, -1)
     points, _, history, iterations, converged, paths = _core.curve(
         m.positions,
         np.ascontiguousarray(init),
