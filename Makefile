@@ -1,41 +1,56 @@
 # The two quick-start targets (see README): `make demo` and `make test`.
-# Everything installs into .venv from the package registries, by these files alone.
+# Everything installs into .venv from the package registries, by these files alone, and
+# exactly as locked: uv.lock (every Python package, with hashes), Cargo.lock (every
+# crate) and requirements-uv.txt (uv itself). docs/development.md says how to refresh them.
 
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
-RUST_SOURCES := $(shell find crates -name '*.rs' -o -name Cargo.toml) Cargo.toml
+UV_DIR := .uv
+UV     := $(UV_DIR)/bin/uv
 SHARED := ../shared/data
+# uv uses the machine's Python (PYTHON) and never downloads one.
+export UV_PYTHON_DOWNLOADS := never
 
-.PHONY: demo test lint test-rust test-python test-setup bench bench-planning build clean
+.PHONY: demo test lint lint-rust lint-python test-rust test-python test-setup sync lock \
+	test-latest bench bench-planning build clean
 
-$(VENV)/bin/maturin:
-	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip 'maturin>=1.7,<2'
+# uv, installed from its locked hashes by the machine's pip, beside the project's venv
+# (uv sync keeps .venv exactly as the lock says, so uv does not live inside it).
+$(UV): requirements-uv.txt
+	rm -rf $(UV_DIR)
+	$(PYTHON) -m pip install --quiet --no-deps --require-hashes --target $(UV_DIR) \
+	  -r requirements-uv.txt
 
-# Builds the Rust extension (release) and installs the package in editable mode with
-# its dependencies and the dev tools; again whenever a Rust source or pyproject changes.
-EXT_STAMP := $(VENV)/.extension
-$(EXT_STAMP): $(VENV)/bin/maturin pyproject.toml $(RUST_SOURCES)
-	VIRTUAL_ENV=$(abspath $(VENV)) $(VENV)/bin/maturin develop --release --quiet --extras dev,sim
-	touch $@
+# .venv exactly as uv.lock says: the library, every extra (sim, bench), the dev group,
+# and robomem itself, editable, its Rust extension built in release by the locked maturin
+# (cargo --locked). uv rebuilds the extension when a Rust source changes
+# (tool.uv.cache-keys) and does nothing when nothing changed, so every target that needs
+# the venv runs this first.
+sync: $(UV)
+	@$(UV) lock --check --python $(PYTHON) >/dev/null 2>&1 || { \
+	  echo "uv.lock does not match pyproject.toml: 'make lock' refreshes it"; exit 1; }
+	$(UV) sync --locked --all-extras --python $(PYTHON)
 
-build: $(EXT_STAMP)
+build: sync
 
 # The main job on the bundled simulated experiments (a Franka Panda grasping on an open
 # table, among clutter and in a shelf; examples/make_sim_data.py made them): ingest, learn
 # (cluster, average, store in the motion KB), recall for new grasp tasks, and the report
 # (demo-output/report/index.html, with PNG files); examples/demo.py says what it does.
-demo: build
+demo: sync
 	$(PY) examples/demo.py --output demo-output
 
-test: build lint test-rust test-python
+test: sync lint test-rust test-python
 
 test-rust:
-	cargo test --workspace --quiet
+	cargo test --workspace --locked --quiet
 
-test-python: build test-setup
-	$(PY) -m pytest -q
+# The Python lint and test recipes run in VENV after SYNC: test-latest runs them in its
+# own venv, which nothing syncs.
+SYNC ?= sync
+test-python: $(SYNC) test-setup
+	$(VENV)/bin/python -m pytest -q
 
 # tests/test_report.py opens the report in headless Chromium: Debian's package, installed
 # here when it is missing (as root; quietly, its log kept in .venv/apt-chromium.log).
@@ -53,21 +68,54 @@ test-setup:
 	  echo "chromium is missing (sudo apt-get install chromium): the browser tests will skip"; \
 	fi
 
-lint: build
+lint: lint-rust lint-python
+
+lint-rust:
 	cargo fmt --all --check
-	cargo clippy --workspace --all-targets --quiet -- -D warnings
+	cargo clippy --workspace --all-targets --locked --quiet -- -D warnings
+
+lint-python: $(SYNC)
 	$(VENV)/bin/ruff check python tests benches examples
 	$(VENV)/bin/ruff format --check python tests benches examples
 	$(VENV)/bin/mypy
-	$(PY) -m mypy.stubtest robomem._core
+	$(VENV)/bin/python -m mypy.stubtest robomem._core
 
-bench: build
+# Refresh the locks to the newest releases: uv itself first, then uv.lock. Run
+# `make test-latest` before (it tries what a fresh resolution gives) and `make test` after.
+lock: $(UV)
+	echo uv | $(UV) pip compile - --universal --generate-hashes --upgrade --quiet \
+	  --custom-compile-command "make lock" -o requirements-uv.txt
+	$(MAKE) $(UV)
+	$(UV) lock --upgrade --python $(PYTHON)
+
+# Resolves afresh, ignoring uv.lock, into throw-away venvs under LATEST, and runs every
+# lint and test there: what `make lock` would bring. The type check runs twice, once
+# beside the benchmark peers (which cap numpy through numba) and once with the library's
+# own dependencies alone, so that neither numpy passes unchecked.
+LATEST ?= $(or $(TMPDIR),/tmp)/robomem-latest
+test-latest: $(UV) test-setup
+	rm -rf $(LATEST)
+	$(UV) venv --quiet --python $(PYTHON) $(LATEST)/all
+	$(UV) pip install --quiet --python $(LATEST)/all/bin/python --refresh \
+	  -r pyproject.toml --all-extras --group dev
+	CARGO_TARGET_DIR=$(LATEST)/target $(UV) pip install --quiet \
+	  --python $(LATEST)/all/bin/python --no-deps --no-build-isolation -e .
+	$(UV) pip list --python $(LATEST)/all/bin/python
+	$(UV) venv --quiet --python $(PYTHON) $(LATEST)/lib
+	$(UV) pip install --quiet --python $(LATEST)/lib/bin/python \
+	  -r pyproject.toml --extra sim --group dev
+	@echo "type check, the library's dependencies alone:"
+	@$(UV) pip list --python $(LATEST)/lib/bin/python | grep -E '^(numpy|scipy|mypy) '
+	$(LATEST)/lib/bin/mypy
+	$(MAKE) --no-print-directory lint-python test-python VENV=$(LATEST)/all SYNC=
+
+bench: sync
 	$(PY) benches/run.py
 
 # The planning-time benchmark against OMPL (about 5 minutes): problems, seeds and scene
 # parameters are fixed and printed by the bench.
-bench-planning: build
+bench-planning: sync
 	$(PY) benches/bench_planning.py
 
 clean:
-	rm -rf $(VENV) target demo-output
+	rm -rf $(VENV) $(UV_DIR) target demo-output

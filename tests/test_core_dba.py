@@ -190,8 +190,10 @@ def test_one_iteration_is_tslearns(band: int | None) -> None:
     # after one update from init, as _core.dba(max_iter=1) does.
     dba_tslearn = tslearn_dba()
     rng = np.random.default_rng(4)
-    # tslearn's numba kernel takes the constraint as a code (2: Sakoe-Chiba).
-    params = None if band is None else {"global_constraint": 2, "sakoe_chiba_radius": band}
+    # tslearn takes the constraint by its name (0.11 no longer takes 0.10's code, 2).
+    params = (
+        None if band is None else {"global_constraint": "sakoe_chiba", "sakoe_chiba_radius": band}
+    )
     for _ in range(4):
         xs = walks(rng, 5, 3, 6, 30)
         init = walks(rng, 1, 3, 6, 30)[0]

@@ -1233,7 +1233,9 @@ def _synchronised_distances(t: FloatArray, p: FloatArray, a: int, b: int) -> Flo
     return np.asarray(np.linalg.norm(p[a + 1 : b] - on_chord, axis=1))
 
 
-def _rdp(t: FloatArray, p: FloatArray, tolerance: float, keep_timing: bool) -> FloatArray:
+def _rdp(
+    t: FloatArray, p: FloatArray, tolerance: float, keep_timing: bool
+) -> npt.NDArray[np.bool_]:
     keep = np.zeros(p.shape[0], dtype=bool)
     keep[0] = keep[-1] = True
     stack = [(0, p.shape[0] - 1)]
@@ -1250,7 +1252,9 @@ def _rdp(t: FloatArray, p: FloatArray, tolerance: float, keep_timing: bool) -> F
     return keep
 
 
-def _deviations(t: FloatArray, p: FloatArray, keep: FloatArray, keep_timing: bool) -> FloatArray:
+def _deviations(
+    t: FloatArray, p: FloatArray, keep: npt.NDArray[np.bool_], keep_timing: bool
+) -> FloatArray:
     kept = np.flatnonzero(keep)
     out = np.zeros(p.shape[0])
     for a, b in itertools.pairwise(kept):
