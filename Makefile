@@ -19,8 +19,8 @@ export UV_PYTHON_DOWNLOADS := never
 # (uv sync keeps .venv exactly as the lock says, so uv does not live inside it).
 $(UV): requirements-uv.txt
 	rm -rf $(UV_DIR)
-	$(PYTHON) -m pip install --quiet --no-deps --require-hashes --target $(UV_DIR) \
-	  -r requirements-uv.txt
+	$(PYTHON) -m pip install --quiet --root-user-action=ignore --no-deps --require-hashes \
+	  --target $(UV_DIR) -r requirements-uv.txt
 
 # .venv exactly as uv.lock says: the library, every extra (sim, bench), the dev group,
 # and robomem itself, editable, its Rust extension built in release by the locked maturin
