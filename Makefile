@@ -83,7 +83,7 @@ lint-python: $(SYNC)
 # Refresh the locks to the newest releases: uv itself first, then uv.lock. Run
 # `make test-latest` before (it tries what a fresh resolution gives) and `make test` after.
 lock: $(UV)
-	echo uv | $(UV) pip compile - --universal --generate-hashes --upgrade --quiet \
+	echo uv | $(UV) pip compile - --no-config --universal --generate-hashes --upgrade --quiet \
 	  --custom-compile-command "make lock" -o requirements-uv.txt
 	$(MAKE) $(UV)
 	$(UV) lock --upgrade --python $(PYTHON)
@@ -96,10 +96,11 @@ LATEST ?= $(or $(TMPDIR),/tmp)/robomem-latest
 test-latest: $(UV) test-setup
 	rm -rf $(LATEST)
 	$(UV) venv --quiet --python $(PYTHON) $(LATEST)/all
-	$(UV) pip install --quiet --python $(LATEST)/all/bin/python --refresh \
+	$(UV) pip install --quiet --python $(LATEST)/all/bin/python \
 	  -r pyproject.toml --all-extras --group dev
 	CARGO_TARGET_DIR=$(LATEST)/target $(UV) pip install --quiet \
-	  --python $(LATEST)/all/bin/python --no-deps --no-build-isolation -e .
+	  --python $(LATEST)/all/bin/python --no-deps --no-build-isolation \
+	  --refresh-package robomem -e .
 	$(UV) pip list --python $(LATEST)/all/bin/python
 	$(UV) venv --quiet --python $(PYTHON) $(LATEST)/lib
 	$(UV) pip install --quiet --python $(LATEST)/lib/bin/python \

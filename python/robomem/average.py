@@ -1255,7 +1255,7 @@ def _rdp(
 def _deviations(
     t: FloatArray, p: FloatArray, keep: npt.NDArray[np.bool_], keep_timing: bool
 ) -> FloatArray:
-    kept = np.flatnonzero(keep)
+    kept: list[int] = np.flatnonzero(keep).tolist()
     out = np.zeros(p.shape[0])
     for a, b in itertools.pairwise(kept):
         if b - a >= 2:

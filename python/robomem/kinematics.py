@@ -920,7 +920,7 @@ def validate_path(
 
     collided = 0
     if collision is not None:
-        for k in np.flatnonzero(reachable):
+        for k in np.flatnonzero(reachable).tolist():
             if collision.in_collision(joints[k]):
                 reachable[k] = False
                 collided += 1
