@@ -28,8 +28,9 @@ $(UV): requirements-uv.txt
 # (tool.uv.cache-keys) and does nothing when nothing changed, so every target that needs
 # the venv runs this first.
 sync: $(UV)
-	@$(UV) lock --check --python $(PYTHON) >/dev/null 2>&1 || { \
-	  echo "uv.lock does not match pyproject.toml: 'make lock' refreshes it"; exit 1; }
+	@$(UV) lock --check --quiet --python $(PYTHON) || { \
+	  echo "uv.lock does not match pyproject.toml: '$(UV) lock' locks the change alone," \
+	    "'make lock' upgrades everything (docs/development.md)" >&2; exit 1; }
 	$(UV) sync --locked --all-extras --python $(PYTHON)
 
 build: sync
