@@ -24,9 +24,8 @@ $(UV): requirements-uv.txt
 
 # .venv exactly as uv.lock says: the library, every extra (sim, bench), the dev group,
 # and robomem itself, editable, its Rust extension built in release by the locked maturin
-# (cargo --locked). uv rebuilds the extension when a Rust source changes
-# (tool.uv.cache-keys) and does nothing when nothing changed, so every target that needs
-# the venv runs this first.
+# (cargo --locked) at every sync, cargo compiling only what changed (about a second when
+# nothing did), so every target that needs the venv runs this first.
 sync: $(UV)
 	@$(UV) lock --check --quiet --python $(PYTHON) || { \
 	  echo "uv.lock does not match pyproject.toml: '$(UV) lock' locks the change alone," \
