@@ -50,7 +50,7 @@ test-rust:
 # own venv, which nothing syncs.
 SYNC ?= sync
 test-python: $(SYNC) test-setup
-	$(VENV)/bin/python -m pytest -q
+	$(PY) -m pytest -q
 
 # tests/test_report.py opens the report in headless Chromium: Debian's package, installed
 # here when it is missing (as root; quietly, its log kept in .venv/apt-chromium.log).
@@ -78,7 +78,7 @@ lint-python: $(SYNC)
 	$(VENV)/bin/ruff check python tests benches examples
 	$(VENV)/bin/ruff format --check python tests benches examples
 	$(VENV)/bin/mypy
-	$(VENV)/bin/python -m mypy.stubtest robomem._core
+	$(PY) -m mypy.stubtest robomem._core
 
 # Refresh the locks to the newest releases: uv itself first, then uv.lock. Run
 # `make test-latest` before (it tries what a fresh resolution gives) and `make test` after.
