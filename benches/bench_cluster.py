@@ -41,6 +41,7 @@ from robomem.cluster import (
     TrajectoryHDBSCAN,
     TrajectoryKMedoids,
     TrajectoryOPTICS,
+    cluster_motions,
     dbscan_graph,
     suggest_eps,
 )
@@ -132,6 +133,15 @@ def estimators_table(data: MotionDataset, quick: bool) -> None:
             *scores(y, model.labels_),
             sec,
             f"noise {np.mean(model.labels_ < 0):.0%}",
+        )
+    )
+    sec, found = timed(lambda: cluster_motions(X))
+    rows.append(
+        (
+            f"cluster_motions (learn's defaults: mcs {found.min_cluster_size}, tol 0.01)",
+            *scores(y, found.labels),
+            sec,
+            f"noise {np.mean(found.labels < 0):.0%}, {found.joined} joined by the tolerance",
         )
     )
     sec, model = timed(lambda: TrajectoryKMedoids(n_clusters=k, random_state=0).fit(X))

@@ -213,6 +213,10 @@ def train(folder: Path, episodes: int) -> tuple[dict[str, Any], dict[str, Any]]:
             frame=KEY["frame"],
             reference=KEY["reference"],
             min_cluster_size=MIN_CLUSTER_SIZE,
+            # The settings docs/benchmarks.md's figures were measured with: HDBSCAN's
+            # clusters only (storing its noise as one-member motions made planning slower).
+            tolerance=0.0,
+            noise="drop",
         )
         kbs[kind] = kb
         info["scenes"][kind] = {

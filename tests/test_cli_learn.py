@@ -74,7 +74,11 @@ def test_learn_then_recall_on_the_bundled_episodes(episodes: Path, tmp_path: Pat
     lines = [line for line in result.stdout.splitlines() if STORED.match(line)]
     ids = [int(STORED.match(line).group(1)) for line in lines]  # type: ignore[union-attr]
     assert ids and ids == list(range(1, len(ids) + 1))
-    assert "GRASP, panda_hand in panda_link0, cluster 0 of" in lines[0]
+    assert re.search(
+        r"GRASP, panda_hand in panda_link0, (the average of \d+ episodes \(cluster 1\)|one "
+        "episode in no cluster)",
+        lines[0],
+    )
     assert "learned" in result.stdout and f"stored {len(ids)} motions" in result.stdout
     assert f"left out: {failed_in_truth()} outcome not succeeded" in said(result.stderr)
 
@@ -214,20 +218,43 @@ def test_learn_in_python(episodes: Path, tmp_path: Path) -> None:
             "panda_link0",
             len(read_episodes(episodes)),
         )
-        assert group.clusters == len(group.stored) == len(stored) >= 1
-        # Noise is not averaged: the members of the stored motions are the rest.
-        assert sum(n for _, _, n in stored) == group.episodes - group.noise
+        assert group.clusters >= 1 and group.min_cluster_size == 3
+        assert group.clusters + group.singles == len(group.stored) == len(stored)
+        # Noise is kept, one motion an episode: every episode is a member of one motion.
+        assert group.singles == group.noise
+        assert sum(n for _, _, n in stored) == group.episodes
+        assert [label for _, label, _ in stored] == [
+            *range(group.clusters),
+            *[-1] * group.singles,
+        ]
         assert [len(kb.get(i).stereotype.member_ids) for i in group.stored] == [
             n for _, _, n in stored
         ]
         assert report.ignored == {}
+
+        # Noise dropped: the members of the stored motions are the rest.
+        stored.clear()
+        dropped = learn(
+            episodes,
+            kb,
+            outcome="any",
+            min_cluster_size=3,
+            noise="drop",
+            on_stored=lambda m, label, n: stored.append((m.id, label, n)),
+        )
+        (again,) = dropped.groups
+        assert (again.clusters, again.noise, again.singles) == (group.clusters, group.noise, 0)
+        assert sum(n for _, _, n in stored) == group.episodes - group.noise
+
         succeeded = len(read_episodes(episodes)) - failed_in_truth()
-        too_few = learn(episodes, kb, min_cluster_size=succeeded + 1)
+        too_few = learn(episodes, kb, min_cluster_size=succeeded + 1, noise="drop")
         assert too_few.groups[0].skipped == (
-            f"fewer episodes than min_cluster_size {succeeded + 1}"
+            f"no cluster of {succeeded + 1} or more among {succeeded} episodes, and noise dropped"
         )
         assert too_few.stored == ()
         assert too_few.ignored == {"outcome not succeeded": failed_in_truth()}
+        kept = learn(episodes, kb, min_cluster_size=succeeded + 1)
+        assert kept.groups[0].singles == len(kept.stored) == succeeded
 
 
 # --- a kill in the middle ---------------------------------------------------------------
@@ -309,3 +336,103 @@ def test_a_killed_learn_leaves_a_sound_kb(tmp_path: Path, after: int) -> None:
         report = learn(store, kb)
         assert len(report.stored) == 120
         assert len(kb) == len(held) + 120
+
+
+# --- the defaults learn from a robot's first successes (issue 17) -------------------------
+
+
+def test_the_readme_commands_learn_and_recall(episodes: Path, tmp_path: Path) -> None:
+    # The README's own commands, defaults only: the three bundled experiments hold 8
+    # succeeded grasps, every one of another object pose.
+    kb_path = tmp_path / "motions.sqlite"
+    result = run("learn", episodes, "--kb", kb_path)
+    assert result.exit_code == 0, result.output
+    succeeded = len(read_episodes(episodes)) - failed_in_truth()
+    with MotionKB(kb_path, readonly=True) as kb:
+        motions = kb.list()
+        assert motions and sum(m.n_members for m in motions) == succeeded
+    assert "min_cluster_size 2 (automatic)" in said(result.stdout)
+    recalled = run(
+        "recall", "--kb", kb_path, "--task", "GRASP", "--frame", "panda_hand",
+        "--start", 0.31, 0.0, 0.49, "--goal", 0.6, 0.25, 0.3, "--json",
+    )  # fmt: skip
+    assert recalled.exit_code == 0, recalled.output
+    assert json.loads(recalled.stdout)["candidates"]
+
+
+def test_the_pr2_sample_is_learned_as_its_three_approaches(tmp_path: Path) -> None:
+    sample = ROOT / "examples" / "data" / "pr2-grasp"
+    store = tmp_path / "episodes"
+    ingest = run(
+        "ingest", sample, "--task", "GRASP", "--frame", "r_wrist_roll_link",
+        "--reference", "base_link", "-o", store,
+    )  # fmt: skip
+    assert ingest.exit_code == 0, ingest.output
+    result = run("learn", store, "--kb", tmp_path / "kb.sqlite")
+    assert result.exit_code == 0, result.output
+    truth = json.loads((sample / "truth.json").read_text())["tasks"]
+    approaches: dict[str, set[str]] = {}
+    for t in truth:
+        if t["context"] == "GRASP" and t["outcome"] == "succeeded":
+            approaches.setdefault(t["approach"], set()).add(t["id"])
+    with MotionKB(tmp_path / "kb.sqlite", readonly=True) as kb:
+        learned = [set(kb.get(m.id).stereotype.member_ids) for m in kb.list()]
+    assert sorted(map(sorted, learned)) == sorted(map(sorted, approaches.values()))
+
+
+def repeats(n: int, noise: float, seed: int = 5) -> list[Trajectory]:
+    """``n`` repeats of one reach, ``noise`` metres apart, as a robot that does the same
+    grasp again logs it."""
+    rng = np.random.default_rng(seed)
+    u = np.linspace(0, 1, 120)[:, np.newaxis]
+    base = np.array([0.3, 0.0, 0.5]) + u * [0.3, 0.25, -0.2] + np.sin(np.pi * u) * [0, 0, 0.1]
+    return [
+        Trajectory(
+            np.arange(120) * 0.02,
+            base + rng.normal(scale=noise, size=base.shape),
+            frame="panda_hand",
+            reference="panda_link0",
+            meta={"task_id": f"reach{k}", "context": "GRASP", "outcome": "succeeded"},
+        )
+        for k in range(n)
+    ]
+
+
+@pytest.mark.parametrize("n", [4, 10])
+@pytest.mark.parametrize("clusterer", ["hdbscan", "dbscan"])
+def test_repeats_of_one_reach_are_one_motion(tmp_path: Path, n: int, clusterer: str) -> None:
+    from robomem.cluster import TrajectoryHDBSCAN
+
+    reaches = repeats(n, noise=5e-4)
+    # What HDBSCAN alone makes of them: no cluster it can report, or clusters of noise.
+    alone = TrajectoryHDBSCAN(min_cluster_size=2).fit(reaches).labels_
+    assert set(alone.tolist()) != {0}
+    with MotionKB(tmp_path / "kb.sqlite") as kb:
+        report = learn(reaches, kb, clusterer=clusterer, noise="drop")  # type: ignore[arg-type]
+        (group,) = report.groups
+        assert (group.clusters, group.noise, len(group.stored)) == (1, 0, 1)
+        assert set(kb.get(group.stored[0]).stereotype.member_ids) == {f"reach{k}" for k in range(n)}
+
+
+def test_tolerance_zero_keeps_repeats_apart_and_noise_is_kept(tmp_path: Path) -> None:
+    reaches = repeats(4, noise=5e-4)
+    with MotionKB(tmp_path / "kb.sqlite") as kb:
+        (group,) = learn(reaches, kb, tolerance=0.0).groups
+        # HDBSCAN reports no cluster of the four; each is kept as a motion of its own.
+        assert (group.clusters, group.noise, group.singles) == (0, 4, 4)
+        assert [kb.get(i).stereotype.member_ids for i in group.stored] == [
+            (f"reach{k}",) for k in range(4)
+        ]
+
+
+def test_nothing_stored_says_why_and_leaves_no_kb(episodes: Path, tmp_path: Path) -> None:
+    kb_path = tmp_path / "kb.sqlite"
+    result = run("learn", episodes, "--kb", kb_path, "--noise", "drop", "--min-cluster-size", 9)
+    assert result.exit_code == 1
+    succeeded = len(read_episodes(episodes)) - failed_in_truth()
+    assert (
+        f"nothing stored (GRASP, panda_hand in panda_link0: no cluster of 9 or more among "
+        f"{succeeded} episodes, and noise dropped): keep such episodes as motions of their own "
+        "with --noise keep" in said(result.stderr)
+    )
+    assert not kb_path.exists() and list(tmp_path.iterdir()) == []

@@ -553,6 +553,23 @@ class ClustererChoice(StrEnum):
     dbscan = "dbscan"
 
 
+class NoiseChoice(StrEnum):
+    """What becomes of episodes in no cluster."""
+
+    keep = "keep"
+    drop = "drop"
+
+
+_MIN_CLUSTER_HELP = (
+    "The fewest episodes of a cluster (at least 2); by default a tenth of the group's "
+    "episodes, between 2 and 5."
+)
+_TOLERANCE_HELP = (
+    "Episodes at most this far apart (metres, RMS along their DTW alignment) are one motion."
+)
+_NOISE_HELP = "Episodes in no cluster: keep each as a motion of its own (one member), or drop them."
+
+
 class LearnOutcomeChoice(StrEnum):
     """Which episodes to learn from."""
 
@@ -582,8 +599,10 @@ def learn_command(
         ClustererChoice.hdbscan
     ),
     min_cluster_size: Annotated[
-        int, typer.Option(help="The fewest episodes a cluster has.", min=2)
-    ] = 3,
+        int | None, typer.Option(help=_MIN_CLUSTER_HELP, min=2, show_default="auto")
+    ] = None,
+    tolerance: Annotated[float, typer.Option(help=_TOLERANCE_HELP, min=0)] = 0.01,
+    noise: Annotated[NoiseChoice, typer.Option(help=_NOISE_HELP)] = NoiseChoice.keep,
     outcome: Annotated[
         LearnOutcomeChoice, typer.Option(help="Learn from episodes of this outcome.")
     ] = LearnOutcomeChoice.succeeded,
@@ -591,21 +610,41 @@ def learn_command(
     """Learn stereotypical motions from an episode store into a motion KB.
 
     Episodes are grouped by task kind, frame and reference, each group clustered by
-    shape (DTW; noise is not averaged) and each cluster averaged into one stereotype,
-    stored in its own transaction: a line is printed for each once it is committed.
+    shape (DTW; episodes within --tolerance of each other are one motion) and each
+    cluster averaged into one stereotype; an episode in no cluster is kept as a motion
+    of its own (--noise keep). Each is stored in its own transaction: a line is printed
+    for each once it is committed.
     """
     from robomem.kb import MotionKB, StoredMotion, learn
 
     def body() -> None:
+        existed = kb.exists()
+        try:
+            learned()
+        except BaseException:
+            if not existed:  # a failed command leaves no KB of its own behind
+                for leftover in (
+                    kb,
+                    kb.with_name(kb.name + "-wal"),
+                    kb.with_name(kb.name + "-shm"),
+                ):
+                    leftover.unlink(missing_ok=True)
+            raise
+
+    def learned() -> None:
         with MotionKB(kb) as motions, _progress() as bar:
             job = bar.add_task("learning", total=None)
 
             def stored(motion: StoredMotion, label: int, members: int) -> None:
                 st = motion.stereotype
+                what = (
+                    "one episode in no cluster"
+                    if label < 0
+                    else f"the average of {members} episodes (cluster {label + 1})"
+                )
                 _out.print(
                     f"stored motion {motion.id}: {motion.task}, {motion.frame} in "
-                    f"{motion.reference}, cluster {label} of {members} episodes, "
-                    f"{len(st)} points, Δ {st.delta:.3f} m"
+                    f"{motion.reference}, {what}, {len(st)} points, Δ {st.delta:.3f} m"
                 )
                 _out.file.flush()
 
@@ -619,6 +658,8 @@ def learn_command(
                 method=method.value,
                 clusterer=clusterer.value,
                 min_cluster_size=min_cluster_size,
+                tolerance=tolerance,
+                noise=noise.value,
                 outcome=outcome.value,
                 on_stored=stored,
                 on_group=lambda _: bar.advance(job),
@@ -641,13 +682,32 @@ def learn_command(
                 g.reference,
                 str(g.episodes),
                 str(g.clusters),
-                str(g.noise),
-                ", ".join(map(str, g.stored)) or (g.skipped or "-"),
+                f"{g.noise} (kept)" if g.singles else f"{g.noise} (dropped)" if g.noise else "0",
+                ", ".join(map(str, g.stored)) or "-",
             )
         _out.print(table)
-        _out.print(f"stored {len(report.stored)} motions in {kb} ({total} in all)")
+        singles = sum(g.singles for g in report.groups)
+        sizes = sorted({g.min_cluster_size for g in report.groups})
+        _out.print(
+            f"clustered by {clusterer.value}, min_cluster_size "
+            + ", ".join(map(str, sizes))
+            + (" (automatic)" if min_cluster_size is None else "")
+            + f", tolerance {tolerance:g} m"
+        )
         if ignored:
             _err.print(f"left out: {ignored}", highlight=False)
+        if not report.stored:
+            reasons = "; ".join(
+                f"{g.task}, {g.frame} in {g.reference}: {g.skipped}" for g in report.groups
+            )
+            raise UsageError(
+                f"nothing stored ({reasons}): keep such episodes as motions of their own with "
+                "--noise keep, or lower --min-cluster-size, or raise --tolerance"
+            )
+        _out.print(
+            f"stored {len(report.stored)} motions in {kb} ({total} in all)"
+            + (f", {singles} of them one episode in no cluster each" if singles else "")
+        )
 
     _run(body)
 
@@ -869,7 +929,13 @@ def report_command(
     clusterer: Annotated[
         ClustererChoice, typer.Option(help="As given to robomem learn (to recompute).")
     ] = ClustererChoice.hdbscan,
-    min_cluster_size: Annotated[int, typer.Option(help="As given to robomem learn.", min=2)] = 3,
+    min_cluster_size: Annotated[
+        int | None, typer.Option(help="As given to robomem learn.", min=2, show_default="auto")
+    ] = None,
+    tolerance: Annotated[float, typer.Option(help="As given to robomem learn.", min=0)] = 0.01,
+    noise: Annotated[
+        NoiseChoice, typer.Option(help="As given to robomem learn.")
+    ] = NoiseChoice.keep,
     outcome: Annotated[
         LearnOutcomeChoice, typer.Option(help="As given to robomem learn.")
     ] = LearnOutcomeChoice.succeeded,
@@ -932,6 +998,8 @@ def report_command(
                 robot=robot,
                 clusterer=clusterer.value,
                 min_cluster_size=min_cluster_size,
+                tolerance=tolerance,
+                noise=noise.value,
                 outcome=outcome.value,
                 recall_tasks=tasks,
                 held_out=held_out,

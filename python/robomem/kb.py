@@ -1376,13 +1376,19 @@ class LearnedGroup:
     episodes : int
         Its episodes.
     clusters : int
-        How many clusters the clusterer found (each became one stored motion).
+        How many clusters were found (each became one stored motion).
     noise : int
-        Episodes in no cluster: not averaged.
+        Episodes in no cluster: each stored as a motion of its own when ``noise="keep"``
+        (then ``singles == noise``), else not learned from.
     stored : tuple of int
-        The ids of the stored motions, in cluster order.
+        The ids of the stored motions: the clusters' in cluster order, then the
+        one-member motions.
     skipped : str or None
-        Why the group was not clustered (too few episodes), or None.
+        Why nothing was stored from the group, or None.
+    singles : int
+        How many of ``stored`` are motions of one episode.
+    min_cluster_size : int
+        The one used (given, or :func:`robomem.cluster.auto_min_cluster_size`).
     """
 
     task: str
@@ -1393,6 +1399,8 @@ class LearnedGroup:
     noise: int
     stored: tuple[int, ...]
     skipped: str | None = None
+    singles: int = 0
+    min_cluster_size: int = 0
 
 
 @dataclass(frozen=True)
@@ -1412,28 +1420,34 @@ Clusterer = Literal["hdbscan", "dbscan"]
 OutcomeFilter = Literal["succeeded", "failed", "any"]
 
 
-def _cluster_labels(
-    members: Sequence[Trajectory], clusterer: Clusterer, min_cluster_size: int
-) -> npt.NDArray[np.int64]:
-    from robomem.cluster import TrajectoryDBSCAN, TrajectoryHDBSCAN, suggest_eps
-
-    if clusterer == "hdbscan":
-        fitted = TrajectoryHDBSCAN(min_cluster_size=min_cluster_size).fit(members)
-    else:
-        eps = suggest_eps(members, min_samples=min_cluster_size)
-        fitted = TrajectoryDBSCAN(eps=eps, min_samples=min_cluster_size).fit(members)
-    return np.asarray(fitted.labels_, dtype=np.int64)
+NoisePolicy = Literal["keep", "drop"]
 
 
-def check_clustering(clusterer: object, min_cluster_size: object) -> None:
+def check_clustering(
+    clusterer: object,
+    min_cluster_size: object,
+    tolerance: object = 0.0,
+    noise: object = "keep",
+) -> None:
     """Raise :class:`~robomem.errors.UsageError` unless ``clusterer`` is ``"hdbscan"`` or
-    ``"dbscan"`` and ``min_cluster_size`` an integer of at least 2."""
-    if isinstance(min_cluster_size, bool) or not isinstance(min_cluster_size, int):
-        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size!r}")
-    if min_cluster_size < 2:
-        raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size}")
+    ``"dbscan"``, ``min_cluster_size`` None or an integer of at least 2, ``tolerance`` a
+    number of at least 0 and ``noise`` ``"keep"`` or ``"drop"``."""
+    if min_cluster_size is not None:
+        if isinstance(min_cluster_size, bool) or not isinstance(min_cluster_size, int):
+            raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size!r}")
+        if min_cluster_size < 2:
+            raise UsageError(f"min_cluster_size must be an integer >= 2, not {min_cluster_size}")
     if clusterer not in ("hdbscan", "dbscan"):
         raise UsageError(f"clusterer must be 'hdbscan' or 'dbscan', not {clusterer!r}")
+    if (
+        isinstance(tolerance, bool)
+        or not isinstance(tolerance, int | float)
+        or not math.isfinite(tolerance)
+        or tolerance < 0
+    ):
+        raise UsageError(f"tolerance must be a finite number >= 0 (metres), not {tolerance!r}")
+    if noise not in ("keep", "drop"):
+        raise UsageError(f"noise must be 'keep' or 'drop', not {noise!r}")
 
 
 def group_episodes(
@@ -1511,7 +1525,9 @@ def learn(
     robot: str = "",
     method: Literal["union", "stretch", "dba", "warp", "curve"] | None = None,
     clusterer: Clusterer = "hdbscan",
-    min_cluster_size: int = 3,
+    min_cluster_size: int | None = None,
+    tolerance: float = 0.01,
+    noise: NoisePolicy = "keep",
     outcome: OutcomeFilter = "succeeded",
     on_stored: Callable[[StoredMotion, int, int], None] | None = None,
     on_group: Callable[[LearnedGroup], None] | None = None,
@@ -1520,18 +1536,20 @@ def learn(
     """Learn stereotypes from episodes into ``kb``.
 
     The episodes (an episode store folder, or trajectories) of the chosen ``outcome``
-    are grouped by task kind (:func:`task_kind`), frame and reference; each group of at
-    least ``min_cluster_size`` is clustered by DTW shape (``"hdbscan"``:
-    :class:`~robomem.cluster.TrajectoryHDBSCAN` with that ``min_cluster_size``, the best
-    label-free default of ``docs/benchmarks.md``; ``"dbscan"``:
-    :class:`~robomem.cluster.TrajectoryDBSCAN` at :func:`~robomem.cluster.suggest_eps`
-    with ``min_samples = min_cluster_size``); noise is not averaged. Each cluster is
-    averaged (:func:`robomem.average.stereotype` with ``method``, by default
-    :data:`robomem.average.DEFAULT_METHOD`) and stored in its own
-    transaction, with the members' ``meta["sources"]`` as its sources. Callbacks (for
-    progress): ``on_groups(number of groups)`` once the episodes are read,
-    ``on_stored(motion, cluster label, member count)`` after each commit, and
-    ``on_group(LearnedGroup)`` after each group.
+    are grouped by task kind (:func:`task_kind`), frame and reference, and each group is
+    clustered by DTW shape with :func:`robomem.cluster.cluster_motions`: ``"hdbscan"``
+    (the best label-free default of ``docs/benchmarks.md``) or ``"dbscan"`` at
+    :func:`~robomem.cluster.suggest_eps`, then episodes that are the same motion (at
+    most ``tolerance`` metres apart, root mean square along their alignment) joined in
+    one cluster. Each cluster is averaged (:func:`robomem.average.stereotype` with
+    ``method``, by default :data:`robomem.average.DEFAULT_METHOD`) and stored in its own
+    transaction, with the members' ``meta["sources"]`` as its sources. Episodes in no
+    cluster are, with ``noise="keep"`` (the default), stored as motions of one member
+    each (``n_members == 1`` in :meth:`MotionKB.list`): a robot's first successes are
+    worth recalling before any of them repeats. Callbacks (for progress):
+    ``on_groups(number of groups)`` once the episodes are read,
+    ``on_stored(motion, cluster label or -1 for a one-member motion, member count)``
+    after each commit, and ``on_group(LearnedGroup)`` after each group.
 
     Parameters
     ----------
@@ -1539,18 +1557,27 @@ def learn(
         Only episodes of this task kind, frame, reference.
     robot : str
         The robot key to store under.
+    min_cluster_size : int, optional
+        The fewest episodes of a cluster (at least 2); by default
+        :func:`robomem.cluster.auto_min_cluster_size` of the group's size (2 below 30
+        episodes, up to 5 from 50).
+    tolerance : float
+        Episodes this close (metres, RMS along the DTW alignment) are one motion.
+    noise : {"keep", "drop"}
+        What becomes of episodes in no cluster.
     outcome : {"succeeded", "failed", "any"}
         Which episodes to learn from, by ``meta["outcome"]`` (``"any"``: all).
 
     Returns
     -------
     LearnReport
-        Per group: episodes, clusters, noise, the stored ids; the episodes left out by
-        reason.
+        Per group: episodes, clusters, noise, the stored ids (and why nothing was stored,
+        if so); the episodes left out by reason.
     """
     from robomem.average import DEFAULT_METHOD, stereotype
+    from robomem.cluster import cluster_motions
 
-    check_clustering(clusterer, min_cluster_size)
+    check_clustering(clusterer, min_cluster_size, tolerance, noise)
     if outcome not in ("succeeded", "failed", "any"):
         raise UsageError(f"outcome must be 'succeeded', 'failed' or 'any', not {outcome!r}")
     robot = _key_text(robot, "robot", empty=True)
@@ -1559,46 +1586,51 @@ def learn(
     )
     if on_groups is not None:
         on_groups(len(groups))
+
+    def store(chosen: Sequence[Trajectory], key: tuple[str, str, str], label: int) -> int:
+        kind, fr, ref = key
+        st = stereotype(chosen, DEFAULT_METHOD if method is None else method)
+        sources: dict[str, None] = {}
+        for m in chosen:
+            for s in m.meta.get("sources", ()) or ():
+                if isinstance(s, str):
+                    sources[s] = None
+        new_id = kb.add(st, task=kind, frame=fr, reference=ref, robot=robot, sources=list(sources))
+        if on_stored is not None:
+            on_stored(kb.get(new_id), label, len(chosen))
+        return new_id
+
     report = []
-    for (kind, fr, ref), members in sorted(groups.items()):
-        if len(members) < min_cluster_size:
-            group = LearnedGroup(
-                kind,
-                fr,
-                ref,
-                len(members),
-                0,
-                len(members),
-                (),
-                f"fewer episodes than min_cluster_size {min_cluster_size}",
+    for key, members in sorted(groups.items()):
+        found = cluster_motions(
+            members, clusterer=clusterer, min_cluster_size=min_cluster_size, tolerance=tolerance
+        )
+        labels = found.labels
+        stored = [
+            store(
+                [m for m, k in zip(members, labels.tolist(), strict=True) if k == label], key, label
             )
-        else:
-            labels = _cluster_labels(members, clusterer, min_cluster_size)
-            clusters = sorted(int(k) for k in set(labels.tolist()) if k >= 0)
-            stored = []
-            for label in clusters:
-                chosen = [m for m, k in zip(members, labels, strict=True) if k == label]
-                st = stereotype(chosen, DEFAULT_METHOD if method is None else method)
-                sources: dict[str, None] = {}
-                for m in chosen:
-                    for s in m.meta.get("sources", ()) or ():
-                        if isinstance(s, str):
-                            sources[s] = None
-                new_id = kb.add(
-                    st, task=kind, frame=fr, reference=ref, robot=robot, sources=list(sources)
-                )
-                stored.append(new_id)
-                if on_stored is not None:
-                    on_stored(kb.get(new_id), label, len(chosen))
-            group = LearnedGroup(
-                kind,
-                fr,
-                ref,
-                len(members),
-                len(clusters),
-                int(np.sum(labels < 0)),
-                tuple(stored),
+            for label in range(found.n_clusters)
+        ]
+        alone = [m for m, k in zip(members, labels.tolist(), strict=True) if k < 0]
+        singles = [store([m], key, -1) for m in alone] if noise == "keep" else []
+        stored += singles
+        why = None
+        if not stored:
+            why = (
+                f"no cluster of {found.min_cluster_size} or more among {len(members)} "
+                f"episodes, and noise dropped"
             )
+        group = LearnedGroup(
+            *key,
+            episodes=len(members),
+            clusters=found.n_clusters,
+            noise=found.n_noise,
+            stored=tuple(stored),
+            skipped=why,
+            singles=len(singles),
+            min_cluster_size=found.min_cluster_size,
+        )
         report.append(group)
         if on_group is not None:
             on_group(group)

@@ -108,6 +108,7 @@ _RED = (214, 39, 40)
 
 Clusterer = Literal["hdbscan", "dbscan"]
 OutcomeFilter = Literal["succeeded", "failed", "any"]
+NoisePolicy = Literal["keep", "drop"]
 
 
 # --- values ------------------------------------------------------------------------------
@@ -569,6 +570,7 @@ class _Group:
     recomputed: int | None = None
     agrees: bool | None = None
     agreement: str = ""
+    min_cluster_size: int | None = None  # the one the recomputed clustering used
     labels: dict[int, int] = field(default_factory=dict)  # episode index → cluster (KB)
     noise_names: list[str] = field(default_factory=list)
     recall: list[tuple[RecallTask, Any]] = field(default_factory=list)
@@ -611,7 +613,9 @@ def _recompute(
     g: _Group,
     episodes: Sequence[Trajectory],
     clusterer: Clusterer,
-    min_cluster_size: int,
+    min_cluster_size: int | None,
+    tolerance: float,
+    noise: NoisePolicy,
     clock: _Clock,
 ) -> None:
     """The clustering as :func:`robomem.kb.learn` computes it, the k-distances, the
@@ -619,29 +623,32 @@ def _recompute(
     from scipy.cluster.hierarchy import linkage
     from scipy.spatial.distance import squareform
 
-    from robomem.cluster import k_distances, suggest_eps
-    from robomem.kb import _cluster_labels
+    from robomem.cluster import cluster_motions, k_distances, suggest_eps
     from robomem.metrics import cdist_dtw
 
     chosen = [episodes[i] for i in g.chosen]
-    if len(chosen) < max(2, min_cluster_size):
-        g.agreement = (
-            f"not recomputed: {len(chosen)} episodes to learn from, fewer than "
-            f"min_cluster_size {min_cluster_size} (learn stores nothing for such a group)"
+    if len(chosen) < 2:
+        g.agreement = f"not recomputed: {len(chosen)} episode to learn from" + (
+            " (learn stores it as a motion of its own)" if noise == "keep" and chosen else ""
         )
         return
     with clock.stage("clustering (recomputed as robomem learn)"):
-        labels = _cluster_labels(chosen, clusterer, min_cluster_size)
+        result = cluster_motions(
+            chosen, clusterer=clusterer, min_cluster_size=min_cluster_size, tolerance=tolerance
+        )
+    labels = result.labels
+    used = result.min_cluster_size
+    g.min_cluster_size = used
     with clock.stage("DTW distances (for the figures)"):
         distances = np.asarray(cdist_dtw(chosen), dtype=np.float64)
-    min_samples = min(min_cluster_size, len(chosen))
+    min_samples = min(used, len(chosen))
     kd = k_distances(distances, min_samples, metric="precomputed")
     order = np.argsort(kd, kind="stable")
     g.k = max(1, min_samples - 1)
     g.kdist = np.asarray(kd[order], dtype=np.float64)
     g.kdist_index = order
     if clusterer == "dbscan":
-        g.eps = suggest_eps(distances, min_samples=min_cluster_size, metric="precomputed")
+        g.eps = suggest_eps(distances, min_samples=used, metric="precomputed")
     else:
         core = kd
         reach = np.maximum(distances, np.maximum(core[:, np.newaxis], core[np.newaxis, :]))
@@ -651,22 +658,27 @@ def _recompute(
         )
     found = {
         frozenset(g.chosen[j] for j in np.flatnonzero(labels == label))
-        for label in set(labels.tolist())
-        if label >= 0
+        for label in range(result.n_clusters)
     }
+    if noise == "keep":
+        found |= {frozenset([g.chosen[j]]) for j in np.flatnonzero(labels < 0).tolist()}
     g.recomputed = len(found)
     stored = {frozenset(v) for v in g.members.values()}
     g.agrees = found == stored
-    settings = f"{clusterer}, min_cluster_size {min_cluster_size}"
+    settings = (
+        f"{clusterer}, min_cluster_size {used}"
+        + (" (automatic)" if min_cluster_size is None else "")
+        + f", tolerance {tolerance:g} m, noise {noise}"
+    )
     if g.agrees:
         g.agreement = (
             f"the clustering recomputed as robomem learn does ({settings}) finds the same "
-            f"{len(found)} clusters as the KB stores"
+            f"{len(found)} motions as the KB stores"
         )
     else:
         g.agreement = (
             f"the clustering recomputed as robomem learn does ({settings}) finds "
-            f"{len(found)} clusters that differ from the {len(stored)} the KB stores: the KB "
+            f"{len(found)} motions that differ from the {len(stored)} the KB stores: the KB "
             "was learned from other episodes or with other settings; colours follow the KB"
         )
 
@@ -931,7 +943,7 @@ def _dendrogram(link: FloatArray) -> dict[str, Any]:
 
 
 def _clustering_figure(
-    g: _Group, episodes: Sequence[Trajectory], clusterer: Clusterer, min_cluster_size: int
+    g: _Group, episodes: Sequence[Trajectory], clusterer: Clusterer
 ) -> Any | None:
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
@@ -1014,7 +1026,7 @@ def _clustering_figure(
     fig.update_yaxes(title_text="DTW distance", row=1, col=1)
     fig.update_layout(
         height=430,
-        title={"text": f"clustering: {clusterer}, min_cluster_size {min_cluster_size}"},
+        title={"text": f"clustering: {clusterer}, min_cluster_size {g.min_cluster_size}"},
         showlegend=False,
         margin={"t": 80},
     )
@@ -1275,7 +1287,7 @@ def _trajectory_png(g: _Group, episodes: Sequence[Trajectory], path: Path) -> Pa
     return _save(fig, path)
 
 
-def _clustering_png(g: _Group, clusterer: Clusterer, min_cluster_size: int, path: Path) -> Path:
+def _clustering_png(g: _Group, clusterer: Clusterer, path: Path) -> Path:
     fig = _mpl_figure(*_INCHES["clustering"])
     assert g.kdist is not None and g.k is not None
     two = g.linkage is not None
@@ -1302,7 +1314,7 @@ def _clustering_png(g: _Group, clusterer: Clusterer, min_cluster_size: int, path
         ax2.set_xlabel("episodes (KB cluster colour)")
         ax2.set_ylabel("mutual reachability (DTW)")
         ax2.set_title("HDBSCAN: mutual reachability tree")
-    fig.suptitle(f"clustering: {clusterer}, min_cluster_size {min_cluster_size}")
+    fig.suptitle(f"clustering: {clusterer}, min_cluster_size {g.min_cluster_size}")
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.12, top=0.82, wspace=0.2)
     return _save(fig, path)
 
@@ -1505,7 +1517,9 @@ def build_report(
     reference: str | None = None,
     robot: str | None = None,
     clusterer: Clusterer = "hdbscan",
-    min_cluster_size: int = 3,
+    min_cluster_size: int | None = None,
+    tolerance: float = 0.01,
+    noise: NoisePolicy = "keep",
     outcome: OutcomeFilter = "succeeded",
     recall_tasks: Sequence[RecallTask] = (),
     held_out: bool = True,
@@ -1530,9 +1544,10 @@ def build_report(
         written into it, other files are left alone.
     task, frame, reference, robot : str, optional
         Only the KB's motions under this key (``None``: any).
-    clusterer, min_cluster_size, outcome
-        The settings ``robomem learn`` was run with, for the recomputed clustering (the
-        module docstring) and to tell the episodes learned from from the held-out ones.
+    clusterer, min_cluster_size, tolerance, noise, outcome
+        The settings ``robomem learn`` was run with (:func:`robomem.kb.learn`'s
+        defaults by default), for the recomputed clustering (the module docstring) and
+        to tell the episodes learned from from the held-out ones.
     recall_tasks : sequence of RecallTask
         Moves to recall motions for, in every group (besides the held-out ones).
     held_out : bool
@@ -1561,7 +1576,7 @@ def build_report(
     from robomem.io.store import iter_episodes
     from robomem.kb import MotionKB, check_clustering
 
-    check_clustering(clusterer, min_cluster_size)
+    check_clustering(clusterer, min_cluster_size, tolerance, noise)
     if outcome not in ("succeeded", "failed", "any"):
         raise UsageError(f"outcome must be 'succeeded', 'failed' or 'any', not {outcome!r}")
     if not (isinstance(eps_delta, int | float) and math.isfinite(eps_delta) and eps_delta >= 0):
@@ -1637,7 +1652,7 @@ def build_report(
             )
             g.labels = {i: k for k, m in enumerate(motions) for i in members[m.id]}
             g.noise_names = [_episode_name(trajs[i], i) for i in g.noise]
-            _recompute(g, trajs, clusterer, min_cluster_size, clock)
+            _recompute(g, trajs, clusterer, min_cluster_size, tolerance, noise, clock)
             g.rows = _cluster_rows(g, trajs)
             tasks = list(recall_tasks)
             if held_out:
@@ -1661,7 +1676,7 @@ def build_report(
                 out,
                 memories=memories,
                 clusterer=clusterer,
-                min_cluster_size=min_cluster_size,
+                **({} if min_cluster_size is None else {"min_cluster_size": min_cluster_size}),
             )
 
     say("plotly figures")
@@ -1669,7 +1684,7 @@ def build_report(
     with clock.stage("figures (plotly)"):
         for g in groups:
             figures[f"{g.number}-trajectories"] = _trajectory_figure(g, trajs)
-            fig = _clustering_figure(g, trajs, clusterer, min_cluster_size)
+            fig = _clustering_figure(g, trajs, clusterer)
             if fig is not None:
                 figures[f"{g.number}-clustering"] = fig
             fig = _recall_figure(g)
@@ -1683,7 +1698,7 @@ def build_report(
             pngs[name] = _trajectory_png(g, trajs, out / f"{name}.png")
             if g.kdist is not None:
                 name = f"{g.number}-clustering"
-                pngs[name] = _clustering_png(g, clusterer, min_cluster_size, out / f"{name}.png")
+                pngs[name] = _clustering_png(g, clusterer, out / f"{name}.png")
             if g.recall:
                 name = f"{g.number}-recall"
                 pngs[name] = _recall_png(g, out / f"{name}.png")
@@ -1697,7 +1712,9 @@ def build_report(
     reports = tuple(_group_report(g) for g in groups)
     settings = {
         "clusterer": clusterer,
-        "min_cluster_size": min_cluster_size,
+        "min_cluster_size": "auto" if min_cluster_size is None else min_cluster_size,
+        "tolerance": float(tolerance),
+        "noise": noise,
         "outcome": outcome,
         "eps_delta": float(eps_delta),
         "task": task,
@@ -1932,7 +1949,7 @@ def _page(
             if r.eps is not None:
                 parts.append(
                     f"<p class='note'>DBSCAN at eps = {r.eps:.4g} (suggest_eps with "
-                    f"min_samples {settings['min_cluster_size']}, as robomem learn), over the "
+                    f"min_samples {g.min_cluster_size}, as robomem learn), over the "
                     f"sorted distances of each episode to its {_ordinal(r.k)} nearest other.</p>"
                 )
             else:
