@@ -100,7 +100,7 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     assert f"report: {out / 'index.html'}" in result.stdout
     with MotionKB(kb, readonly=True) as motions:
         stored = len(motions)
-    assert f"finds the same {stored} clusters as the KB stores" in said(result.stdout)
+    assert f"finds the same {stored} motions as the KB stores" in said(result.stdout)
     return {"episodes": episodes, "kb": kb, "out": out, "base": base}
 
 
