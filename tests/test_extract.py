@@ -110,3 +110,49 @@ def test_bad_frames_and_arguments():
         extract_trajectories(grasps, buffer, frame=WRIST_FRAME, reference="base_link", lookback=-1)
     with pytest.raises(UsageError, match="rate"):
         extract_trajectories(grasps, buffer, frame=WRIST_FRAME, reference="base_link", rate=0)
+
+
+def test_an_unknown_frame_is_told_with_every_frame_of_the_tree():
+    import gzip
+    import json
+
+    frames = set()  # from the raw log: every parent and child named
+    with gzip.open(BUNDLED / "tf.json.gz", "rt") as stream:
+        for line in stream:
+            for item in json.loads(line)["transforms"]:
+                frames |= {item["header"]["frame_id"].lstrip("/"), item["child_frame_id"][1:]}
+    assert len(frames) == 17  # more than the dozen the core's own message names
+    log = read_tasks(BUNDLED / "task_log.owl")
+    buffer, _ = load_buffer([BUNDLED / "tf.json.gz"])
+    with pytest.raises(UnknownFrameError) as caught:
+        extract_trajectories(
+            log.select(context="GRASP"), buffer, frame="r_wrist_rol_link", reference="base_link"
+        )
+    message = str(caught.value)
+    assert message.startswith("unknown frame 'r_wrist_rol_link': did you mean 'r_wrist_roll_link'")
+    listed = message.split(" frames: ", 1)[1].split(", ")
+    assert listed == sorted(frames) and "more" not in message
+
+
+def test_a_very_large_tree_names_how_many_frames_are_not_listed():
+    from robomem._core import TransformBuffer, TransformRecords
+    from robomem.extract import FRAMES_SHOWN, check_frames
+
+    n = FRAMES_SHOWN + 7
+    children = [f"link_{k:03d}" for k in range(n)]
+    records = TransformRecords(
+        "made",
+        np.zeros(n, dtype=np.int64),
+        ["root"] * n,
+        children,
+        np.zeros((n, 3)),
+        np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+        np.ones(n, dtype=np.bool_),
+        [f"row {k}" for k in range(n)],
+    )
+    buffer = TransformBuffer()
+    buffer.extend(records)
+    check_frames(buffer, "link_000", "/root")  # known frames pass, a leading '/' ignored
+    expected = rf"has {n + 1} frames: .*, and {n + 1 - FRAMES_SHOWN} more \(`robomem info"
+    with pytest.raises(UnknownFrameError, match=expected):
+        check_frames(buffer, "link_000", "nowhere")

@@ -26,6 +26,7 @@ time the motion log does not cover is counted, and the trajectory has no object.
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -35,13 +36,20 @@ from scipy.spatial.transform import Rotation
 
 from robomem._core import TransformBuffer
 from robomem._skips import SkipCounter, check_on_error
-from robomem.errors import ConnectivityError, ExtrapolationError, TransformError, UsageError
+from robomem.errors import (
+    ConnectivityError,
+    ExtrapolationError,
+    TransformError,
+    UnknownFrameError,
+    UsageError,
+)
 from robomem.io.sightings import Sighting, SightingLog
 from robomem.model import Task, Trajectory
 
 __all__ = [
     "Extraction",
     "attach_objects",
+    "check_frames",
     "extract_trajectories",
     "sample_stamps",
     "sample_stamps_ns",
@@ -51,6 +59,9 @@ __all__ = [
 ]
 
 _NS = 1_000_000_000
+
+FRAMES_SHOWN = 60
+"""The most frame names an unknown-frame error lists (``robomem info`` lists them all)."""
 
 
 def _ns(seconds: float) -> int:
@@ -73,6 +84,43 @@ class Extraction:
 
     trajectories: list[Trajectory]
     skipped: dict[str, tuple[int, str]] = field(default_factory=dict)
+
+
+def check_frames(buffer: TransformBuffer, *frames: str) -> None:
+    """Raise UnknownFrameError naming every frame of the tree if one of ``frames`` is not in it.
+
+    The buffer's own lookups name a dozen frames at most; this names the closest ones
+    (when some are close) and lists them all, sorted (up to :data:`FRAMES_SHOWN`, then
+    says how many more there are and where to see them).
+
+    Parameters
+    ----------
+    buffer : TransformBuffer
+    *frames : str
+        Frame names; a leading '/' is ignored, as the buffer ignores it.
+
+    Raises
+    ------
+    UnknownFrameError
+        A frame the buffer has never seen.
+    """
+    known = buffer.frames
+    have = set(known)
+    for frame in frames:
+        name = frame.lstrip("/")
+        if name in have:
+            continue
+        names = sorted(known)
+        if not names:
+            raise UnknownFrameError(f"unknown frame '{name}': the transform tree is empty")
+        close = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+        hint = f"did you mean {' or '.join(repr(c) for c in close)}? " if close else ""
+        shown = ", ".join(names[:FRAMES_SHOWN])
+        if len(names) > FRAMES_SHOWN:
+            shown += f", and {len(names) - FRAMES_SHOWN} more (`robomem info LOG` lists them all)"
+        raise UnknownFrameError(
+            f"unknown frame '{name}': {hint}the transform tree has {len(names)} frames: {shown}"
+        )
 
 
 def sample_stamps(
@@ -192,7 +240,8 @@ def extract_trajectories(
     check_on_error(on_error)
     if not (np.isfinite(lookback) and lookback >= 0):
         raise UsageError(f"lookback must be finite seconds >= 0, got {lookback}")
-    buffer.chain(frame, reference)  # unknown or unconnected frames fail for every task
+    check_frames(buffer, frame, reference)  # unknown or unconnected frames fail every task:
+    buffer.chain(frame, reference)  # fail at once
     out: list[Trajectory] = []
     skipped = SkipCounter()
     for task in tasks:
