@@ -209,3 +209,99 @@ def test_errors_are_one_line_and_exit_1(tmp_path):
         "5:1",
     )
     assert result.exit_code == 1 and "START <= END" in result.output
+
+
+def said(text: str) -> str:
+    """``text`` with rich's line wrapping undone."""
+    return " ".join(text.split())
+
+
+def first_moving_stamp(tfjson: Path) -> float:
+    """The log's first stamp (s) of a /tf transform, read by hand."""
+    import gzip
+
+    with gzip.open(tfjson, "rt") as stream:
+        docs = [json.loads(line) for line in stream]
+    return min(
+        item["header"]["stamp"]["$date"] / 1000
+        for doc in docs
+        if doc["__topic"] == "/tf"
+        for item in doc["transforms"]
+    )
+
+
+def test_trajectory_takes_seconds_into_the_log_with_a_plus():
+    log = BUNDLED / "tf.json.gz"
+    first = first_moving_stamp(log)
+    args = ["trajectory", log, "--frame", "r_wrist_roll_link", "--reference", "base_link"]
+    result = run(*args, "--from", "+10", "--to", "+11", "--rate", "10")
+    assert result.exit_code == 0, result.output
+    times = [float(line.split()[0]) for line in result.stdout.splitlines()[1:]]
+    np.testing.assert_allclose(times, first + 10 + np.arange(11) / 10, atol=1e-6)
+    # The README's old form: plain numbers are absolute stamps, far before this log.
+    old = run(*args, "--from", "10", "--to", "20")
+    assert old.exit_code == 1
+    message = said(old.stderr)
+    assert "--from 10 --to 20 (10.000 to 20.000) is entirely before the data" in message
+    assert f"the log spans {first:.3f} to 1396512641.089 (241.000 s)" in message
+    assert f"a leading '+' means seconds after the log's first stamp (+10 is {first + 10:.3f})" in (
+        message
+    )
+    assert run(*args, "--from", "ten").exit_code == 1
+
+
+def test_trajectory_reaching_outside_the_data_is_clipped_and_says_so():
+    log = BUNDLED / "tf.json.gz"
+    first = first_moving_stamp(log)
+    result = run(
+        "trajectory",
+        log,
+        "--frame",
+        "r_wrist_roll_link",
+        "--reference",
+        "base_link",
+        "--from",
+        f"{first - 0.18:.3f}",
+        "--to",
+        f"{first + 0.5:.3f}",
+        "--csv",
+    )
+    assert result.exit_code == 0, result.output
+    rows = result.stdout.splitlines()[1:]
+    assert float(rows[0].split(",")[0]) == pytest.approx(first, abs=1e-6)
+    assert float(rows[-1].split(",")[0]) == pytest.approx(first + 0.5, abs=1e-6)
+    assert "began 0.180 s before its first stamp" in said(result.stderr)
+
+
+def test_ingest_windows_relative_and_clipped(tmp_path):
+    bag = need_shared("bags", "nav2_turtlebot.mcap")
+    from rosbags.highlevel import AnyReader
+
+    stamps: dict[str, list[float]] = {}  # per child frame on /tf, read by hand
+    with AnyReader([bag]) as reader:
+        tf = [c for c in reader.connections if c.topic == "/tf"]
+        for conn, _, raw in reader.messages(connections=tf):
+            for item in reader.deserialize(raw, conn.msgtype).transforms:
+                stamp = item.header.stamp.sec + item.header.stamp.nanosec * 1e-9
+                stamps.setdefault(item.child_frame_id, []).append(stamp)
+    first = min(stamps["base_link"])  # odom → base_link: the chain's data begins
+    log_first = min(min(v) for v in stamps.values())  # what +SECONDS counts from
+    args = ["ingest", bag, "--frame", "base_link", "--reference", "odom"]
+    start = f"{first - 0.18:.3f}"
+    result = run(*args, "--window", f"{start}:940", "--window", "+10:+20", "-o", tmp_path / "e")
+    assert result.exit_code == 0, result.output
+    assert f"--window {start}:940 clipped to the data of 'base_link' in 'odom'" in said(
+        result.stderr
+    )
+    assert "began 0.180 s before its first stamp" in said(result.stderr)
+    episodes = read_episodes(tmp_path / "e")
+    spans = [(e.times[0], e.times[-1]) for e in episodes]
+    assert spans == [
+        pytest.approx((first, 940.0), abs=1e-6),
+        pytest.approx((log_first + 10, log_first + 20), abs=1e-6),
+    ]
+    outside = run(*args, "--window", "10:20", "-o", tmp_path / "f")
+    assert outside.exit_code == 1
+    message = said(outside.stderr)
+    assert "--window 10:20 (10.000 to 20.000) is entirely before the data" in message
+    assert f"the log spans {log_first:.3f} to" in message and "leading '+'" in message

@@ -23,15 +23,15 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from robomem._core import TransformBuffer
 from robomem._skips import SkipCounter, describe_skips
 from robomem.average import DEFAULT_METHOD
 from robomem.errors import RobomemError, SourceNotFoundError, UsageError
-from robomem.extract import extract_trajectories, sample_stamps, sample_stamps_ns
+from robomem.extract import extract_trajectories, sample_stamps_ns
 from robomem.io.knowrob import read_tasks
 from robomem.io.motion import detect_motion_kind, load_buffer
 from robomem.io.store import write_episodes
 from robomem.model import Outcome, Task
+from robomem.timespan import TimeSpec, parse_time, parse_window, resolve_window
 
 __all__ = ["Experiment", "app", "find_experiments", "main"]
 
@@ -175,26 +175,6 @@ def _print_columns(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None
 # --- trajectory --------------------------------------------------------------------------
 
 
-def _chain_window(buffer: TransformBuffer, frame: str, reference: str) -> tuple[int, int]:
-    """The stamps (ns) between which every moving edge of the chain has data."""
-    lo, hi = -(2**62), 2**62
-    first, last = lo, hi
-    moving = False
-    for parent, child in buffer.chain(frame, reference):
-        if buffer.is_static(child):
-            continue
-        stamps = buffer.chain_stamps(child, parent, lo, hi)
-        first, last = max(first, int(stamps[0])), min(last, int(stamps[-1]))
-        moving = True
-    if not moving:
-        raise UsageError(
-            f"every edge between '{frame}' and '{reference}' is static: give --from and --to"
-        )
-    if first > last:
-        raise UsageError(f"the edges between '{frame}' and '{reference}' have no time in common")
-    return first, last
-
-
 @app.command()
 def trajectory(
     sources: Annotated[
@@ -202,8 +182,17 @@ def trajectory(
     ],
     frame: Annotated[str, typer.Option(help="The moving frame, e.g. r_wrist_roll_link.")],
     reference: Annotated[str, typer.Option(help="The frame to express it in, e.g. base_link.")],
-    start: Annotated[float | None, typer.Option("--from", help="Start, seconds.")] = None,
-    end: Annotated[float | None, typer.Option("--to", help="End, seconds.")] = None,
+    start: Annotated[
+        str | None,
+        typer.Option(
+            "--from",
+            help="Start, seconds: an absolute stamp (1396512410.5), or with a leading + "
+            "seconds after the log's first stamp (+10).",
+        ),
+    ] = None,
+    end: Annotated[
+        str | None, typer.Option("--to", help="End, seconds, as --from (e.g. +20).")
+    ] = None,
     rate: Annotated[float | None, typer.Option(help="Resample at this many Hz.")] = None,
     csv: Annotated[bool, typer.Option("--csv", help="Comma-separated, full precision.")] = False,
     on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad records.")] = (
@@ -213,19 +202,24 @@ def trajectory(
     """Print the trajectory of FRAME in REFERENCE: one row a stamp, t,x,y,z,qx,qy,qz,qw.
 
     Rows are at the stamps at which the chain between the frames changed (or at RATE
-    Hz), from --from to --to (default: the time the whole chain has data).
+    Hz), from --from to --to (default: the time the whole chain has data). A plain
+    number is an absolute stamp in the log's clock; +10 is 10 s after the log's first
+    stamp (`robomem info LOG` shows the span). A window reaching outside the chain's
+    data is clipped to it, saying so on stderr.
     """
 
     def body() -> None:
+        t_from = parse_time(start) if start is not None else None
+        t_to = parse_time(end) if end is not None else None
         with _err.status("reading motion logs", spinner="dots") if _err.is_terminal else _quiet():
             buffer, skipped = load_buffer(sources, on_error=on_error.value)
-        if start is None or end is None:
-            first, last = _chain_window(buffer, frame, reference)
-            t0 = first if start is None else round(start * 1e6) * 1000
-            t1 = last if end is None else round(end * 1e6) * 1000
-            stamps = sample_stamps_ns(buffer, frame, reference, t0, t1, rate=rate)
-        else:
-            stamps = sample_stamps(buffer, frame, reference, start, end, rate=rate)
+        label = " ".join(
+            f"{flag} {value}" for flag, value in (("--from", start), ("--to", end)) if value
+        )
+        win = resolve_window(buffer, frame, reference, t_from, t_to, label=label or None)
+        if win.clipped:
+            _err.print(win.describe_clipping(), markup=False, highlight=False)
+        stamps = sample_stamps_ns(buffer, frame, reference, win.start_ns, win.end_ns, rate=rate)
         poses = buffer.lookup_many_ns(frame, reference, stamps)
         times = stamps / 1e9
         header = "t,x,y,z,qx,qy,qz,qw"
@@ -312,16 +306,6 @@ def _inside_bag_folder(path: Path) -> bool:
     return (path.parent / "metadata.yaml").exists()
 
 
-def _parse_window(text: str) -> tuple[float, float]:
-    try:
-        a, b = (float(part) for part in text.split(":"))
-    except ValueError:
-        raise UsageError(f"--window takes START:END in seconds, got {text!r}") from None
-    if not (math.isfinite(a) and math.isfinite(b) and b >= a):
-        raise UsageError(f"--window {text!r}: expected finite START <= END")
-    return a, b
-
-
 def _window_tasks(windows: Sequence[tuple[float, float]], context: str | None) -> list[Task]:
     return [
         Task(
@@ -355,7 +339,11 @@ def ingest(
     outcome: Annotated[OutcomeChoice | None, typer.Option(help="Only this outcome.")] = None,
     window: Annotated[
         list[str] | None,
-        typer.Option(help="START:END seconds; for motion logs without a task log. Repeatable."),
+        typer.Option(
+            help="START:END seconds, for motion logs without a task log; repeatable. A plain "
+            "number is an absolute stamp, a leading + seconds after the log's first stamp "
+            "(+10:+20). Clipped to the data, saying so."
+        ),
     ] = None,
     lookback: Annotated[
         float, typer.Option(help="Seconds an edge's latest transform stays in force.")
@@ -374,7 +362,9 @@ def ingest(
         from robomem.extract import attach_objects
         from robomem.io.sightings import SightingLog, read_sightings
 
-        windows = [_parse_window(w) for w in window or []]
+        windows: list[tuple[str, TimeSpec, TimeSpec]] = [
+            (text, *parse_window(text)) for text in window or []
+        ]
         experiments = find_experiments(sources)
         trajectories = []
         skipped = SkipCounter()
@@ -404,10 +394,20 @@ def ingest(
                     sightings = read_sightings(log_path, on_error=on_error.value)
                     skipped.merge(sightings.skipped)
                     seen.append((sightings, log.by_id()))
-                if windows:
-                    chosen = _window_tasks(windows, task)
                 buffer, motion_skips = load_buffer(exp.motion_logs, on_error=on_error.value)
                 skipped.merge(motion_skips.as_dict())
+                if windows:
+                    cut = []
+                    logs = ", ".join(str(path) for path in exp.motion_logs)
+                    named = logs if exp.name == "(files)" else exp.name
+                    for text, a, b in windows:
+                        win = resolve_window(
+                            buffer, frame, reference, a, b, label=f"{named}: --window {text}"
+                        )
+                        if win.clipped:
+                            _err.print(win.describe_clipping(), markup=False, highlight=False)
+                        cut.append((win.start, win.end))
+                    chosen = _window_tasks(cut, task)
                 result = extract_trajectories(
                     chosen,
                     buffer,
