@@ -305,3 +305,43 @@ def test_ingest_windows_relative_and_clipped(tmp_path):
     message = said(outside.stderr)
     assert "--window 10:20 (10.000 to 20.000) is entirely before the data" in message
     assert f"the log spans {log_first:.3f} to" in message and "leading '+'" in message
+
+
+def test_an_unknown_frame_lists_every_frame():
+    result = run(
+        "trajectory", BUNDLED / "tf.json.gz", "--frame", "gripper", "--reference", "base_link"
+    )
+    assert result.exit_code == 1
+    message = said(result.stderr)
+    listed = message.split(" frames: ", 1)[1].split(", ")
+    info = run("info", BUNDLED / "tf.json.gz", "--json")
+    assert listed == json.loads(info.stdout)["frames"] and len(listed) == 17
+
+
+def test_info_says_what_each_log_holds():
+    import re
+
+    owl = BUNDLED / "task_log.owl"
+    text = owl.read_text()
+    grasps = len(re.findall(r"taskContext[^>]*>GRASP<", text))
+    result = run("info", BUNDLED / "tf.json.gz", owl)
+    assert result.exit_code == 0, result.output
+    out = result.stdout
+    motion, tasks = out.split("\n\n")
+    lines = motion.splitlines()
+    assert lines[0] == f"{BUNDLED / 'tf.json.gz'}: motion log (tf.json)"
+    assert lines[1] == "time span: 1396512400.089 to 1396512641.089 (241.000 s)"
+    assert "17 frames, 16 edges (3 static, 13 moving); root odom_combined" in lines[2]
+    tree = lines[lines.index("frames:") + 1 :]
+    assert tree[0].strip() == "odom_combined" and len(tree) == 17
+    assert re.search(r"└─ r_wrist_roll_link +moving: \d+ transforms, [\d.]+ Hz$", tree[-1])
+    assert tasks.splitlines()[0] == f"{owl}: task log (KnowRob OWL)"
+    row = next(line.split() for line in tasks.splitlines() if line.split()[:1] == ["GRASP"])
+    assert row[:3] == ["GRASP", "CRAMAction", str(grasps)]
+    assert int(row[3]) + int(row[4]) == grasps
+    as_json = run("info", "--json", BUNDLED / "tf.json.gz", owl)
+    objects = [json.loads(line) for line in as_json.stdout.splitlines()]
+    assert [o["kind"] for o in objects] == ["motion", "tasks"]
+    assert objects[0]["duration"] == pytest.approx(241.0)
+    missing = run("info", BUNDLED / "nothing.bag")
+    assert missing.exit_code == 1 and "nothing.bag" in missing.stderr

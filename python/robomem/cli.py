@@ -236,6 +236,106 @@ def trajectory(
     _run(body)
 
 
+# --- info --------------------------------------------------------------------------------
+
+
+def _span_text(start: float | None, end: float | None) -> str:
+    if start is None or end is None:
+        return "none (every edge static)"
+    return f"{start:.3f} to {end:.3f} ({end - start:.3f} s)"
+
+
+def _info_lines(info: Any) -> list[str]:
+    """What `robomem info` prints for one log (a MotionLogInfo or a TaskLogInfo)."""
+    if info.kind == "motion":
+        kinds = {
+            "tfjson": "tf.json",
+            "rosbag1": "ROS 1 bag",
+            "rosbag2": "ROS 2 bag",
+            "mcap": "MCAP, ROS 2",
+            "sqlite3": "sqlite3, ROS 2",
+        }
+        static = sum(e.static for e in info.edges)
+        roots = ", ".join(info.roots) or "none"
+        lines = [
+            f"{info.source}: motion log ({kinds.get(info.format, info.format)})",
+            f"time span: {_span_text(info.start, info.end)}",
+            f"{info.messages} tf messages, {info.transforms} transforms; "
+            f"{len(info.frames)} frames, {len(info.edges)} edges ({static} static, "
+            f"{len(info.edges) - static} moving); root{'s' if len(info.roots) != 1 else ''} "
+            f"{roots}",
+        ]
+        if info.topics:
+            lines.append("topics:")
+            width = max(len(t.topic) for t in info.topics)
+            for t in info.topics:
+                noun = "message" if t.messages == 1 else "messages"
+                lines.append(f"  {t.topic.ljust(width)}  {t.messages} {noun} ({t.type})")
+        lines.append("frames:")
+        lines += [f"  {line}" for line in info.tree_lines()]
+    else:
+        outcomes = ", ".join(f"{n} {label}" for label, n in info.outcomes.items())
+        lines = [
+            f"{info.source}: task log (KnowRob OWL)",
+            f"time span: {_span_text(info.start, info.end)}",
+            f"{info.tasks} tasks" + (f": {outcomes}" if outcomes else ""),
+        ]
+        if info.failures:
+            lines.append(
+                "failures that escaped tasks: "
+                + ", ".join(f"{name} {n}" for name, n in info.failures.items())
+            )
+        labels = list(info.outcomes)
+        rows = [
+            [g.context or "-", g.type, str(g.tasks), *(str(g.outcomes.get(k, 0)) for k in labels)]
+            for g in info.groups
+        ]
+        header = ["context", "type", "tasks", *labels]
+        widths = [max([len(h), *(len(r[i]) for r in rows)]) for i, h in enumerate(header)]
+        for row in [header, *rows]:
+            cells = zip(row, widths, strict=True)
+            lines.append("  " + "  ".join(cell.ljust(w) for cell, w in cells).rstrip())
+    if info.skipped:
+        lines.append(describe_skips(info.skipped))
+    return lines
+
+
+@app.command()
+def info(
+    logs: Annotated[
+        list[Path],
+        typer.Argument(
+            help="Logs: tf.json (plain or gzip), .bag, ROS 2 bag (folder, .db3, .mcap), "
+            "or a KnowRob/CRAM task log (.owl); told apart by content."
+        ),
+    ],
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object a log.")] = False,
+    on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad records.")] = (
+        OnErrorChoice.raise_
+    ),
+) -> None:
+    """Say what each log holds.
+
+    A motion log: its time span (absolute stamps, and as a duration), tf messages and
+    transforms, the topics of a bag, and the frame tree, each edge static or moving with
+    its transforms and mean rate. A task log: its time span, and its tasks by context
+    and type, counted by outcome, with the failure classes that escaped tasks.
+    """
+    from robomem.io.info import describe
+
+    def body() -> None:
+        for k, path in enumerate(logs):
+            described = describe(path, on_error=on_error.value)
+            if as_json:
+                print(json.dumps(described.to_json()))
+                continue
+            if k:
+                print()
+            print("\n".join(_info_lines(described)))
+
+    _run(body)
+
+
 # --- ingest ------------------------------------------------------------------------------
 
 _BAG_SUFFIXES = (".bag", ".mcap", ".db3")

@@ -47,7 +47,7 @@ from robomem.errors import FormatError, InputError, RecordError, RobomemError, S
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-__all__ = ["TF_MESSAGE_TYPES", "BagFormat", "detect_bag_format", "read_bag_tf"]
+__all__ = ["TF_MESSAGE_TYPES", "BagFormat", "bag_topics", "detect_bag_format", "read_bag_tf"]
 
 BagFormat = Literal["rosbag1", "rosbag2", "mcap", "sqlite3"]
 """The containers :func:`read_bag_tf` reads: a ROS 1 bag, a ROS 2 bag folder, or one
@@ -274,6 +274,44 @@ class _Columns:
             on_error=on_error,
             skipped=skipped,
         )
+
+
+def bag_topics(path: str | PathLike[str]) -> list[tuple[str, str, int]]:
+    """Every topic of a bag, from its index: ``(topic, message type, message count)``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A bag, as :func:`read_bag_tf` takes it.
+
+    Returns
+    -------
+    list of (str, str, int)
+        Sorted by topic, then type; the connections of one topic and type summed.
+
+    Raises
+    ------
+    SourceNotFoundError, FormatError
+        As :func:`detect_bag_format`; or the bag cannot be opened.
+    """
+    kind, storage = detect_bag_format(path)
+    source = str(path)
+    try:
+        reader = _open_reader(kind, storage)
+        reader.open()
+    except RobomemError:
+        raise
+    except Exception as err:
+        raise _bag_error(err, source) from err
+    try:
+        counts: dict[tuple[str, str], int] = {}
+        for connection in reader.connections:
+            key = (connection.topic, connection.msgtype)
+            counts[key] = counts.get(key, 0) + int(connection.msgcount)
+    finally:
+        with contextlib.suppress(Exception):
+            reader.close()
+    return [(topic, msgtype, n) for (topic, msgtype), n in sorted(counts.items())]
 
 
 def _is_static_topic(topic: str) -> bool:
