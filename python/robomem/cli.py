@@ -256,14 +256,13 @@ def _info_lines(info: Any) -> list[str]:
             "sqlite3": "sqlite3, ROS 2",
         }
         static = sum(e.static for e in info.edges)
-        roots = ", ".join(info.roots) or "none"
+        roots = {0: "no root", 1: "root "}.get(len(info.roots), "roots ") + ", ".join(info.roots)
         lines = [
             f"{info.source}: motion log ({kinds.get(info.format, info.format)})",
             f"time span: {_span_text(info.start, info.end)}",
-            f"{info.messages} tf messages, {info.transforms} transforms; "
-            f"{len(info.frames)} frames, {len(info.edges)} edges ({static} static, "
-            f"{len(info.edges) - static} moving); root{'s' if len(info.roots) != 1 else ''} "
-            f"{roots}",
+            f"{info.messages} tf message{'' if info.messages == 1 else 's'}, "
+            f"{info.transforms} transforms; {len(info.frames)} frames, {len(info.edges)} "
+            f"edges ({static} static, {len(info.edges) - static} moving); {roots}",
         ]
         if info.topics:
             lines.append("topics:")
@@ -295,8 +294,6 @@ def _info_lines(info: Any) -> list[str]:
         for row in [header, *rows]:
             cells = zip(row, widths, strict=True)
             lines.append("  " + "  ".join(cell.ljust(w) for cell, w in cells).rstrip())
-    if info.skipped:
-        lines.append(describe_skips(info.skipped))
     return lines
 
 
@@ -328,10 +325,14 @@ def info(
             described = describe(path, on_error=on_error.value)
             if as_json:
                 print(json.dumps(described.to_json()))
-                continue
-            if k:
-                print()
-            print("\n".join(_info_lines(described)))
+            else:
+                if k:
+                    print()
+                print("\n".join(_info_lines(described)))
+            if described.skipped:
+                _err.print(
+                    f"{path}: {describe_skips(described.skipped)}", markup=False, highlight=False
+                )
 
     _run(body)
 

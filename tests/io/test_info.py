@@ -209,3 +209,13 @@ def test_describe_tells_bad_input(tmp_path):
     odd.write_bytes(b"PK\x03\x04 a zip file")
     with pytest.raises(FormatError, match="not a motion log"):
         describe(odd)
+    bad = tmp_path / "tf.json"
+    with gzip.open(PR2 / "tf.json.gz", "rt") as stream:
+        good = [next(stream) for _ in range(3)]
+    bad.write_text("{oops\n" + "".join(good))
+    with pytest.raises(FormatError, match="line 1: malformed JSON"):
+        describe(bad)
+    info = describe(bad, on_error="skip")
+    assert isinstance(info, MotionLogInfo)
+    assert info.skipped == {"malformed JSON": (1, f"{bad}, line 1")}
+    assert info.transforms == sum(len(json.loads(line)["transforms"]) for line in good)
