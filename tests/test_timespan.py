@@ -61,6 +61,7 @@ def test_plain_numbers_are_absolute_and_a_plus_counts_from_the_log_start():
     assert parse_time("930").to_ns(None) == 930 * NS
     assert parse_window("+10:+20") == (TimeSpec(10.0, True), TimeSpec(20.0, True))
     assert parse_window("930:+5") == (TimeSpec(930.0), TimeSpec(5.0, True))
+    assert [str(t) for t in parse_window("1396512410.25:+10")] == ["1396512410.25", "+10"]
     for bad in ("ten", "++1", "+-1", "nan", "inf", ""):
         with pytest.raises(UsageError, match="seconds"):
             parse_time(bad)

@@ -66,7 +66,8 @@ class TimeSpec:
             raise UsageError(f"a time must be finite seconds, got {self.seconds}")
 
     def __str__(self) -> str:
-        return f"+{self.seconds:g}" if self.relative else f"{self.seconds:.9g}"
+        number = f"{self.seconds:.6f}".rstrip("0").rstrip(".")
+        return f"+{number}" if self.relative else number
 
     def to_ns(self, origin_ns: int | None) -> int:
         """The absolute stamp in integer nanoseconds.
@@ -118,8 +119,8 @@ def parse_time(text: str) -> TimeSpec:
     relative = raw.startswith("+")
     number = raw[1:] if relative else raw
     try:
-        if number[:1] in ("+", "-") and relative:
-            raise ValueError(number)
+        if relative and number[:1] in ("+", "-"):
+            raise ValueError(number)  # "++1", "+-1": not one way or the other
         seconds = float(number)
     except ValueError:
         raise UsageError(f"expected a time in seconds ({_HOW}, e.g. +10), got {text!r}") from None
