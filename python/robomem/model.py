@@ -18,7 +18,7 @@ import numpy.typing as npt
 
 from robomem.errors import UsageError
 
-__all__ = ["Outcome", "Task", "Trajectory"]
+__all__ = ["Outcome", "Task", "Trajectory", "outcome_label"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -29,9 +29,11 @@ class Outcome:
 
     Attributes
     ----------
-    succeeded : bool
+    succeeded : bool or None
         False when a failure was raised inside the task and not recovered, as
         CRAM logs it (``eventFailure``), or when the log says ``taskSuccess false``.
+        None when nothing says how it ended (an episode cut from a motion log by a
+        time window): the outcome is unknown, :attr:`label` ``"unknown"``.
     failures : tuple of str
         The failure classes seen inside the task, raised or caught
         (``ManipulationPoseUnreachable``, ``ObjectNotFound`` …), in log order,
@@ -48,10 +50,10 @@ class Outcome:
     ------
     UsageError
         ``escaped`` names a class that is not in ``failures``, or is not empty
-        although the task succeeded.
+        although the task did not fail.
     """
 
-    succeeded: bool
+    succeeded: bool | None
     failures: tuple[str, ...] = ()
     escaped: tuple[str, ...] = ()
 
@@ -61,14 +63,27 @@ class Outcome:
             raise UsageError(
                 f"escaped failure classes {stray} are not among the failures {list(self.failures)}"
             )
-        if self.succeeded and self.escaped:
+        if self.succeeded is not False and self.escaped:
+            what = "succeeded" if self.succeeded else "has an unknown outcome"
             raise UsageError(
-                f"a task that succeeded has no escaped failures, got {list(self.escaped)}"
+                f"a task that {what} has no escaped failures, got {list(self.escaped)}"
             )
+
+    @classmethod
+    def unknown(cls) -> Outcome:
+        """The outcome of a task nothing says the end of: ``Outcome(succeeded=None)``."""
+        return cls(succeeded=None)
+
+    @property
+    def known(self) -> bool:
+        """Whether the outcome is known (``succeeded`` is True or False)."""
+        return self.succeeded is not None
 
     @property
     def label(self) -> str:
-        """``"succeeded"`` or ``"failed"``."""
+        """``"succeeded"``, ``"failed"`` or ``"unknown"``."""
+        if self.succeeded is None:
+            return "unknown"
         return "succeeded" if self.succeeded else "failed"
 
     @property
@@ -132,6 +147,28 @@ class Task:
     def duration(self) -> float:
         """``end - start`` in seconds."""
         return self.end - self.start
+
+
+def outcome_label(meta: Mapping[str, Any]) -> str:
+    """The outcome an episode's ``meta["outcome"]`` records, as one string.
+
+    ``"succeeded"`` or ``"failed"`` from those strings, a boolean, or a mapping with a
+    boolean ``"succeeded"`` entry; ``"unknown"`` when the entry is missing, None,
+    ``"unknown"`` or a mapping without that boolean; any other string as it is.
+
+    Examples
+    --------
+    >>> outcome_label({"outcome": True}), outcome_label({}), outcome_label({"outcome": "failed"})
+    ('succeeded', 'unknown', 'failed')
+    """
+    value = meta.get("outcome")
+    if isinstance(value, str):
+        return value
+    if isinstance(value, Mapping):
+        value = value.get("succeeded")
+    if isinstance(value, bool):
+        return "succeeded" if value else "failed"
+    return "unknown"
 
 
 def _readonly(array: npt.ArrayLike, name: str, width: int | None) -> FloatArray:

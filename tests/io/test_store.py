@@ -148,10 +148,17 @@ def trajectories(draw: st.DrawFn) -> Trajectory:
 # ------------------------------------------------------------------------- round trip
 
 
+def _identity(t: Trajectory) -> object:
+    """Episodes the store tells apart: another task id, frame or reference (no sources
+    here), or no task id at all."""
+    task_id = t.meta.get("task_id")
+    return (task_id, t.frame, t.reference) if isinstance(task_id, str) else id(t)
+
+
 @settings(
     max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
-@given(items=st.lists(trajectories(), min_size=1, max_size=5))
+@given(items=st.lists(trajectories(), min_size=1, max_size=5, unique_by=_identity))
 def test_round_trip_is_exact(tmp_path: Path, items: list[Trajectory]) -> None:
     folder = tmp_path / f"store-{os.urandom(4).hex()}"
     parts = write_episodes(folder, items)
@@ -288,7 +295,7 @@ def test_non_trajectory_and_bad_mode_are_usage_errors(tmp_path: Path) -> None:
     with pytest.raises(UsageError, match="trajectory 1"):
         write_episodes(tmp_path / "s", [traj(), "nope"])  # type: ignore[list-item]
     with pytest.raises(UsageError, match="mode"):
-        write_episodes(tmp_path / "s", [traj()], mode="replace")  # type: ignore[arg-type]
+        write_episodes(tmp_path / "s", [traj()], mode="merge")  # type: ignore[arg-type]
     assert not (tmp_path / "s").exists()
 
 
@@ -390,6 +397,89 @@ def test_concurrent_appends_do_not_collide(tmp_path: Path) -> None:
     assert sorted(ids) == sorted(f"{k}-{j}" for k in range(4) for j in range(5))
     for k in range(4):  # each writer's own appends stay in order
         assert [i for i in ids if i.startswith(f"{k}-")] == [f"{k}-{j}" for j in range(5)]
+
+
+def test_an_episode_written_again_is_skipped_and_counted(tmp_path: Path) -> None:
+    folder = tmp_path / "s"
+    log = ["run/task_log.owl", "run/tf.json.gz"]
+    first = write_episodes(folder, [traj(task_id="a", sources=log), traj(task_id="b", sources=log)])
+    assert first.stored == 2 and first.skipped == {}
+    again = write_episodes(
+        folder,
+        [
+            traj(task_id="a", sources=["./run/tf.json.gz", "run//task_log.owl"]),  # same files
+            traj(task_id="c", sources=log),
+            traj(task_id="c", sources=log, offset=1.0),  # given twice: the first is kept
+            traj(task_id="b", sources=["other/task_log.owl"]),  # another run's "b"
+        ],
+    )
+    assert again.stored == 2
+    assert again.skipped == {"already in the store": (1, "a"), "given more than once": (1, "c")}
+    got = read_episodes(folder)
+    assert [t.meta["task_id"] for t in got] == ["a", "b", "c", "b"]
+    assert got[2].times[0] == 0.0
+    # another frame or reference of the same task is another episode
+    other = Trajectory(np.arange(2.0), np.zeros((2, 3)), None, "l_wrist", "base_link",
+                       {"task_id": "a", "sources": log})  # fmt: skip
+    assert write_episodes(folder, [other]).stored == 1
+    # without a task id there is nothing to compare: always stored
+    assert write_episodes(folder, [traj(), traj()]).stored == 2
+    assert len(read_episodes(folder)) == 7
+
+
+def test_mode_replace_puts_the_new_copy_in_place_of_the_old(tmp_path: Path) -> None:
+    folder = tmp_path / "s"
+    (old,) = write_episodes(folder, [traj(task_id="a"), traj(task_id="b")])
+    (lone,) = write_episodes(folder, [traj(task_id="c")])
+    new = write_episodes(
+        folder, [traj(task_id="a", offset=5.0), traj(task_id="c", offset=7.0)], mode="replace"
+    )
+    assert new.stored == 2 and new.replaced == 2 and new.skipped == {}
+    got = read_episodes(folder)
+    assert [(t.meta["task_id"], t.times[0]) for t in got] == [("b", 0.0), ("a", 5.0), ("c", 7.0)]
+    assert old.exists() and not lone.exists()  # rewritten in place; emptied, removed
+    assert list_parts(folder) == [old, *new]
+    assert not [n for n in names(folder) if n.endswith(".tmp")]
+
+
+def test_replace_interrupted_after_the_new_part_keeps_both_copies(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    folder = tmp_path / "s"
+    write_episodes(folder, [traj(task_id="a"), traj(task_id="b")])
+    real = os.replace
+    calls: list[str] = []
+
+    def second_fails(src: Any, dst: Any) -> None:
+        calls.append(Path(dst).name)
+        if len(calls) == 2:
+            raise OSError("disk on fire")
+        real(src, dst)
+
+    monkeypatch.setattr("robomem.io.store.os.replace", second_fails)
+    with pytest.raises(StoreError, match="disk on fire"):
+        write_episodes(folder, [traj(task_id="a", offset=5.0)], mode="replace")
+    monkeypatch.undo()
+    got = [(t.meta["task_id"], t.times[0]) for t in read_episodes(folder)]
+    assert got == [("a", 0.0), ("b", 0.0), ("a", 5.0)]  # both copies, never neither
+    assert not [n for n in names(folder) if n.endswith(".tmp")]
+    write_episodes(folder, [traj(task_id="a", offset=5.0)], mode="replace")  # a rerun mends it
+    assert [(t.meta["task_id"], t.times[0]) for t in read_episodes(folder)] == [
+        ("b", 0.0),
+        ("a", 5.0),
+    ]
+
+
+def test_an_unknown_outcome_is_stored_and_queried_as_such(tmp_path: Path) -> None:
+    folder = tmp_path / "s"
+    write_episodes(
+        folder,
+        [traj(task_id="w", outcome="unknown"), traj(task_id="s", outcome=True), traj(task_id="n")],
+    )
+    table = pq.read_table(list_parts(folder)[0], columns=["task_id", "outcome"])
+    assert table.column("outcome").to_pylist() == ["unknown", "succeeded", None]
+    found = read_episodes(folder, where={"outcome": "unknown"})
+    assert [t.meta["task_id"] for t in found] == ["w"]
 
 
 # ------------------------------------------------------------------------- atomicity

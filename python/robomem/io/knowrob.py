@@ -126,7 +126,7 @@ _PROPERTIES = frozenset(("type", *_SINGLE, *_MULTI))
 _BULK_TYPES = frozenset(("CRAMDesignator", "TimePoint", "CameraImage"))
 
 _TIMEPOINT = re.compile(r"timepoint_([0-9]+(?:\.[0-9]+)?)")
-_OUTCOMES = ("succeeded", "failed")
+_OUTCOMES = ("succeeded", "failed", "unknown")
 
 
 @dataclass(frozen=True)
@@ -179,7 +179,7 @@ class TaskLog:
             The ``rdf:type`` local name.
         context : str, optional
             The ``taskContext``.
-        outcome : {"succeeded", "failed"}, optional
+        outcome : {"succeeded", "failed", "unknown"}, optional
             :attr:`Outcome.label`.
 
         Returns
@@ -190,10 +190,10 @@ class TaskLog:
         Raises
         ------
         UsageError
-            If ``outcome`` is not ``"succeeded"`` or ``"failed"``.
+            If ``outcome`` is not ``"succeeded"``, ``"failed"`` or ``"unknown"``.
         """
         if outcome is not None and outcome not in _OUTCOMES:
-            raise UsageError(f"outcome must be 'succeeded' or 'failed', got {outcome!r}")
+            raise UsageError(f"outcome must be 'succeeded', 'failed' or 'unknown', got {outcome!r}")
         return [
             task
             for task in self.tasks

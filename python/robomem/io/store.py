@@ -10,6 +10,18 @@ part files whose names match the pattern above, sorted by name; the timestamp in
 name makes that the order in which they were written. Temporary files (hidden, ending
 in ``.tmp``) and anything else in the folder are ignored.
 
+An episode is stored once. Its identity is its task id (``meta["task_id"]``), its
+frame and reference, and the files it was cut from (``meta["sources"]``, compared as
+normalised paths, in any order). :func:`write_episodes` does not store again an
+episode the store already holds, nor one given twice; it counts them
+(:attr:`Written.skipped`). With ``mode="replace"`` the new episode replaces the
+stored one instead: the new part is put in place first, then every part that held an
+old copy is rewritten without it (through a temporary file and :func:`os.replace`,
+keeping its name and so its place in the order). A write interrupted between the two
+leaves both copies, never neither. Trajectories without a string task id have no
+identity to compare and are always stored. Two processes writing the same episode at
+the same moment can both store it.
+
 Schema of a part file, one row per trajectory:
 
 ============== ========================================= ==================================
@@ -68,7 +80,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from robomem.errors import FormatError, RecordError, SourceNotFoundError, StoreError, UsageError
-from robomem.model import Trajectory
+from robomem.model import Trajectory, outcome_label
 
 __all__ = [
     "MANIFEST_NAME",
@@ -76,6 +88,7 @@ __all__ = [
     "STORE_FORMAT",
     "STORE_VERSION",
     "WHERE_COLUMNS",
+    "Written",
     "iter_episodes",
     "list_parts",
     "read_episodes",
@@ -92,9 +105,9 @@ MANIFEST_NAME = "_robomem_store.json"
 """The manifest's file name inside a store folder."""
 
 FloatArray = npt.NDArray[np.float64]
-WriteMode = Literal["append", "overwrite", "error"]
+WriteMode = Literal["append", "replace", "overwrite", "error"]
 Where = Mapping[str, "str | Collection[str | None] | None"]
-_MODES = ("append", "overwrite", "error")
+_MODES = ("append", "replace", "overwrite", "error")
 
 # Names sort in write order: the timestamp has fixed width, nanosecond resolution.
 _PART_RE = re.compile(r"^part-(\d{8}T\d{6})\.(\d{9})Z-([0-9a-f]{8})\.parquet$")
@@ -178,14 +191,28 @@ def _meta_to_json(meta: Mapping[str, Any], index: int) -> tuple[str, dict[str, A
 
 def _promoted_string(name: str, meta: Mapping[str, Any]) -> str | None:
     value = meta.get(name)
+    if name == "outcome" and value is not None:
+        label = outcome_label(meta)
+        return None if label == "unknown" and value != "unknown" else label
     if isinstance(value, str):
         return value
-    if name == "outcome":
-        if isinstance(value, bool):
-            return "succeeded" if value else "failed"
-        if isinstance(value, Mapping) and isinstance(value.get("succeeded"), bool):
-            return "succeeded" if value["succeeded"] else "failed"
     return None
+
+
+# An episode's identity: task id, frame, reference, and its sources as normalised paths.
+_Key = tuple[str, str, str, tuple[str, ...]]
+
+
+def _episode_key(frame: str, reference: str, meta: Mapping[str, Any]) -> _Key | None:
+    """The identity of an episode (module docstring), or None without a string task id."""
+    task_id = meta.get("task_id")
+    if not isinstance(task_id, str):
+        return None
+    sources = meta.get("sources")
+    names: tuple[str, ...] = ()
+    if isinstance(sources, list | tuple):
+        names = tuple(sorted({os.path.normpath(v) for v in sources if isinstance(v, str)}))
+    return (task_id, frame, reference, names)
 
 
 def _promoted_float(name: str, meta: Mapping[str, Any]) -> float | None:
@@ -404,13 +431,109 @@ def _open_store_for_reading(path: str | os.PathLike[str]) -> Path:
 # ---------------------------------------------------------------------------- public
 
 
+class Written(list[Path]):
+    """What :func:`write_episodes` did: the part files it added (a list of Path), and
+    the episodes it stored, skipped and replaced.
+
+    Attributes
+    ----------
+    stored : int
+        Trajectories written.
+    points : int
+        Their points.
+    skipped : dict of str to (int, str)
+        Reason → (count, first task id) of the trajectories not written: ``"already in
+        the store"`` (mode ``"append"``), ``"given more than once"`` (a repeat within
+        the call: the first is written).
+    replaced : int
+        Stored trajectories removed because a new copy replaced them (mode
+        ``"replace"``).
+    """
+
+    def __init__(
+        self,
+        parts: Iterable[Path] = (),
+        *,
+        stored: int = 0,
+        points: int = 0,
+        skipped: Mapping[str, tuple[int, str]] | None = None,
+        replaced: int = 0,
+    ) -> None:
+        super().__init__(parts)
+        self.stored = stored
+        self.points = points
+        self.skipped: dict[str, tuple[int, str]] = dict(skipped or {})
+        self.replaced = replaced
+
+
+def _stored_keys(part: Path) -> list[_Key | None]:
+    """The identity of each row of a part file, reading only the columns it needs."""
+    try:
+        table = pq.read_table(part, columns=["frame", "reference", "meta_json"])
+    except (pa.ArrowException, OSError) as exc:
+        raise FormatError(
+            f"cannot read the part file as Parquet ({exc})", source=str(part)
+        ) from exc
+    keys: list[_Key | None] = []
+    columns = zip(
+        table.column("frame").to_pylist(),
+        table.column("reference").to_pylist(),
+        table.column("meta_json").to_pylist(),
+        strict=True,
+    )
+    for row, (frame, reference, text) in enumerate(columns):
+        try:
+            meta = json.loads(text) if isinstance(text, str) else None
+        except json.JSONDecodeError as exc:
+            raise FormatError(
+                f"meta_json is not valid JSON ({exc})", source=str(part), location=f"row {row}"
+            ) from exc
+        if isinstance(meta, dict) and isinstance(frame, str) and isinstance(reference, str):
+            keys.append(_episode_key(frame, reference, meta))
+        else:
+            keys.append(None)
+    return keys
+
+
+def _write_part(handle: Any, batches: Iterable[pa.RecordBatch | pa.Table]) -> None:
+    with pq.ParquetWriter(
+        handle, SCHEMA, compression="zstd", use_dictionary=_STRING_COLUMNS
+    ) as writer:
+        for batch in batches:
+            if isinstance(batch, pa.Table):
+                writer.write_table(batch)
+            else:
+                writer.write_batch(batch)
+
+
+def _drop_rows(folder: Path, part: Path, drop: Collection[int]) -> None:
+    """Rewrite ``part`` without the rows ``drop`` (atomically, under the same name);
+    remove it when no row is left."""
+    parquet = pq.ParquetFile(part)
+    if parquet.metadata.num_rows <= len(drop):
+        part.unlink()
+        return
+    groups: list[pa.Table] = []
+    first = 0
+    for index in range(parquet.num_row_groups):
+        table = parquet.read_row_group(index, columns=SCHEMA.names)
+        keep = [i for i in range(table.num_rows) if first + i not in drop]
+        first += table.num_rows
+        if keep:
+            groups.append(table.take(pa.array(keep, type=pa.int64())).cast(SCHEMA))
+    _atomic_write(folder, part.name, lambda handle: _write_part(handle, groups))
+
+
 def write_episodes(
     path: str | os.PathLike[str],
     trajectories: Iterable[Trajectory],
     *,
     mode: WriteMode = "append",
-) -> list[Path]:
+) -> Written:
     """Write trajectories into an episode store as one new part file.
+
+    An episode the store already holds, or one given twice, is not written again (its
+    identity, and ``mode="replace"``, in the module docstring).
 
     Parameters
     ----------
@@ -420,16 +543,20 @@ def write_episodes(
     trajectories : iterable of Trajectory
         What to write, in order. Their ``meta`` must be JSON-compatible (see the
         module docstring).
-    mode : {"append", "overwrite", "error"}
-        ``"append"`` adds a part; ``"error"`` raises StoreError when the store already
-        holds a part; ``"overwrite"`` adds the new part and, only once it is in place,
-        removes the parts that were there before.
+    mode : {"append", "replace", "overwrite", "error"}
+        ``"append"`` adds a part with the episodes the store does not hold yet (the
+        others are skipped and counted); ``"replace"`` adds a part with all of them
+        and then removes the stored copies of the episodes it holds; ``"error"``
+        raises StoreError when the store already holds a part; ``"overwrite"`` adds the
+        new part and, only once it is in place, removes the parts that were there
+        before.
 
     Returns
     -------
-    list of Path
-        The part file written: one path, or none when ``trajectories`` is empty (an
-        empty overwrite still removes the old parts).
+    Written
+        The part file written: one path, or none when nothing is left to write (an
+        empty overwrite still removes the old parts); with the counts of what was
+        stored, skipped (by reason) and replaced.
 
     Raises
     ------
@@ -439,56 +566,98 @@ def write_episodes(
     StoreError
         The folder is not a store, ``mode="error"`` and the store has episodes, or
         the part file cannot be written (the store is left as it was).
+    FormatError
+        A part file of the store cannot be read to compare episodes with.
 
     Examples
     --------
     >>> import tempfile, numpy as np
     >>> from robomem.model import Trajectory
     >>> folder = tempfile.mkdtemp()
-    >>> traj = Trajectory(np.array([0.0, 1.0]), np.zeros((2, 3)), meta={"context": "GRASP"})
+    >>> traj = Trajectory(
+    ...     np.array([0.0, 1.0]), np.zeros((2, 3)), meta={"task_id": "a", "context": "GRASP"}
+    ... )
     >>> parts = write_episodes(folder, [traj])
     >>> [t.meta["context"] for t in read_episodes(folder)]
     ['GRASP']
+    >>> again = write_episodes(folder, [traj])
+    >>> again, again.skipped, len(read_episodes(folder))
+    ([], {'already in the store': (1, 'a')}, 1)
     """
     if mode not in _MODES:
         raise UsageError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
     items = list(trajectories)
+    keys: list[_Key | None] = []
     for index, item in enumerate(items):
         if not isinstance(item, Trajectory):
             raise UsageError(
                 f"trajectory {index} is a {type(item).__name__}, expected robomem.Trajectory"
             )
-    # Build every row group before touching the disk: bad meta leaves no trace.
-    batches = [_batch(group, first) for first, group in _row_groups(items)]
+        _, plain = _meta_to_json(item.meta, index)  # bad meta anywhere: nothing written
+        keys.append(_episode_key(item.frame, item.reference, plain))
+    skipped: dict[str, list[Any]] = {}
+
+    def skip(reason: str, key: _Key) -> None:
+        entry = skipped.setdefault(reason, [0, key[0]])
+        entry[0] += 1
+
+    given: set[_Key] = set()
+    chosen: list[int] = []
+    for index, key in enumerate(keys):
+        if key is not None and key in given:
+            skip("given more than once", key)
+            continue
+        if key is not None:
+            given.add(key)
+        chosen.append(index)
 
     folder = Path(path)
+    replaced = 0
     try:
         _open_store_for_writing(folder)
         before = _part_paths(folder)
         if mode == "error" and before:
             raise StoreError(f"{folder} already holds {len(before)} part file(s) and mode='error'")
+        # Rows of the old parts that hold an episode being written: part -> row numbers.
+        old_rows: dict[Path, set[int]] = {}
+        if mode in ("append", "replace") and given:
+            for part in before:
+                for row, key in enumerate(_stored_keys(part)):
+                    if key is not None and key in given:
+                        old_rows.setdefault(part, set()).add(row)
+                        if mode == "append":
+                            given.discard(key)
+                            skip("already in the store", key)
+            if mode == "append":
+                chosen = [i for i in chosen if keys[i] is None or keys[i] in given]
+                old_rows = {}
+        kept = [items[i] for i in chosen]
+        # Build every row group before touching the disk: bad meta leaves no trace.
+        batches = [_batch(group, first) for first, group in _row_groups(kept)]
         written: list[Path] = []
         if batches:
-
-            def write(handle: Any) -> None:
-                with pq.ParquetWriter(
-                    handle,
-                    SCHEMA,
-                    compression="zstd",
-                    use_dictionary=_STRING_COLUMNS,
-                ) as writer:
-                    for batch in batches:
-                        writer.write_batch(batch)
-
-            written.append(_atomic_write(folder, _part_name(before), write))
+            written.append(
+                _atomic_write(
+                    folder, _part_name(before), lambda handle: _write_part(handle, batches)
+                )
+            )
+        for part, rows in old_rows.items():  # "replace": only once the new part is in place
+            _drop_rows(folder, part, rows)
+            replaced += len(rows)
         if mode == "overwrite":
             for old in before:
                 old.unlink(missing_ok=True)
-            if before:
-                _fsync_dir(folder)
-    except OSError as exc:
+        if (mode == "overwrite" and before) or old_rows:
+            _fsync_dir(folder)
+    except (OSError, pa.ArrowException) as exc:
         raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
-    return written
+    return Written(
+        written,
+        stored=len(kept),
+        points=sum(len(t) for t in kept),
+        skipped={reason: (int(n), str(first)) for reason, (n, first) in sorted(skipped.items())},
+        replaced=replaced,
+    )
 
 
 def list_parts(path: str | os.PathLike[str]) -> list[Path]:
