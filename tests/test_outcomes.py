@@ -15,6 +15,7 @@ from robomem.analysis.outcomes import (
     MIN_REACH,
     episode_outcome,
     group_outcomes,
+    motion_clusters,
     motion_outcomes,
     pose_series,
     reach,
@@ -449,3 +450,37 @@ def test_motion_outcomes_errors(two_shapes: list[Trajectory]) -> None:
         motion_outcomes(two_shapes, min_reach=-1.0)
     with pytest.raises(UsageError, match="records an outcome"):
         motion_outcomes([_traj({"task_id": "x", "context": "GRASP"})])
+
+
+def test_unknown_outcomes_are_named_and_still_clustered_by_shape(
+    two_shapes: list[Trajectory],
+) -> None:
+    from dataclasses import replace
+
+    unknown = [
+        replace(t, meta={**t.meta, "outcome": "unknown", "failures": [], "escaped": []})
+        for t in two_shapes
+    ]
+    table = group_outcomes([*unknown, _task("t", Outcome.unknown())])
+    assert table.groups == () and table.ignored == {"outcome unknown": len(unknown) + 1}
+    with pytest.raises(UsageError, match="motion_clusters"):
+        motion_outcomes(unknown)
+    shapes = motion_clusters(unknown)
+    known = motion_outcomes(two_shapes)  # the same motions with their outcomes
+    assert [(c.label, c.member_ids) for c in shapes.clusters] == [
+        (c.label, c.member_ids) for c in known.clusters
+    ]
+    assert shapes.did_not_move is not None and known.did_not_move is not None
+    assert shapes.did_not_move.member_ids == known.did_not_move.member_ids
+    assert shapes.labels == known.labels
+    assert shapes.outcomes == {"unknown": len(unknown)}
+    assert "motion clusters by shape" in shapes.render()
+    json.dumps(shapes.to_dict(), allow_nan=False)
+
+
+def test_an_unknown_outcome() -> None:
+    unknown = Outcome.unknown()
+    assert (unknown.succeeded, unknown.label, unknown.known) == (None, "unknown", False)
+    assert Outcome(False).known and Outcome(True).label == "succeeded"
+    with pytest.raises(UsageError, match="unknown outcome has no escaped"):
+        Outcome(None, ("ObjectLost",), ("ObjectLost",))

@@ -1409,7 +1409,7 @@ class LearnReport:
 
 
 Clusterer = Literal["hdbscan", "dbscan"]
-OutcomeFilter = Literal["succeeded", "failed", "any"]
+OutcomeFilter = Literal["succeeded", "failed", "unknown", "any"]
 
 
 def _cluster_labels(
@@ -1453,16 +1453,18 @@ def group_episodes(
         trajectories.
     task, frame, reference : str, optional
         Only episodes of this task kind (:func:`task_kind`), frame and reference.
-    outcome : {"succeeded", "failed", "any"}
-        Only episodes of this ``meta["outcome"]``.
+    outcome : {"succeeded", "failed", "unknown", "any"}
+        Only episodes of this outcome (:func:`robomem.model.outcome_label` of their
+        meta: ``"unknown"`` when it records none, e.g. episodes cut by time windows).
 
     Returns
     -------
     groups : dict of (str, str, str) to list of Trajectory
         In input order within a group.
     ignored : dict of str to int
-        Reason → episodes left out (another frame or reference, task kind or outcome, or
-        no task kind, frame or reference to group by).
+        Reason → episodes left out (another frame or reference, task kind or outcome,
+        ``"outcome unknown"`` apart from the other outcomes, or no task kind, frame or
+        reference to group by).
 
     Raises
     ------
@@ -1470,6 +1472,7 @@ def group_episodes(
         If an item is not a Trajectory.
     """
     from robomem.io.store import iter_episodes
+    from robomem.model import outcome_label
 
     if isinstance(episodes, str | os.PathLike):
         where: dict[str, str] = {}
@@ -1492,8 +1495,8 @@ def group_episodes(
             ignored["other frame or reference"] += 1
         elif task is not None and kind != task:
             ignored["other task kind"] += 1
-        elif outcome != "any" and traj.meta.get("outcome") != outcome:
-            ignored[f"outcome not {outcome}"] += 1
+        elif outcome != "any" and (label := outcome_label(traj.meta)) != outcome:
+            ignored["outcome unknown" if label == "unknown" else f"outcome not {outcome}"] += 1
         elif not kind or not traj.frame or not traj.reference:
             ignored["no task kind, frame or reference"] += 1
         else:
@@ -1539,8 +1542,10 @@ def learn(
         Only episodes of this task kind, frame, reference.
     robot : str
         The robot key to store under.
-    outcome : {"succeeded", "failed", "any"}
-        Which episodes to learn from, by ``meta["outcome"]`` (``"any"``: all).
+    outcome : {"succeeded", "failed", "unknown", "any"}
+        Which episodes to learn from, by outcome (:func:`group_episodes`; ``"any"``:
+        all). Episodes of an unknown outcome left out are counted as ``"outcome
+        unknown"``.
 
     Returns
     -------
@@ -1551,8 +1556,10 @@ def learn(
     from robomem.average import DEFAULT_METHOD, stereotype
 
     check_clustering(clusterer, min_cluster_size)
-    if outcome not in ("succeeded", "failed", "any"):
-        raise UsageError(f"outcome must be 'succeeded', 'failed' or 'any', not {outcome!r}")
+    if outcome not in ("succeeded", "failed", "unknown", "any"):
+        raise UsageError(
+            f"outcome must be 'succeeded', 'failed', 'unknown' or 'any', not {outcome!r}"
+        )
     robot = _key_text(robot, "robot", empty=True)
     groups, ignored = group_episodes(
         episodes, task=task, frame=frame, reference=reference, outcome=outcome

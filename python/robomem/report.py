@@ -107,7 +107,7 @@ _GREY = (127, 127, 127)
 _RED = (214, 39, 40)
 
 Clusterer = Literal["hdbscan", "dbscan"]
-OutcomeFilter = Literal["succeeded", "failed", "any"]
+OutcomeFilter = Literal["succeeded", "failed", "unknown", "any"]
 
 
 # --- values ------------------------------------------------------------------------------
@@ -451,13 +451,14 @@ def _select(
 ) -> tuple[list[int], list[int]]:
     """Indices of the group's episodes, and of those learn would learn from (in order)."""
     from robomem.kb import task_kind
+    from robomem.model import outcome_label
 
     group = [
         i
         for i, e in enumerate(episodes)
         if e.frame == frame and e.reference == reference and task_kind(e) == task
     ]
-    chosen = [i for i in group if outcome == "any" or episodes[i].meta.get("outcome") == outcome]
+    chosen = [i for i in group if outcome in ("any", outcome_label(episodes[i].meta))]
     return group, chosen
 
 
@@ -1526,7 +1527,8 @@ def build_report(
     kb : path or MotionKB
         The motion KB; every stored motion (under the filters) appears in the report.
     output : path
-        The folder (created); ``index.html``, ``report.json`` and the PNG files are
+        The folder (created once the episodes and the KB are read and found to match:
+        nothing is written before); ``index.html``, ``report.json`` and the PNG files are
         written into it, other files are left alone.
     task, frame, reference, robot : str, optional
         Only the KB's motions under this key (``None``: any).
@@ -1562,8 +1564,10 @@ def build_report(
     from robomem.kb import MotionKB, check_clustering
 
     check_clustering(clusterer, min_cluster_size)
-    if outcome not in ("succeeded", "failed", "any"):
-        raise UsageError(f"outcome must be 'succeeded', 'failed' or 'any', not {outcome!r}")
+    if outcome not in ("succeeded", "failed", "unknown", "any"):
+        raise UsageError(
+            f"outcome must be 'succeeded', 'failed', 'unknown' or 'any', not {outcome!r}"
+        )
     if not (isinstance(eps_delta, int | float) and math.isfinite(eps_delta) and eps_delta >= 0):
         raise UsageError(f"eps_delta must be a finite number >= 0, not {eps_delta!r}")
     say = progress or (lambda _: None)
@@ -1574,7 +1578,8 @@ def build_report(
         for stage, seconds in items:
             before.append((str(stage), float(seconds), "before the report"))
     out = Path(output)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"{out} is not a folder; the report is written into a folder")
 
     say("reading episodes")
     with clock.stage("read episodes"):
@@ -1587,6 +1592,8 @@ def build_report(
         for i, t in enumerate(trajs):
             if not isinstance(t, Trajectory):
                 raise UsageError(f"episode {i} is a {type(t).__name__}, not a Trajectory")
+        if not trajs:
+            raise UsageError(f"{episodes_name}: no episode in it, nothing to report on")
 
     say("reading the KB")
     own_kb = not isinstance(kb, MotionKB)
@@ -1645,9 +1652,18 @@ def build_report(
             with clock.stage(f"recall ({len(tasks)} tasks)" if len(keys) == 1 else "recall"):
                 _recall_for(g, motions_kb, tasks, float(eps_delta), robot)
             groups.append(g)
+        if not any(idx for g in groups for idx in g.members.values()):
+            named = sorted({mid for m in stored for mid in m.stereotype.member_ids})
+            raise UsageError(
+                f"{motions_kb.path}: none of the {len(named)} episodes its motions were "
+                f"learned from (e.g. {', '.join(named[:3]) or 'none named'}) is in "
+                f"{episodes_name}: give the episode store the KB was learned from"
+            )
     finally:
         if own_kb:
             motions_kb.close()
+    # Only now, with something to report on, is anything written.
+    out.mkdir(parents=True, exist_ok=True)
 
     section = None
     if analysis:

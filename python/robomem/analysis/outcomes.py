@@ -127,8 +127,10 @@ __all__ = [
     "FailureMotion",
     "MotionCluster",
     "MotionOutcomes",
+    "MotionShapes",
     "OutcomeGroup",
     "OutcomeTable",
+    "ShapeCluster",
     "SuccessRate",
     "assign_clusters",
     "collect_episodes",
@@ -136,6 +138,7 @@ __all__ = [
     "episode_id",
     "episode_outcome",
     "group_outcomes",
+    "motion_clusters",
     "motion_outcomes",
     "pose_series",
     "reach",
@@ -440,9 +443,18 @@ class OutcomeTable:
         return "\n".join(lines)
 
 
-def _task_verdict(task: Task) -> tuple[bool, tuple[str, ...], tuple[str, ...]]:
+def _task_verdict(task: Task) -> tuple[bool, tuple[str, ...], tuple[str, ...]] | None:
     outcome = task.outcome
+    if outcome.succeeded is None:
+        return None
     return outcome.succeeded, outcome.failures, outcome.escaped
+
+
+def _no_outcome(item: Task | Trajectory) -> str:
+    """Why an item without a known outcome is left out."""
+    if isinstance(item, Task) or item.meta.get("outcome") == "unknown":
+        return "outcome unknown"
+    return "no outcome in meta"
 
 
 def _task_kind(item: Task | Trajectory) -> str:
@@ -510,7 +522,7 @@ def group_outcomes(
             verdict = episode_outcome(item)
             ident = episode_id(item, index - 1)
         if verdict is None:
-            ignored["no outcome in meta"] += 1
+            ignored[_no_outcome(item)] += 1
             return
         succeeded, failures, escaped = verdict
         status: Status
@@ -1127,7 +1139,7 @@ def collect_episodes(
     for i, traj in enumerate(members):
         verdict = episode_outcome(traj)
         if verdict is None:
-            ignored["no outcome in meta"] += 1
+            ignored[_no_outcome(traj)] += 1
             continue
         ident = episode_id(traj, i)
         if ident in seen:
@@ -1137,8 +1149,96 @@ def collect_episodes(
         seen.add(ident)
         out.append(Episode(ident, traj, *verdict))
     if not out:
-        raise UsageError(f"no episode of {kind!r} records an outcome (meta['outcome'])")
+        left = "; ".join(f"{n} {why}" for why, n in sorted(ignored.items()))
+        raise UsageError(
+            f"no episode of {kind!r} records an outcome (meta['outcome'])"
+            + (f" ({left})" if left else "")
+            + ": motion_clusters() clusters them by shape alone"
+        )
     return EpisodeGroup(kind, fr, ref, tuple(out), dict(ignored))
+
+
+def _check_shape_params(
+    clusterer: object,
+    min_cluster_size: object,
+    min_reach: object,
+    shape: object,
+    orientation_scale: object,
+) -> None:
+    from robomem.kb import check_clustering
+
+    check_clustering(clusterer, min_cluster_size)
+    if not (isinstance(min_reach, float | int) and math.isfinite(min_reach) and min_reach >= 0):
+        raise UsageError(f"min_reach must be a number >= 0 (metres), not {min_reach!r}")
+    if shape not in (None, "pose", "positions"):
+        raise UsageError(f"shape must be 'pose' or 'positions', not {shape!r}")
+    if isinstance(orientation_scale, bool) or not (
+        isinstance(orientation_scale, float | int)
+        and math.isfinite(orientation_scale)
+        and orientation_scale > 0
+    ):
+        raise UsageError(
+            f"orientation_scale must be a number > 0 (metres), not {orientation_scale!r}"
+        )
+
+
+@dataclass(frozen=True)
+class _Shapes:
+    """Steps 1 to 3 of the module docstring, on episodes by index."""
+
+    shape: Shape
+    series: dict[int, FloatArray]
+    reaches: list[float]
+    moved: list[int]
+    still: list[int]
+    clusters: list[tuple[int, list[int], Stereotype, float]]  # label, members, average, radius
+    noise: list[int]
+    skipped: str | None
+
+
+def _shape_clusters(
+    kept: Sequence[Trajectory],
+    ids: Sequence[str],
+    min_reach: float,
+    clusterer: Clusterer,
+    min_cluster_size: int,
+    method: Literal["union", "stretch", "dba", "warp", "curve"],
+    shape: Shape | None,
+    orientation_scale: float,
+) -> _Shapes:
+    from robomem.average import stereotype
+    from robomem.metrics import dtw
+
+    reaches = [reach(t) for t in kept]
+    moved = [i for i, r in enumerate(reaches) if r >= min_reach]
+    still = [i for i, r in enumerate(reaches) if r < min_reach]
+    use: Shape
+    if shape is None:
+        use = "pose" if all(kept[i].orientations is not None for i in moved) else "positions"
+    else:
+        use = shape
+        lacking = [ids[i] for i in moved if kept[i].orientations is None]
+        if use == "pose" and lacking:
+            raise UsageError(
+                f"shape='pose' needs orientations; {len(lacking)} episodes have none "
+                f"(e.g. {lacking[0]!r}): use shape='positions'"
+            )
+    series = {i: _series_of(kept[i], use, orientation_scale) for i in moved}
+    skipped: str | None = None
+    if len(moved) < min_cluster_size:
+        skipped = f"{len(moved)} moving episodes, fewer than min_cluster_size {min_cluster_size}"
+        raw = np.full(len(moved), -1, dtype=np.int64)
+    else:
+        raw = _labels([series[i] for i in moved], clusterer, min_cluster_size)
+    clusters: list[tuple[int, list[int], Stereotype, float]] = []
+    for label in sorted({int(k) for k in raw.tolist() if k >= 0}):
+        chosen = [moved[j] for j, k in enumerate(raw.tolist()) if k == label]
+        st = stereotype([kept[i] for i in chosen], method)
+        centre = _series_of(st, use, orientation_scale)
+        radius = max(dtw(series[i], centre) for i in chosen)
+        clusters.append((label, chosen, st, float(radius)))
+    noise = [moved[j] for j, k in enumerate(raw.tolist()) if k < 0]
+    return _Shapes(use, series, reaches, moved, still, clusters, noise, skipped)
 
 
 def motion_outcomes(
@@ -1195,23 +1295,10 @@ def motion_outcomes(
         ``shape="pose"`` for episodes without orientations.
     """
     from robomem.average import stereotype
-    from robomem.kb import check_clustering
-    from robomem.metrics import cdist_dtw, dtw
+    from robomem.metrics import cdist_dtw
 
-    check_clustering(clusterer, min_cluster_size)
-    if not (isinstance(min_reach, float | int) and math.isfinite(min_reach) and min_reach >= 0):
-        raise UsageError(f"min_reach must be a number >= 0 (metres), not {min_reach!r}")
+    _check_shape_params(clusterer, min_cluster_size, min_reach, shape, orientation_scale)
     wilson_interval(1, 1, confidence)  # validates the confidence
-    if shape not in (None, "pose", "positions"):
-        raise UsageError(f"shape must be 'pose' or 'positions', not {shape!r}")
-    if isinstance(orientation_scale, bool) or not (
-        isinstance(orientation_scale, float | int)
-        and math.isfinite(orientation_scale)
-        and orientation_scale > 0
-    ):
-        raise UsageError(
-            f"orientation_scale must be a number > 0 (metres), not {orientation_scale!r}"
-        )
     group = collect_episodes(episodes, task=task, frame=frame, reference=reference)
     kind, fr, ref = group.task, group.frame, group.reference
     ignored = Counter(group.ignored)
@@ -1225,21 +1312,16 @@ def motion_outcomes(
     def failures_of(indices: Sequence[int]) -> dict[str, int]:
         return _count_failures(verdicts[i][2] for i in indices if not verdicts[i][0])
 
-    reaches = [reach(t) for t in kept]
-    moved = [i for i, r in enumerate(reaches) if r >= min_reach]
-    still = [i for i, r in enumerate(reaches) if r < min_reach]
-    use: Shape
-    if shape is None:
-        use = "pose" if all(kept[i].orientations is not None for i in moved) else "positions"
-    else:
-        use = shape
-        lacking = [ids[i] for i in moved if kept[i].orientations is None]
-        if use == "pose" and lacking:
-            raise UsageError(
-                f"shape='pose' needs orientations; {len(lacking)} episodes have none "
-                f"(e.g. {lacking[0]!r}): use shape='positions'"
-            )
-    series = {i: _series_of(kept[i], use, orientation_scale) for i in moved}
+    shapes = _shape_clusters(
+        kept, ids, min_reach, clusterer, min_cluster_size, method, shape, orientation_scale
+    )
+    use, series, reaches, moved, still = (
+        shapes.shape,
+        shapes.series,
+        shapes.reaches,
+        shapes.moved,
+        shapes.still,
+    )
     labels: dict[str, str] = {ids[i]: NONE for i in still}
     overall = rate_of(moved) if moved else None
     total = rate_of(range(len(kept)))
@@ -1256,18 +1338,9 @@ def motion_outcomes(
     def median_reach(indices: Sequence[int]) -> float:
         return float(np.median([reaches[i] for i in indices])) if indices else 0.0
 
-    skipped: str | None = None
+    skipped = shapes.skipped
     clusters: list[MotionCluster] = []
-    if len(moved) < min_cluster_size:
-        skipped = f"{len(moved)} moving episodes, fewer than min_cluster_size {min_cluster_size}"
-        raw = np.full(len(moved), -1, dtype=np.int64)
-    else:
-        raw = _labels([series[i] for i in moved], clusterer, min_cluster_size)
-    for label in sorted({int(k) for k in raw.tolist() if k >= 0}):
-        chosen = [moved[j] for j, k in enumerate(raw.tolist()) if k == label]
-        st = stereotype([kept[i] for i in chosen], method)
-        centre = _series_of(st, use, orientation_scale)
-        radius = max(dtw(series[i], centre) for i in chosen)
+    for label, chosen, st, radius in shapes.clusters:
         rate = rate_of(chosen)
         clusters.append(
             MotionCluster(
@@ -1277,13 +1350,13 @@ def motion_outcomes(
                 failures_of(chosen),
                 verdict_of(rate),
                 st,
-                float(radius),
+                radius,
                 median_reach(chosen),
             )
         )
         for i in chosen:
             labels[ids[i]] = str(label)
-    noise = [moved[j] for j, k in enumerate(raw.tolist()) if k < 0]
+    noise = shapes.noise
     if noise:
         rate = rate_of(noise)
         clusters.append(
@@ -1370,4 +1443,221 @@ def motion_outcomes(
         shape=use,
         orientation_scale=float(orientation_scale),
         members=tuple((labels[ids[i]], series[i]) for i in moved),
+    )
+
+
+@dataclass(frozen=True)
+class ShapeCluster:
+    """A cluster of motions by shape alone (:func:`motion_clusters`).
+
+    Attributes
+    ----------
+    label : str
+        ``"0"``, ``"1"`` …, ``"noise"`` or ``"none"`` (did not move).
+    member_ids : tuple of str
+        Its episodes, in input order.
+    stereotype : Stereotype or None
+        The average of its members (None for ``"noise"`` and ``"none"``).
+    radius : float
+        The largest DTW distance of a member to the stereotype (0 without one).
+    reach : float
+        The members' median reach in metres.
+    """
+
+    label: str
+    member_ids: tuple[str, ...]
+    stereotype: Stereotype | None = None
+    radius: float = 0.0
+    reach: float = 0.0
+
+    @property
+    def description(self) -> str:
+        """Its shape in words, as :attr:`MotionCluster.description`."""
+        if self.label == NONE:
+            return f"did not move (reach below the threshold; median {self.reach:.3f} m)"
+        if self.stereotype is None:
+            return f"no common shape (median reach {self.reach:.2f} m)"
+        return describe_motion(self.stereotype.positions, self.stereotype.duration)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON values (the stereotype described, not listed)."""
+        return {
+            "label": self.label,
+            "members": len(self.member_ids),
+            "member_ids": list(self.member_ids),
+            "description": self.description,
+            "radius": self.radius,
+            "reach": self.reach,
+        }
+
+
+@dataclass(frozen=True)
+class MotionShapes:
+    """The motion clusters of one task kind by shape, without outcomes
+    (:func:`motion_clusters`).
+
+    Attributes
+    ----------
+    task, frame, reference : str
+        The group's key.
+    clusters : tuple of ShapeCluster
+        ``"0"``, ``"1"`` … in label order, then ``"noise"`` if any episode is noise.
+    did_not_move : ShapeCluster or None
+        The ``"none"`` group, if any episode did not move.
+    labels : mapping of str to str
+        Episode id → its cluster label.
+    skipped : str or None
+        Why the moving episodes were not clustered (too few), or None.
+    ignored : mapping of str to int
+        Episodes left out, by reason (another task kind or frame).
+    outcomes : mapping of str to int
+        The episodes clustered by the outcome their meta records
+        (:func:`robomem.model.outcome_label`), e.g. ``{"unknown": 12}``.
+    min_reach, clusterer, min_cluster_size, method, shape, orientation_scale :
+        The parameters.
+    """
+
+    task: str
+    frame: str
+    reference: str
+    clusters: tuple[ShapeCluster, ...]
+    did_not_move: ShapeCluster | None
+    labels: Mapping[str, str]
+    skipped: str | None
+    ignored: Mapping[str, int]
+    outcomes: Mapping[str, int]
+    min_reach: float
+    clusterer: str
+    min_cluster_size: int
+    method: str
+    shape: Shape
+    orientation_scale: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON values."""
+        return {
+            "task": self.task,
+            "frame": self.frame,
+            "reference": self.reference,
+            "clusters": [c.to_dict() for c in self.clusters],
+            "did_not_move": None if self.did_not_move is None else self.did_not_move.to_dict(),
+            "labels": dict(self.labels),
+            "skipped": self.skipped,
+            "ignored": dict(self.ignored),
+            "outcomes": dict(self.outcomes),
+            "params": {
+                "min_reach": self.min_reach,
+                "clusterer": self.clusterer,
+                "min_cluster_size": self.min_cluster_size,
+                "method": self.method,
+                "shape": self.shape,
+                "orientation_scale": self.orientation_scale,
+            },
+        }
+
+    def render(self) -> str:
+        """The clusters as plain text."""
+        head = f"{self.task}: {self.frame} in {self.reference} (motion clusters by shape)"
+        lines = [head, "=" * len(head)]
+        lines.append(f"{'cluster':<8} {'episodes':>8}  shape")
+        lines.extend(
+            f"{c.label:<8} {len(c.member_ids):>8}  {c.description}"
+            for c in (*self.clusters, *([self.did_not_move] if self.did_not_move else []))
+        )
+        if self.skipped:
+            lines.append(f"not clustered: {self.skipped}")
+        counts = ", ".join(f"{n} {label}" for label, n in sorted(self.outcomes.items()))
+        lines.append(f"outcomes of the episodes clustered: {counts or 'none'}")
+        for reason, count in sorted(self.ignored.items()):
+            lines.append(f"ignored: {count} ({reason})")
+        return "\n".join(lines)
+
+
+def motion_clusters(
+    episodes: str | os.PathLike[str] | Iterable[Trajectory],
+    *,
+    task: str | None = None,
+    frame: str | None = None,
+    reference: str | None = None,
+    min_reach: float = MIN_REACH,
+    clusterer: Clusterer = "hdbscan",
+    min_cluster_size: int = 3,
+    method: Literal["union", "stretch", "dba", "warp", "curve"] = "warp",
+    shape: Shape | None = None,
+    orientation_scale: float = ORIENTATION_SCALE,
+) -> MotionShapes:
+    """Cluster the motions of one task kind by shape, whatever their outcomes.
+
+    Steps 1 to 3 of the module docstring (did not move, clusters, shape) on every
+    episode of the group, its outcome known or not: what :func:`motion_outcomes` does
+    before it relates the clusters to outcomes, for episodes whose outcome is unknown
+    (e.g. cut from a motion log by time windows). The parameters are those of
+    :func:`motion_outcomes`.
+
+    Returns
+    -------
+    MotionShapes
+
+    Raises
+    ------
+    UsageError
+        No episodes, episodes of several groups, repeated episode ids, bad parameters,
+        ``shape="pose"`` for episodes without orientations.
+    """
+    from robomem.model import outcome_label
+
+    _check_shape_params(clusterer, min_cluster_size, min_reach, shape, orientation_scale)
+    (kind, fr, ref), kept, ignored = _select(episodes, task, frame, reference)
+    ids: list[str] = []
+    for i, traj in enumerate(kept):
+        ident = episode_id(traj, i)
+        if ident in ids:
+            raise UsageError(
+                f"episode id {ident!r} appears twice (was the same log ingested twice?)"
+            )
+        ids.append(ident)
+    shapes = _shape_clusters(
+        kept, ids, min_reach, clusterer, min_cluster_size, method, shape, orientation_scale
+    )
+
+    def median_reach(indices: Sequence[int]) -> float:
+        return float(np.median([shapes.reaches[i] for i in indices])) if indices else 0.0
+
+    labels = {ids[i]: NONE for i in shapes.still}
+    clusters: list[ShapeCluster] = []
+    for label, chosen, st, radius in shapes.clusters:
+        clusters.append(
+            ShapeCluster(
+                str(label), tuple(ids[i] for i in chosen), st, radius, median_reach(chosen)
+            )
+        )
+        labels.update({ids[i]: str(label) for i in chosen})
+    if shapes.noise:
+        clusters.append(
+            ShapeCluster(
+                NOISE, tuple(ids[i] for i in shapes.noise), reach=median_reach(shapes.noise)
+            )
+        )
+        labels.update({ids[i]: NOISE for i in shapes.noise})
+    still = None
+    if shapes.still:
+        still = ShapeCluster(
+            NONE, tuple(ids[i] for i in shapes.still), reach=median_reach(shapes.still)
+        )
+    return MotionShapes(
+        task=kind,
+        frame=fr,
+        reference=ref,
+        clusters=tuple(clusters),
+        did_not_move=still,
+        labels={ident: labels[ident] for ident in ids},
+        skipped=shapes.skipped,
+        ignored=dict(ignored),
+        outcomes=dict(Counter(outcome_label(t.meta) for t in kept)),
+        min_reach=float(min_reach),
+        clusterer=clusterer,
+        min_cluster_size=min_cluster_size,
+        method=method,
+        shape=shapes.shape,
+        orientation_scale=float(orientation_scale),
     )
