@@ -209,3 +209,151 @@ def test_errors_are_one_line_and_exit_1(tmp_path):
         "5:1",
     )
     assert result.exit_code == 1 and "START <= END" in result.output
+
+
+# --- nothing stored twice, nothing invented ------------------------------------------------
+
+PR2 = ["--frame", "r_wrist_roll_link", "--reference", "base_link"]
+
+
+def said(text: str) -> str:
+    """``text`` with rich's line wrapping undone."""
+    return " ".join(text.split())
+
+
+def test_ingesting_again_stores_nothing_twice_and_says_so(tmp_path):
+    out = tmp_path / "episodes"
+    first = run("ingest", BUNDLED, "--task", "GRASP", *PR2, "-o", out)
+    assert first.exit_code == 0, first.output
+    again = run("ingest", BUNDLED, "--task", "GRASP", *PR2, "-o", out)
+    assert again.exit_code == 0, again.output
+    assert "wrote 0 trajectories" in said(again.stdout)
+    assert "skipped 9 already in the store" in said(again.stdout)
+    stored = read_episodes(out)
+    ids = [e.meta["task_id"] for e in stored]
+    assert len(ids) == 9 and len(set(ids)) == 9
+    # the same folder named twice in one call: each episode written once
+    both = run("ingest", BUNDLED, BUNDLED, "--task", "GRASP", *PR2, "-o", tmp_path / "both")
+    assert both.exit_code == 0, both.output
+    assert len(read_episodes(tmp_path / "both")) == 9
+    assert "9 given more than once" in said(both.stdout)
+    # --mode replace: the new copies replace the stored ones
+    replaced = run("ingest", BUNDLED, "--task", "GRASP", *PR2, "-o", out, "--mode", "replace")
+    assert replaced.exit_code == 0, replaced.output
+    assert "wrote 9 trajectories" in said(replaced.stdout)
+    assert "replaced 9" in said(replaced.stdout)
+    assert sorted(e.meta["task_id"] for e in read_episodes(out)) == sorted(ids)
+
+
+def test_window_episodes_have_an_unknown_outcome_and_ids_unique_per_source(tmp_path):
+    other = tmp_path / "other"
+    other.mkdir()
+    copy = other / "tf.json.gz"
+    copy.write_bytes((BUNDLED / "tf.json.gz").read_bytes())  # the same name, another file
+    windows = ["--window", "1396512410:1396512415", "--window", "1396512420:1396512425.5"]
+    out = tmp_path / "episodes"
+    for log in (BUNDLED / "tf.json.gz", copy):
+        result = run("ingest", log, *windows, *PR2, "-o", out)
+        assert result.exit_code == 0, result.output
+    episodes = read_episodes(out)
+    assert len(episodes) == 4
+    assert {e.meta["outcome"] for e in episodes} == {"unknown"}
+    assert {e.meta["task_type"] for e in episodes} == {"TimeWindow"}
+    ids = [e.meta["task_id"] for e in episodes]
+    assert len(set(ids)) == 4  # two logs named tf.json.gz, two windows each
+    assert all(i.startswith("tf-") for i in ids)
+    assert ids[0].endswith("@1396512410-1396512415")
+    assert ids[1].endswith("@1396512420-1396512425.5")
+    again = run("ingest", copy, *windows, *PR2, "-o", out)  # the ids are stable
+    assert again.exit_code == 0, again.output
+    assert "skipped 2 already in the store" in said(again.stdout)
+    assert len(read_episodes(out)) == 4
+    refused = run("ingest", copy, *windows, *PR2, "-o", out, "--outcome", "succeeded")
+    assert refused.exit_code == 1 and "unknown outcome" in said(refused.stderr)
+
+
+# --- empty results are not success; failures leave nothing behind -------------------------
+
+
+def test_a_context_is_matched_ignoring_case_only_when_one_matches(tmp_path):
+    out = tmp_path / "episodes"
+    lower = run("ingest", BUNDLED, "--task", "grasp", *PR2, "-o", out)
+    assert lower.exit_code == 0, lower.output
+    assert "using the context GRASP" in said(lower.stderr)
+    assert "wrote 9 trajectories" in said(lower.stdout)
+    none = run("ingest", BUNDLED, "--task", "NOSUCH", *PR2, "-o", tmp_path / "none")
+    assert none.exit_code == 1
+    assert "no task of that context" in said(none.stderr)
+    assert "GRASP (9)" in said(none.stderr) and "PUTDOWN (7)" in said(none.stderr)
+    assert not (tmp_path / "none").exists()
+    log = BUNDLED / "task_log.owl"
+    listed = run("tasks", log, "--context", "grasp")
+    assert listed.exit_code == 0, listed.output
+    assert len(listed.stdout.splitlines()) == 1 + 9
+    missing = run("tasks", log, "--context", "NOSUCH")
+    assert missing.exit_code == 1 and "GRASP (9)" in said(missing.stderr)
+    empty = run("tasks", log, "--context", "GRASP", "--type", "NoSuchType")
+    assert empty.exit_code == 1 and "none of its" in said(empty.stderr)
+
+
+def test_ingest_that_extracts_nothing_fails_and_writes_nothing(tmp_path):
+    out = tmp_path / "deep" / "episodes"
+    result = run("ingest", BUNDLED, "--task", "GRASP", "--type", "NoSuchType", *PR2, "-o", out)
+    assert result.exit_code == 1
+    assert "nothing to write" in said(result.stderr)
+    assert not (tmp_path / "deep").exists()
+
+
+def test_report_refuses_an_empty_store_or_a_kb_of_another_store(tmp_path):
+    from robomem.average import stereotype
+    from robomem.io.store import write_episodes
+    from robomem.kb import MotionKB
+
+    store = tmp_path / "episodes"
+    assert run("ingest", BUNDLED, "--task", "GRASP", *PR2, "-o", store).exit_code == 0
+    members = read_episodes(store)[:3]
+    kb = tmp_path / "other.sqlite"
+    with MotionKB(kb) as motions:  # learned from episodes the store below does not hold
+        motions.add(
+            stereotype(members),
+            task="GRASP",
+            frame="r_wrist_roll_link",
+            reference="base_link",
+        )
+    empty = tmp_path / "empty"
+    write_episodes(empty, [])
+    result = run("report", empty, "--kb", kb, "-o", tmp_path / "r1")
+    assert result.exit_code == 1 and "nothing to report on" in said(result.stderr)
+    assert not (tmp_path / "r1").exists()
+    windows = tmp_path / "windows"
+    cut = run("ingest", BUNDLED / "tf.json.gz", "--window", "1396512410:1396512415",
+              "--task", "GRASP", *PR2, "-o", windows)  # fmt: skip
+    assert cut.exit_code == 0, cut.output
+    result = run("report", windows, "--kb", kb, "-o", tmp_path / "r2")
+    assert result.exit_code == 1
+    assert "none of the 3 episodes its motions were learned from" in said(result.stderr)
+    assert not (tmp_path / "r2").exists()
+    result = run("report", store, "--kb", tmp_path / "missing.sqlite", "-o", tmp_path / "r3")
+    assert result.exit_code == 1 and "no such motion KB" in said(result.stderr)
+    assert not (tmp_path / "r3").exists()
+
+
+def test_a_failed_simulation_leaves_nothing_it_wrote(tmp_path, monkeypatch):
+    pytest.importorskip("pybullet")
+    from robomem.errors import UsageError
+
+    def half_done(folder, **_: object):
+        (Path(folder) / "experiment-000").mkdir(parents=True)
+        (Path(folder) / "experiment-000" / "task_log.owl").write_text("<rdf/>")
+        raise UsageError("the simulation stopped")
+
+    monkeypatch.setattr("robomem.sim.experiment.simulate", half_done)
+    result = run("simulate", "-o", tmp_path / "new", "--episodes", "2")
+    assert result.exit_code == 1 and "the simulation stopped" in said(result.stderr)
+    assert not (tmp_path / "new").exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "notes.txt").write_text("mine")
+    result = run("simulate", "-o", kept, "--episodes", "2")
+    assert result.exit_code == 1
+    assert sorted(p.name for p in kept.iterdir()) == ["notes.txt"]

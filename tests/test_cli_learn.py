@@ -309,3 +309,82 @@ def test_a_killed_learn_leaves_a_sound_kb(tmp_path: Path, after: int) -> None:
         report = learn(store, kb)
         assert len(report.stored) == 120
         assert len(kb) == len(held) + 120
+
+
+# --- unknown outcomes; nothing left behind ----------------------------------------------
+
+PR2 = ROOT / "examples" / "data" / "pr2-grasp"
+
+
+@pytest.fixture(scope="module")
+def windows(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Episodes cut from the bundled PR2 motion log by time windows: outcomes unknown."""
+    out = tmp_path_factory.mktemp("windows") / "episodes"
+    cuts = [f"{t}:{t + 5}" for t in range(1396512401, 1396512461, 6)]
+    result = run(
+        "ingest",
+        PR2 / "tf.json.gz",
+        *(arg for cut in cuts for arg in ("--window", cut)),
+        "--task",
+        "REACH",
+        "--frame",
+        "r_wrist_roll_link",
+        "--reference",
+        "base_link",
+        "-o",
+        out,
+    )
+    assert result.exit_code == 0, result.output
+    return out
+
+
+def test_learn_leaves_unknown_outcomes_out_and_names_the_option(
+    windows: Path, tmp_path: Path
+) -> None:
+    kb = tmp_path / "motions.sqlite"
+    refused = run("learn", windows, "--kb", kb)
+    assert refused.exit_code == 1
+    assert "left out: 10 outcome unknown (--outcome unknown or --outcome any" in said(
+        refused.stderr
+    )
+    assert not kb.exists()
+    for choice in ("unknown", "any"):
+        result = run("learn", windows, "--kb", tmp_path / f"{choice}.sqlite", "--outcome", choice)
+        assert result.exit_code == 0, result.output
+        assert re.search(r"REACH\s.*r_wrist_roll_link\s.*base_link\s.*10\s", result.stdout)
+    with MotionKB(tmp_path / "py.sqlite") as motions:
+        report = learn(windows, motions, outcome="unknown")
+    assert report.ignored == {} and report.groups[0].episodes == 10
+
+
+def test_learn_on_a_folder_that_is_not_a_store_makes_no_kb(tmp_path: Path) -> None:
+    folder = tmp_path / "notes"
+    folder.mkdir()
+    (folder / "a.txt").write_text("not episodes")
+    kb = tmp_path / "motions.sqlite"
+    result = run("learn", folder, "--kb", kb)
+    assert result.exit_code == 1 and "not a robomem episode store" in said(result.stderr)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes"]
+
+
+def test_outcomes_of_unknown_outcomes_still_clusters_the_motions(
+    windows: Path, tmp_path: Path
+) -> None:
+    result = run("outcomes", windows, "--json")
+    assert result.exit_code == 0, result.output
+    answer = json.loads(result.stdout)
+    assert answer["model"] is None
+    motions = answer["motions"]
+    assert motions["outcomes"] == {"unknown": 10}
+    clustered = sum(c["members"] for c in motions["clusters"])
+    still = motions["did_not_move"]["members"] if motions["did_not_move"] else 0
+    assert clustered + still == 10
+    assert answer["outcomes"]["ignored"] == {"outcome unknown": 10}
+    text = run("outcomes", windows)
+    assert text.exit_code == 0, text.output
+    assert "motion clusters by shape" in text.stdout
+    assert "nothing to predict" in said(text.stdout)
+    model = tmp_path / "model.json"
+    refused = run("outcomes", windows, "-o", model)
+    assert refused.exit_code == 1 and "no success model to write" in said(refused.stderr)
+    assert not model.exists()

@@ -7,9 +7,12 @@ never a traceback; progress bars go to stderr, results to stdout.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import shutil
 import sys
+from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -64,6 +67,7 @@ class ModeChoice(StrEnum):
     """How to write into an existing episode store."""
 
     append = "append"
+    replace_ = "replace"
     overwrite = "overwrite"
     error = "error"
 
@@ -98,6 +102,71 @@ def _progress() -> Iterator[Progress]:
 @contextmanager
 def _quiet() -> Iterator[None]:
     yield
+
+
+def _new_root(path: Path) -> Path | None:
+    """The topmost of ``path`` and its parents that does not exist yet, or None."""
+    if path.exists() or path.is_symlink():
+        return None
+    top = path
+    while top.parent != top and not top.parent.exists():
+        top = top.parent
+    return top
+
+
+@contextmanager
+def _undo_on_failure(*paths: Path | None, inside: Path | None = None) -> Iterator[None]:
+    """Remove what a failed command created: each of ``paths`` that did not exist before
+    (with the parent folders made for it), and the new entries of the folder ``inside``.
+
+    Only what is new is removed; nothing that was there before the command is touched.
+    """
+    roots = [root for p in paths if p is not None and (root := _new_root(p)) is not None]
+    before: set[Path] | None = None
+    if inside is not None and inside.is_dir():
+        before = set(inside.iterdir())
+    elif inside is not None and (root := _new_root(inside)) is not None:
+        roots.append(root)
+    try:
+        yield
+    except BaseException:
+        if inside is not None and before is not None and inside.is_dir():
+            roots += [entry for entry in inside.iterdir() if entry not in before]
+        for root in roots:
+            if root.is_dir() and not root.is_symlink():
+                shutil.rmtree(root, ignore_errors=True)
+            else:
+                root.unlink(missing_ok=True)
+        raise
+
+
+def _resolve_context(option: str, wanted: str | None, tasks: Sequence[Task]) -> str | None:
+    """The taskContext to select by: ``wanted`` as the logs spell it, else the one context
+    that matches it ignoring case (said on stderr); UsageError naming the contexts there
+    are when none, or several, match."""
+    if wanted is None:
+        return None
+    contexts = Counter(t.context for t in tasks if t.context is not None)
+    if wanted in contexts:
+        return wanted
+    folded = sorted(c for c in contexts if c.casefold() == wanted.casefold())
+    if len(folded) == 1:
+        _err.print(
+            f"{option} {wanted}: using the context {folded[0]} (the logs spell it so)",
+            markup=False,
+            highlight=False,
+        )
+        return folded[0]
+    if folded:
+        raise UsageError(
+            f"{option} {wanted!r} matches {len(folded)} contexts ignoring case "
+            f"({', '.join(folded)}): give one as the logs spell it"
+        )
+    known = ", ".join(f"{c} ({n})" for c, n in sorted(contexts.items())) or "none"
+    raise UsageError(
+        f"{option} {wanted!r}: no task of that context in the task logs; "
+        f"their contexts (tasks): {known}"
+    )
 
 
 # --- tasks -------------------------------------------------------------------------------
@@ -138,9 +207,12 @@ def tasks(
 
     def body() -> None:
         result = read_tasks(log, on_error=on_error.value)
+        spelled = _resolve_context("--context", context, result.tasks)
         chosen = result.select(
-            type=type_, context=context, outcome=outcome.value if outcome else None
+            type=type_, context=spelled, outcome=outcome.value if outcome else None
         )
+        if not chosen:
+            raise UsageError(f"{log}: {_no_task_matches(len(result), type_, spelled, outcome)}")
         if as_json:
             for task in chosen:
                 print(json.dumps(_task_record(task)))
@@ -164,6 +236,20 @@ def tasks(
             _err.print(describe_skips(result.skipped), highlight=False)
 
     _run(body)
+
+
+def _no_task_matches(
+    n_tasks: int, type_: str | None, context: str | None, outcome: OutcomeChoice | None
+) -> str:
+    """Why no task was chosen, in words."""
+    wanted = [
+        f"{name} {value}"
+        for name, value in (("--type", type_), ("--context", context), ("--outcome", outcome))
+        if value is not None
+    ]
+    if not wanted:
+        return "the log holds no task"
+    return f"none of its {n_tasks} tasks matches {' '.join(wanted)}"
 
 
 def _print_columns(header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
@@ -322,17 +408,29 @@ def _parse_window(text: str) -> tuple[float, float]:
     return a, b
 
 
-def _window_tasks(windows: Sequence[tuple[float, float]], context: str | None) -> list[Task]:
+def _seconds_text(t: float) -> str:
+    return f"{t:.6f}".rstrip("0").rstrip(".")
+
+
+def _window_tasks(
+    windows: Sequence[tuple[float, float]], context: str | None, motion_logs: Sequence[Path]
+) -> list[Task]:
+    """Tasks for time windows of motion logs: of an unknown outcome (nothing says how they
+    ended), with ids unique per source and the same at every ingest:
+    ``<first log's stem>-<hash of the logs' resolved paths>@<start>-<end>``."""
+    stem = motion_logs[0].name.split(".")[0] or motion_logs[0].name
+    where = "\n".join(str(p.resolve()) for p in motion_logs)
+    digest = hashlib.sha256(where.encode("utf-8")).hexdigest()[:8]
     return [
         Task(
-            id=f"window_{k}",
+            id=f"{stem}-{digest}@{_seconds_text(a)}-{_seconds_text(b)}",
             type="TimeWindow",
             context=context,
             start=a,
             end=b,
-            outcome=Outcome(succeeded=True),
+            outcome=Outcome.unknown(),
         )
-        for k, (a, b) in enumerate(windows)
+        for a, b in windows
     ]
 
 
@@ -361,9 +459,13 @@ def ingest(
         float, typer.Option(help="Seconds an edge's latest transform stays in force.")
     ] = 1.0,
     rate: Annotated[float | None, typer.Option(help="Resample at this many Hz.")] = None,
-    mode: Annotated[ModeChoice, typer.Option(help="How to write into an existing store.")] = (
-        ModeChoice.append
-    ),
+    mode: Annotated[
+        ModeChoice,
+        typer.Option(
+            help="How to write into an existing store: append skips the episodes it holds "
+            "already, replace replaces them, overwrite empties it first, error refuses."
+        ),
+    ] = ModeChoice.append,
     on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad records.")] = (
         OnErrorChoice.raise_
     ),
@@ -372,40 +474,58 @@ def ingest(
 
     def body() -> None:
         from robomem.extract import attach_objects
+        from robomem.io.knowrob import TaskLog
         from robomem.io.sightings import SightingLog, read_sightings
 
         windows = [_parse_window(w) for w in window or []]
+        if windows and outcome is not None:
+            raise UsageError(
+                "--outcome selects tasks of a task log by outcome; episodes cut by --window "
+                "have an unknown outcome"
+            )
         experiments = find_experiments(sources)
         trajectories = []
         skipped = SkipCounter()
         unplaced = SkipCounter()  # objects seen whose pose the motion log cannot place
         table = Table("experiment", "tasks", "extracted", "skipped", title="ingested")
+        logs: dict[str, list[tuple[Path, TaskLog]]] = {}
+        for exp in experiments:
+            if exp.task_logs and windows:
+                raise UsageError(
+                    f"{exp.name}: has a task log; --window is for motion logs without one"
+                )
+            if not exp.task_logs and not windows:
+                raise UsageError(
+                    f"{exp.name}: no task log (*.owl); give --window START:END to cut "
+                    "the motion log into episodes"
+                )
+            logs[exp.name] = [
+                (path, read_tasks(path, on_error=on_error.value)) for path in exp.task_logs
+            ]
+        every_task = [t for read in logs.values() for _, log in read for t in log.tasks]
+        context = task if windows else _resolve_context("--task", task, every_task)
+        n_chosen = 0
         with _progress() as bar:
             job = bar.add_task("ingesting", total=len(experiments))
             for exp in experiments:
                 bar.update(job, description=f"reading {exp.name}")
-                if exp.task_logs and windows:
-                    raise UsageError(
-                        f"{exp.name}: has a task log; --window is for motion logs without one"
-                    )
-                if not exp.task_logs and not windows:
-                    raise UsageError(
-                        f"{exp.name}: no task log (*.owl); give --window START:END to cut "
-                        "the motion log into episodes"
-                    )
                 chosen: list[Task] = []
                 seen: list[tuple[SightingLog, dict[str, Task]]] = []
-                for log_path in exp.task_logs:
-                    log = read_tasks(log_path, on_error=on_error.value)
+                for log_path, log in logs[exp.name]:
                     skipped.merge(log.skipped)
                     chosen += log.select(
-                        type=type_, context=task, outcome=outcome.value if outcome else None
+                        type=type_, context=context, outcome=outcome.value if outcome else None
                     )
                     sightings = read_sightings(log_path, on_error=on_error.value)
                     skipped.merge(sightings.skipped)
                     seen.append((sightings, log.by_id()))
                 if windows:
-                    chosen = _window_tasks(windows, task)
+                    chosen = _window_tasks(windows, task, exp.motion_logs)
+                n_chosen += len(chosen)
+                if not chosen:  # nothing to cut: the motion logs need not be read
+                    table.add_row(exp.name, "0", "0", "0")
+                    bar.advance(job)
+                    continue
                 buffer, motion_skips = load_buffer(exp.motion_logs, on_error=on_error.value)
                 skipped.merge(motion_skips.as_dict())
                 result = extract_trajectories(
@@ -429,11 +549,40 @@ def ingest(
                     exp.name, str(len(chosen)), str(len(result.trajectories)), str(n_skip)
                 )
                 bar.advance(job)
-        written = write_episodes(output, trajectories, mode=mode.value)
+        if not trajectories:
+            _out.print(table)
+            if n_chosen == 0:
+                wanted = " ".join(
+                    f"{name} {value}"
+                    for name, value in (
+                        ("--task", context),
+                        ("--type", type_),
+                        ("--outcome", outcome),
+                    )
+                    if value is not None
+                )
+                why = f"none of the {len(every_task)} tasks of the task logs matches {wanted}"
+            else:
+                why = f"none of the {n_chosen} tasks chosen could be extracted"
+                if skipped:
+                    why += f" ({describe_skips(skipped.as_dict())})"
+            raise UsageError(f"nothing to write to {output}: {why}")
+        with _undo_on_failure(output):
+            written = write_episodes(output, trajectories, mode=mode.value)
         _out.print(table)
-        points = sum(len(t) for t in trajectories)
         where = written[0] if written else output
-        _out.print(f"wrote {len(trajectories)} trajectories ({points} points) to {where}")
+        line = f"wrote {written.stored} trajectories ({written.points} points) to {where}"
+        repeated = written.skipped.get("given more than once")
+        if repeated:
+            line += f"; {repeated[0]} given more than once, written once"
+        stored_before = written.skipped.get("already in the store")
+        if stored_before:
+            line += (
+                f"; skipped {stored_before[0]} already in the store (--mode replace replaces them)"
+            )
+        if written.replaced:
+            line += f"; replaced {written.replaced} stored before"
+        _out.print(line, markup=False)
         if skipped:
             _err.print(describe_skips(skipped.as_dict()), highlight=False)
         if unplaced:
@@ -500,7 +649,7 @@ def simulate(
                 f"robomem simulate needs the optional extra 'sim' ({err.name} is missing): "
                 "pip install 'robomem[sim]'"
             ) from None
-        with _progress() as bar:
+        with _progress() as bar, _undo_on_failure(inside=output):
             job = bar.add_task("simulating", total=episodes)
             results = run(
                 output,
@@ -558,7 +707,11 @@ class LearnOutcomeChoice(StrEnum):
 
     succeeded = "succeeded"
     failed = "failed"
+    unknown = "unknown"
     any = "any"
+
+
+_UNKNOWN_HINT = " (--outcome unknown or --outcome any learns from them)"
 
 
 @app.command("learn")
@@ -585,7 +738,11 @@ def learn_command(
         int, typer.Option(help="The fewest episodes a cluster has.", min=2)
     ] = 3,
     outcome: Annotated[
-        LearnOutcomeChoice, typer.Option(help="Learn from episodes of this outcome.")
+        LearnOutcomeChoice,
+        typer.Option(
+            help="Learn from episodes of this outcome (unknown: those cut by --window, or "
+            "whose log does not say)."
+        ),
     ] = LearnOutcomeChoice.succeeded,
 ) -> None:
     """Learn stereotypical motions from an episode store into a motion KB.
@@ -594,9 +751,16 @@ def learn_command(
     shape (DTW; noise is not averaged) and each cluster averaged into one stereotype,
     stored in its own transaction: a line is printed for each once it is committed.
     """
+    from robomem.io.store import list_parts
     from robomem.kb import MotionKB, StoredMotion, learn
 
     def body() -> None:
+        list_parts(episodes)  # not an episode store: fail before the KB file is made
+        sidecars = [kb.with_name(kb.name + end) for end in ("-wal", "-shm", "-journal")]
+        with _undo_on_failure(kb, *sidecars):
+            _learn()
+
+    def _learn() -> None:
         with MotionKB(kb) as motions, _progress() as bar:
             job = bar.add_task("learning", total=None)
 
@@ -625,7 +789,10 @@ def learn_command(
                 on_groups=lambda n: bar.update(job, total=n),
             )
             total = len(motions)
-        ignored = ", ".join(f"{n} {why}" for why, n in sorted(report.ignored.items()))
+        ignored = ", ".join(
+            f"{n} {why}" + (_UNKNOWN_HINT if why == "outcome unknown" else "")
+            for why, n in sorted(report.ignored.items())
+        )
         if not report.groups:
             raise UsageError(
                 f"{episodes}: no episode to learn from"
@@ -920,7 +1087,7 @@ def report_command(
         t0 = time.perf_counter()
         tasks = [parse_recall_task(text) for text in recall_task or ()]
         before = _read_timings(timings) if timings is not None else None
-        with _progress() as bar:
+        with _progress() as bar, _undo_on_failure(inside=output):
             job = bar.add_task("report", total=None)
             report = build_report(
                 episodes,
@@ -1032,12 +1199,22 @@ def outcomes_command(
     would count its tasks twice).
     """
     from robomem.analysis.locations import find_task_logs
-    from robomem.analysis.outcomes import group_outcomes, motion_outcomes
+    from robomem.analysis.outcomes import (
+        episode_outcome,
+        group_outcomes,
+        motion_clusters,
+        motion_outcomes,
+    )
     from robomem.analysis.predict import train
     from robomem.io.store import read_episodes
-    from robomem.model import Trajectory
+    from robomem.kb import group_episodes
+    from robomem.model import Trajectory, outcome_label
 
     def body() -> None:
+        with _undo_on_failure(output):
+            _outcomes()
+
+    def _outcomes() -> None:
         stores = [p for p in sources if _is_store(p)]
         others = [p for p in sources if not _is_store(p)]
         logs = find_task_logs(others) if others else []
@@ -1055,7 +1232,27 @@ def outcomes_command(
         table = group_outcomes(items, kind=task)
         result: dict[str, Any] = {"outcomes": table.to_dict()}
         texts = [table.render()]
-        if episodes:
+        groups, _ = group_episodes(episodes, task=task, frame=frame, reference=reference)
+        members = [t for g in groups.values() for t in g]
+        if len(groups) == 1 and not any(episode_outcome(t) is not None for t in members):
+            # Nothing to predict: the motions are still clustered, by shape alone.
+            counts = Counter(outcome_label(t.meta) for t in members)
+            said = ", ".join(f"{n} {label}" for label, n in sorted(counts.items()))
+            why = f"none of the {len(members)} episodes has a known outcome ({said})"
+            if output is not None:
+                raise UsageError(f"no success model to write to {output}: {why}")
+            shapes = motion_clusters(
+                episodes,
+                task=task,
+                frame=frame,
+                reference=reference,
+                clusterer=clusterer.value,
+                min_cluster_size=min_cluster_size,
+            )
+            result["motions"] = shapes.to_dict()
+            result["model"] = None
+            texts += [shapes.render(), f"no success model: {why}, there is nothing to predict"]
+        elif episodes:
             motions = motion_outcomes(
                 episodes,
                 task=task,
