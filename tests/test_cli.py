@@ -151,7 +151,9 @@ def test_ingest_an_experiment_folder_into_a_store(tmp_path):
         out,
     )
     assert again.exit_code == 0, again.output
-    assert len(read_episodes(out)) == 9 + 2  # appended: the two failed grasps
+    # the two failed grasps are among the nine already: not stored again
+    assert "skipped 2 already in the store" in " ".join(again.stdout.split())
+    assert len(read_episodes(out)) == 9
 
 
 def test_ingest_a_bag_alone_with_windows(tmp_path):
@@ -183,8 +185,13 @@ def test_ingest_a_bag_with_a_task_log_reports_uncovered_tasks(tmp_path):
     assert failed.exit_code == 1
     assert "task CRAMAction_487HDNIf" in failed.output and "extrapolation" in failed.output
     skipped = run(*args, "-o", tmp_path / "b", "--on-error", "skip")
-    assert skipped.exit_code == 0, skipped.output
-    assert "skipped 3 records: 3 window not covered by the motion log" in skipped.output
+    # every task skipped: nothing extracted is not success, and no store is made
+    assert skipped.exit_code == 1
+    assert "none of the 3 tasks chosen could be extracted" in " ".join(skipped.output.split())
+    assert "skipped 3 records: 3 window not covered by the motion log" in " ".join(
+        skipped.output.split()
+    )
+    assert not (tmp_path / "b").exists()
 
 
 def test_errors_are_one_line_and_exit_1(tmp_path):
