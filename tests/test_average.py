@@ -158,6 +158,10 @@ def test_success_rate_ids_and_frames() -> None:
     assert traj.frame == "hand"
     assert traj.meta["members"] == ["T0", "T1", "T2", "T3"]
     assert stereotype([np.zeros((2, 3))], "union").success_rate is None
+    # an unknown outcome (an episode cut by a time window) is not a failure
+    s = stereotype([member(0, "succeeded"), member(1, "unknown")], "union")
+    assert s.success_rate == 1.0
+    assert stereotype([member(0, "unknown"), member(1, "unknown")], "union").success_rate is None
 
 
 # --- orientations -----------------------------------------------------------------------

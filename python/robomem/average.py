@@ -92,7 +92,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from robomem import _core
 from robomem._json import plain_json
 from robomem.errors import UsageError
-from robomem.model import Trajectory
+from robomem.model import Trajectory, outcome_label
 from robomem.preprocess import progress, resample_arc_length
 
 __all__ = [
@@ -162,8 +162,9 @@ class Stereotype:
         The parameters that produced it (and, for DBA, "warp" and "curve",
         ``iterations``, ``converged`` and the objective ``history``).
     success_rate : float or None
-        The (unweighted) fraction of members whose ``meta["outcome"]`` is
-        ``"succeeded"``, among members that have an outcome; ``None`` if none has.
+        The (unweighted) fraction of members whose outcome is ``"succeeded"``, among
+        the members whose outcome is known (:func:`robomem.model.outcome_label`
+        ``"succeeded"`` or ``"failed"``); ``None`` if none is.
     frame, reference : str
         The members' frames, if they all agree (else ``""``).
     processing : tuple of mapping
@@ -464,8 +465,9 @@ def _members(
             t, p = m.times, m.positions
             q = m.orientations
             ids.append(str(m.meta.get("task_id", i)))
-            if "outcome" in m.meta:
-                outcomes.append(m.meta["outcome"] == _SUCCESS)
+            label = outcome_label(m.meta)
+            if label in (_SUCCESS, "failed"):  # an unknown outcome is neither
+                outcomes.append(label == _SUCCESS)
             frames.add(m.frame)
             references.add(m.reference)
         else:
