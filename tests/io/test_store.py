@@ -703,3 +703,13 @@ def test_part_with_invalid_rows(tmp_path: Path) -> None:
 def test_every_store_error_is_a_robomem_error() -> None:
     for cls in (StoreError, FormatError, SourceNotFoundError, RecordError, UsageError):
         assert issubclass(cls, RobomemError)
+
+
+def test_sources_are_compared_as_absolute_paths(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    folder = tmp_path / "s"
+    write_episodes(folder, [traj(task_id="a", sources=["run/tf.json.gz"])])
+    again = write_episodes(folder, [traj(task_id="a", sources=[str(tmp_path / "run/tf.json.gz")])])
+    assert again.stored == 0 and again.skipped == {"already in the store": (1, "a")}

@@ -12,8 +12,9 @@ in ``.tmp``) and anything else in the folder are ignored.
 
 An episode is stored once. Its identity is its task id (``meta["task_id"]``), its
 frame and reference, and the files it was cut from (``meta["sources"]``, compared as
-normalised paths, in any order). :func:`write_episodes` does not store again an
-episode the store already holds, nor one given twice; it counts them
+absolute paths, a relative one taken from the current folder, in any order).
+:func:`write_episodes` does not store again an episode the store already holds, nor
+one given twice; it counts them
 (:attr:`Written.skipped`). With ``mode="replace"`` the new episode replaces the
 stored one instead: the new part is put in place first, then every part that held an
 old copy is rewritten without it (through a temporary file and :func:`os.replace`,
@@ -199,7 +200,7 @@ def _promoted_string(name: str, meta: Mapping[str, Any]) -> str | None:
     return None
 
 
-# An episode's identity: task id, frame, reference, and its sources as normalised paths.
+# An episode's identity: task id, frame, reference, and its sources as absolute paths.
 _Key = tuple[str, str, str, tuple[str, ...]]
 
 
@@ -211,7 +212,7 @@ def _episode_key(frame: str, reference: str, meta: Mapping[str, Any]) -> _Key | 
     sources = meta.get("sources")
     names: tuple[str, ...] = ()
     if isinstance(sources, list | tuple):
-        names = tuple(sorted({os.path.normpath(v) for v in sources if isinstance(v, str)}))
+        names = tuple(sorted({str(Path(v).absolute()) for v in sources if isinstance(v, str)}))
     return (task_id, frame, reference, names)
 
 
