@@ -14,14 +14,13 @@ An episode is stored once. Its identity is its task id (``meta["task_id"]``), it
 frame and reference, and the files it was cut from (``meta["sources"]``, compared as
 absolute paths, a relative one taken from the current folder, in any order).
 :func:`write_episodes` does not store again an episode the store already holds, nor
-one given twice; it counts them
-(:attr:`Written.skipped`). With ``mode="replace"`` the new episode replaces the
-stored one instead: the new part is put in place first, then every part that held an
-old copy is rewritten without it (through a temporary file and :func:`os.replace`,
-keeping its name and so its place in the order). A write interrupted between the two
-leaves both copies, never neither. Trajectories without a string task id have no
-identity to compare and are always stored. Two processes writing the same episode at
-the same moment can both store it.
+one given twice; it counts them (:attr:`Written.skipped`). With ``mode="replace"`` the
+new episode replaces the stored one instead: the new part is put in place first, then
+every part that held an old copy is rewritten without it (through a temporary file and
+:func:`os.replace`, keeping its name and so its place in the order). A write
+interrupted between the two leaves both copies, never neither. Trajectories without a
+string task id have no identity to compare and are always stored. Two processes
+writing the same episode at the same moment can both store it.
 
 Schema of a part file, one row per trajectory:
 
