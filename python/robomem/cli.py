@@ -20,6 +20,7 @@ from typing import Annotated, Any, TypeVar
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -41,9 +42,12 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Help texts are plain text: rich markup would eat every [bracketed] word in them.
+    rich_markup_mode=None,
 )
-_err = Console(stderr=True)
-_out = Console(soft_wrap=True, highlight=False)
+# Messages carry users' text and values (paths, arrays): never read them as markup.
+_err = Console(stderr=True, markup=False)
+_out = Console(soft_wrap=True, highlight=False, markup=False)
 
 
 class OnErrorChoice(StrEnum):
@@ -76,14 +80,14 @@ def _run(action: Callable[[], T]) -> T:
     try:
         return action()
     except RobomemError as err:
-        _err.print(f"[bold red]error:[/] {err}", markup=True, highlight=False)
+        _err.print(f"[bold red]error:[/] {escape(str(err))}", markup=True, highlight=False)
         raise typer.Exit(1) from None
 
 
 @contextmanager
 def _progress() -> Iterator[Progress]:
     bar = Progress(
-        TextColumn("{task.description}"),
+        TextColumn("{task.description}", markup=False),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
@@ -691,13 +695,44 @@ def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
     return record
 
 
+def _coordinate(text: str) -> float:
+    """One of the numbers of --start X Y Z: an option name there means one was left out."""
+    try:
+        return float(text)
+    except ValueError:
+        if text.startswith("-"):
+            raise typer.BadParameter(
+                f"{text!r} is an option, not a number: give three numbers, X Y Z"
+            ) from None
+        raise typer.BadParameter(f"{text!r} is not a number (X Y Z, metres)") from None
+
+
+def _check_chain(frame: str, reference: str | None, base_link: str, tip_link: str) -> str:
+    """The reference to recall in, once the IK chain is known to be the motions' own."""
+    if tip_link != frame:
+        raise UsageError(
+            f"--tip-link {tip_link} is not the motions' frame {frame}: the IK check would "
+            f"move {tip_link} along {frame}'s path; give --tip-link {frame} (or --force-chain)"
+        )
+    if reference is not None and reference != base_link:
+        raise UsageError(
+            f"--base-link {base_link} is not the motions' reference {reference}: the IK check "
+            f"would read their positions in the wrong frame; give --base-link {reference} "
+            "(or --force-chain)"
+        )
+    return base_link
+
+
 @app.command("recall")
 def recall_command(
     kb: Annotated[Path, typer.Option("--kb", help="The motion KB (SQLite file).")],
     start: Annotated[
-        tuple[float, float, float], typer.Option(help="Where the motion starts: X Y Z.")
+        tuple[float, float, float],
+        typer.Option(help="Where the motion starts: X Y Z.", parser=_coordinate),
     ],
-    goal: Annotated[tuple[float, float, float], typer.Option(help="Where it ends: X Y Z.")],
+    goal: Annotated[
+        tuple[float, float, float], typer.Option(help="Where it ends: X Y Z.", parser=_coordinate)
+    ],
     task: Annotated[str, typer.Option(help="The task kind, e.g. GRASP.")],
     frame: Annotated[str, typer.Option(help="The moving frame, e.g. panda_hand.")],
     reference: Annotated[
@@ -719,8 +754,17 @@ def recall_command(
         str | None, typer.Option(help="With --urdf: the chain's base link, e.g. panda_link0.")
     ] = None,
     tip_link: Annotated[
-        str | None, typer.Option(help="With --urdf: the chain's tip link, e.g. panda_hand.")
+        str | None,
+        typer.Option(help="With --urdf: the chain's tip link; must be --frame, e.g. panda_hand."),
     ] = None,
+    force_chain: Annotated[
+        bool,
+        typer.Option(
+            "--force-chain",
+            help="With --urdf: check on --tip-link and --base-link even where they are not "
+            "--frame and the motions' reference.",
+        ),
+    ] = False,
     max_unreachable: Annotated[
         float,
         typer.Option(help="With --urdf: discard paths with more unreachable points.", min=0, max=1),
@@ -735,7 +779,10 @@ def recall_command(
     (|Δ − Δ'| ≤ eps), ranked by |s' − start| + |e' − goal|; each is moved onto START and
     GOAL. With --urdf (and --base-link, --tip-link) every adapted path is checked by
     inverse kinematics along it, positions and orientations, and discarded when more
-    than --max-unreachable of its points are out of reach. Prints the candidates and the
+    than --max-unreachable of its points are out of reach. The path is that of --frame
+    in the motion's reference, so the tip link must be --frame and only motions in the
+    base link are checked (--reference defaults to it); --force-chain checks other
+    links, e.g. a tool rigidly fixed to the tip. Prints the candidates and the
     best one's adapted path (t x y z qx qy qz qw); --json prints every candidate with its
     adapted path (and, checked, its joint path).
     """
@@ -745,9 +792,12 @@ def recall_command(
     def body() -> None:
         s, g = np.array(start, dtype=np.float64), np.array(goal, dtype=np.float64)
         solver = None
+        where = reference
         if urdf is not None:
             if base_link is None or tip_link is None:
                 raise UsageError("--urdf needs --base-link and --tip-link")
+            if not force_chain:
+                where = _check_chain(frame, reference, base_link, tip_link)
             from robomem.kinematics import SerialChain
 
             solver = SerialChain.from_urdf(urdf, base_link, tip_link)
@@ -760,7 +810,7 @@ def recall_command(
                 g,
                 task=task,
                 frame=frame,
-                reference=reference,
+                reference=where,
                 robot=robot,
                 eps_delta=eps_delta,
                 limit=limit,

@@ -1,0 +1,91 @@
+"""What the command says: every word of it, in terms a user can act on (issue 17)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from typer.testing import CliRunner
+
+from robomem.cli import app
+from robomem.kb import MotionKB
+
+ROOT = Path(__file__).resolve().parents[1]
+PR2_ARM = ROOT / "examples" / "robots" / "pr2_right_arm.urdf"
+runner = CliRunner()
+
+
+def run(*args: Any) -> Any:
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def said(text: str) -> str:
+    """``text`` with rich's line wrapping undone."""
+    return " ".join(text.split())
+
+
+def empty_kb(tmp_path: Path) -> Path:
+    path = tmp_path / "motions.sqlite"
+    MotionKB(path).close()
+    return path
+
+
+# --- square brackets are words, not console markup --------------------------------------
+
+
+def test_an_error_keeps_its_brackets(tmp_path: Path) -> None:
+    kb = empty_kb(tmp_path)
+    move = ["--task", "GRASP", "--frame", "panda_hand", "--goal", 0.6, 0.25, 0.3]
+    result = run("recall", "--kb", kb, "--start", "nan", 0, 0.49, *move)
+    assert result.exit_code == 1
+    assert "start must be finite, got [nan, 0.0, 0.49]" in said(result.stderr)
+    # A user's path with brackets in it is named as given.
+    missing = tmp_path / "[sim]" / "cram_log.owl"
+    result = run("tasks", missing)
+    assert result.exit_code == 1
+    assert "[sim]" in result.stderr and str(missing) in said(result.stderr).replace(" ", "")
+
+
+def test_a_help_text_keeps_its_brackets() -> None:
+    result = run("simulate", "--help")
+    assert result.exit_code == 0
+    assert "pip install 'robomem[sim]'" in said(result.stdout)
+
+
+# --- --start X Y Z and the IK chain ----------------------------------------------------------
+
+
+def test_a_coordinate_left_out_is_named_not_swallowed(tmp_path: Path) -> None:
+    kb = empty_kb(tmp_path)
+    move = ["--task", "GRASP", "--frame", "panda_hand"]
+    result = run("recall", "--kb", kb, *move, "--start", 0.3, 0, "--goal", 0.6, 0.25, 0.3)
+    assert result.exit_code == 2
+    text = said(result.output)
+    assert "'--start'" in text and "'--goal' is an option, not a number" in text
+    assert "three numbers" in text
+    result = run("recall", "--kb", kb, *move, "--start", 0.3, "x", 0, "--goal", 0.6, 0.25, 0.3)
+    assert result.exit_code == 2 and "'x' is not a number" in said(result.output)
+    # Negative numbers are numbers.
+    result = run("recall", "--kb", kb, *move, "--start", -0.3, 0, 0.4, "--goal", 0.6, -0.25, 0.3)
+    assert "not a number" not in result.output
+
+
+def test_ik_on_another_link_than_the_motions_is_refused_unless_forced(tmp_path: Path) -> None:
+    kb = empty_kb(tmp_path)
+    move = ["--start", 0.3, 0, 0.5, "--goal", 0.6, 0.25, 0.3, "--task", "GRASP"]
+    pr2 = ["--urdf", PR2_ARM, "--base-link", "torso_lift_link", "--tip-link", "r_wrist_roll_link"]
+    result = run("recall", "--kb", kb, *move, "--frame", "panda_hand", *pr2)
+    assert result.exit_code == 1
+    text = said(result.stderr)
+    assert "--tip-link r_wrist_roll_link is not the motions' frame panda_hand" in text
+    assert "--force-chain" in text
+    # The tip is the frame, but the motions asked for are in another frame than the base.
+    wrist = ["--frame", "r_wrist_roll_link", "--reference", "base_link"]
+    result = run("recall", "--kb", kb, *move, *wrist, *pr2)
+    assert result.exit_code == 1
+    assert "--base-link torso_lift_link is not the motions' reference base_link" in said(
+        result.stderr
+    )
+    # Told to, it checks on the links given: the empty KB is what stops it then.
+    result = run("recall", "--kb", kb, *move, "--frame", "panda_hand", *pr2, "--force-chain")
+    assert "not the motions'" not in said(result.output)
