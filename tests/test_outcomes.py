@@ -449,3 +449,17 @@ def test_motion_outcomes_errors(two_shapes: list[Trajectory]) -> None:
         motion_outcomes(two_shapes, min_reach=-1.0)
     with pytest.raises(UsageError, match="records an outcome"):
         motion_outcomes([_traj({"task_id": "x", "context": "GRASP"})])
+
+
+def test_clusters_are_numbered_from_1_and_said_to_be_not_the_kbs(
+    two_shapes: list[Trajectory],
+) -> None:
+    m = motion_outcomes(two_shapes)
+    numbered = [c.label for c in m.clusters if c.label != "noise"]
+    assert numbered == [str(k) for k in range(1, len(numbered) + 1)]
+    assert [f.label for f in m.failure_motions] == [
+        f"F{k}" for k in range(1, len(m.failure_motions) + 1)
+    ]
+    assert set(m.labels.values()) <= {*numbered, "noise", "none"}
+    text = m.render()
+    assert "numbered from 1; not the KB's motions" in text

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -585,13 +586,13 @@ def test_rules_in_words_by_hand() -> None:
     assert [r.text for r in m.rules()] == [
         "if the object is at most 0.50 m away then succeeds, p(success) = 0.90, 10 episodes "
         "(9 succeeded)",
-        "if the object is farther than 0.50 m and at most 0.80 m away and the approach is none "
+        "if the object is farther than 0.50 m and at most 0.799 m away and the approach is none "
         "of clusters 0, 1 then fails, p(success) = 0.00, 5 episodes (0 succeeded)",
-        "if the object is farther than 0.50 m and at most 0.80 m away and the approach is "
+        "if the object is farther than 0.50 m and at most 0.799 m away and the approach is "
         "cluster 1 (shape 1) then succeeds, p(success) = 0.80, 5 episodes (4 succeeded)",
-        "if the object is farther than 0.50 m and at most 0.80 m away and the approach is "
+        "if the object is farther than 0.50 m and at most 0.799 m away and the approach is "
         "cluster 0 (shape 0) then succeeds, p(success) = 1.00, 5 episodes (5 succeeded)",
-        "if the object is farther than 0.80 m then fails, p(success) = 0.10, 10 episodes "
+        "if the object is farther than 0.799 m then fails, p(success) = 0.10, 10 episodes "
         "(1 succeeded)",
     ]
     assert m.needs() == ("object_distance", "approach=0", "approach=1")
@@ -602,6 +603,24 @@ def test_rules_in_words_by_hand() -> None:
     # the float32 rounding scikit-learn applies: 0.5 + 1e-12 is 0.5 as float32, so left
     assert predict(m, object_distance=0.5 + 1e-12, cluster="0").p_success == pytest.approx(0.9)
     assert m.to_dict() == {**hand_model(), "rules": [r.text for r in m.rules()]}
+
+
+def test_a_rule_prints_its_threshold_as_the_tree_compares_it() -> None:
+    """0.0466 printed as 0.05 read "at most 0.05 m ... succeeds" while 0.05 went right."""
+    doc = hand_model()
+    doc["tree"]["threshold"][0] = 0.0466
+    m = from_dict(doc)
+    first = m.rules()[0].text
+    number = re.fullmatch(r"if the object is at most ([0-9.]+) m away then succeeds.*", first)
+    assert number is not None, first
+    shown = number.group(1)
+    step = 10.0 ** -len(shown.partition(".")[2])  # the precision it is printed to
+    # What the rule says of the number it prints, and of the next one, the tree does.
+    assert predict(m, object_distance=float(shown), cluster="0").p_success == pytest.approx(0.9)
+    assert predict(m, object_distance=float(shown) + step, cluster="0").p_success == 1.0
+    assert f"farther than {shown} m" in m.rules()[1].text
+    # A threshold a float32 value exceeds: 0.8 is 0.800000012 as float32, so 0.8 goes right.
+    assert predict(m, object_distance=0.8, cluster="0").p_success == pytest.approx(0.1)
 
 
 def test_episodes_without_task_ids(by_approach: list[Trajectory]) -> None:

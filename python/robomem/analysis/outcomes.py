@@ -39,8 +39,10 @@ Motions and their outcomes (:func:`motion_outcomes`)
        uses: :class:`~robomem.cluster.TrajectoryHDBSCAN` with ``min_cluster_size``
        (``clusterer="hdbscan"``, the default) or
        :class:`~robomem.cluster.TrajectoryDBSCAN` at
-       :func:`~robomem.cluster.suggest_eps`. Clusters are labelled ``"0"``, ``"1"``
-       …; HDBSCAN's noise is the group ``"noise"``. Each cluster gets its members'
+       :func:`~robomem.cluster.suggest_eps`. Clusters are labelled ``"1"``, ``"2"``
+       … (counted from 1, as the KB's motions are, but they are other clusters: of
+       every attempt that moved, not of the succeeded ones :func:`robomem.kb.learn`
+       stores); HDBSCAN's noise is the group ``"noise"``. Each cluster gets its members'
        success rate with a Wilson interval, the escaped failure classes of its failed
        members, and its stereotype (:func:`robomem.average.stereotype`, ``method``)
        with its *radius*, the largest DTW distance of a member to the stereotype.
@@ -64,7 +66,7 @@ Motions and their outcomes (:func:`motion_outcomes`)
        (``allow_single_cluster``: failures are few and often of one shape, and without
        it HDBSCAN must split them or call them all noise), and each cluster is
        averaged into a stereotype
-       (labelled ``"F0"``, ``"F1"`` …). Each is compared with the clusters of step 2
+       (labelled ``"F1"``, ``"F2"`` …). Each is compared with the clusters of step 2
        by the DTW distance between stereotypes; the nearest one is named.
     5. *Comparison.* The overall rate is the success rate of the episodes that moved.
        A cluster is ``"below"`` when its whole interval lies below the overall rate
@@ -614,7 +616,7 @@ class MotionCluster:
     Attributes
     ----------
     label : str
-        ``"0"``, ``"1"`` …, ``"noise"`` or ``"none"`` (did not move).
+        ``"1"``, ``"2"`` …, ``"noise"`` or ``"none"`` (did not move).
     member_ids : tuple of str
         Its episodes, in input order.
     rate : SuccessRate
@@ -676,7 +678,7 @@ class FailureMotion:
     Attributes
     ----------
     label : str
-        ``"F0"``, ``"F1"`` ….
+        ``"F1"``, ``"F2"`` ….
     member_ids : tuple of str
     failures : mapping of str to int
         Per escaped class, how many of its members it failed.
@@ -744,7 +746,7 @@ class MotionOutcomes:
     task, frame, reference : str
         The group's key.
     clusters : tuple of MotionCluster
-        ``"0"``, ``"1"`` … in label order, then ``"noise"`` if any episode is noise.
+        ``"1"``, ``"2"`` … in label order, then ``"noise"`` if any episode is noise.
     did_not_move : MotionCluster or None
         The ``"none"`` group, if any episode did not move.
     overall : SuccessRate or None
@@ -903,6 +905,10 @@ class MotionOutcomes:
         """The clusters, the bad motions and the comparison as plain text."""
         head = f"{self.task}: {self.frame} in {self.reference}"
         lines = [head, "=" * len(head)]
+        lines.append(
+            "motion clusters: every attempt that moved, succeeded or failed, clustered by "
+            "shape (numbered from 1; not the KB's motions, which are of the succeeded alone)"
+        )
         rows = [*self.clusters, *([self.did_not_move] if self.did_not_move else [])]
         lines.append(f"{'cluster':<8} {'episodes':>8}  {'success [95 % interval]':<24} failures")
         for c in rows:
@@ -1269,9 +1275,10 @@ def motion_outcomes(
         centre = _series_of(st, use, orientation_scale)
         radius = max(dtw(series[i], centre) for i in chosen)
         rate = rate_of(chosen)
+        name = str(label + 1)  # counted from 1, as the KB's motions
         clusters.append(
             MotionCluster(
-                str(label),
+                name,
                 tuple(ids[i] for i in chosen),
                 rate,
                 failures_of(chosen),
@@ -1282,7 +1289,7 @@ def motion_outcomes(
             )
         )
         for i in chosen:
-            labels[ids[i]] = str(label)
+            labels[ids[i]] = name
     noise = [moved[j] for j, k in enumerate(raw.tolist()) if k < 0]
     if noise:
         rate = rate_of(noise)
@@ -1341,7 +1348,7 @@ def motion_outcomes(
                 distances = {c.label: float(d) for c, d in zip(refs, row, strict=True)}
             failure_motions.append(
                 FailureMotion(
-                    f"F{n}", tuple(ids[i] for i in chosen), failures_of(chosen), st, distances
+                    f"F{n + 1}", tuple(ids[i] for i in chosen), failures_of(chosen), st, distances
                 )
             )
         failure_noise = [ids[failed[j]] for j, k in enumerate(flabels) if k < 0]

@@ -17,7 +17,7 @@ Features
         episode's kind. At prediction an unknown kind is an error.
     ``approach`` (columns ``approach=<label>``, one-hot)
         The motion cluster of the episode (:func:`robomem.analysis.outcomes.motion_outcomes`:
-        ``"0"``, ``"1"`` … or ``"noise"``). New episodes are assigned by their nearest
+        ``"1"``, ``"2"`` … or ``"noise"``). New episodes are assigned by their nearest
         cluster stereotype (:meth:`~robomem.analysis.outcomes.MotionOutcomes.assign`).
     ``start`` (columns ``start_x``, ``start_y``, ``start_z``)
         The trajectory's first position, metres, in the reference frame.
@@ -89,6 +89,7 @@ import tempfile
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from decimal import ROUND_FLOOR, Decimal
 from pathlib import Path
 from typing import Any, Literal
 
@@ -692,9 +693,28 @@ class Rule:
 
 
 def _fmt(name: str, value: float) -> str:
-    if name == "object_angle":
-        return f"{value:.1f}°"
-    return f"{value:.2f} m"
+    """A threshold in words, to three significant digits (at least two decimals in
+    metres, one in degrees): the largest number of that precision that the tree sends
+    left (its float32 at most the threshold). So every number written to the printed
+    precision goes the way the rule says, those at most the printed value left (``≤``)
+    and the rest right: 0.0466 is ``0.0466 m``, not ``0.05 m``, which the tree sends
+    right."""
+    least = 1 if name == "object_angle" else 2
+    digits = 3 - 1 - math.floor(math.log10(abs(value))) if value != 0 else least
+    step = Decimal(1).scaleb(-max(least, digits))
+    shown = Decimal(repr(value)).quantize(step, rounding=ROUND_FLOOR)
+
+    def left(d: Decimal) -> bool:
+        return float(np.float32(float(d))) <= value
+
+    while not left(shown):
+        shown -= step
+    while left(shown + step):
+        shown += step
+    text = f"{shown:f}"
+    while len(text.partition(".")[2]) > least and text.endswith("0"):
+        text = text[:-1]  # the same number: 0.500 is 0.50
+    return f"{text}°" if name == "object_angle" else f"{text} m"
 
 
 # Per numeric column: the phrase for "> t", for "≤ t", and for "> a and ≤ b".
