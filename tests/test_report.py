@@ -101,6 +101,13 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     with MotionKB(kb, readonly=True) as motions:
         stored = len(motions)
     assert f"finds the same {stored} clusters as the KB stores" in said(result.stdout)
+    # The recall tasks it adds to the one given are counted apart (it said "7 of 8 tasks").
+    held = min(6, held_out_that_moved())
+    told = re.search(r"recall: \d+ of (\d+) tasks found a motion: (.*?)\(", said(result.stdout))
+    assert told is not None, result.stdout
+    assert told.group(1) == str(held + 1)
+    added = f"{held} added from held-out episodes, each one's start and end "
+    assert told.group(2) == f"1 given, {added}"
     return {"episodes": episodes, "kb": kb, "out": out, "base": base}
 
 
@@ -275,10 +282,16 @@ def test_recall_examples_show_the_stereotype_before_and_after(
         assert r["dtw_before"] > 0 and r["dtw_after"] > 0
     page = (built["out"] / "index.html").read_text(encoding="utf-8")
     assert page.count("stored (dashed) and adapted (solid)") >= len(rows)
+    steps: list[str] = []
     report = build_report(
         built["episodes"], built["kb"], built["base"] / "recall",
-        recall_tasks=[task], eps_delta=0.15,
+        recall_tasks=[task], eps_delta=0.15, progress=steps.append,
     )  # fmt: skip
+    # Progress is told step by step, each PNG file too (the slowest step, seconds).
+    assert steps[0] == "reading episodes" and steps[-1] == "writing"
+    pngs = [s for s in steps if s.startswith("PNG files: ")]
+    figures = ("1-trajectories", "1-clustering", "1-recall")
+    assert pngs == [f"PNG files: {p.name}" for p in report.pngs.values() if p.stem in figures]
     fig = report.figures["1-recall"]
     assert len(fig.layout.updatemenus[0].buttons) == len(rows)
     first = [t for t in fig.data if t.visible is True]

@@ -1015,7 +1015,18 @@ def report_command(
             _out.print(table)
             _out.print(g.agreement)
             found = sum(1 for r in g.recall if r.motion_id is not None)
-            _out.print(f"recall: {found} of {len(g.recall)} tasks found a motion")
+            held = sum(1 for r in g.recall if r.held_out)
+            given = len(g.recall) - held
+            what = [f"{given} given"] if given else []
+            if held:
+                what.append(
+                    f"{held} added from held-out episodes, each one's start and end "
+                    "(--no-held-out leaves them out)"
+                )
+            _out.print(
+                f"recall: {found} of {len(g.recall)} tasks found a motion"
+                + (f": {', '.join(what)}" if what else "")
+            )
         pngs = ", ".join(p.name for p in report.pngs.values())
         _out.print(f"PNG files: {pngs}")
         _out.print(

@@ -199,6 +199,7 @@ class RecallRow:
     max_shift: float | None
     dtw_before: float | None
     dtw_after: float | None
+    held_out: bool = False  # the start and end of a held-out episode, not a given task
 
 
 @dataclass(frozen=True)
@@ -716,6 +717,7 @@ def _recall_for(
                 max_shift=_finite(shift),
                 dtw_before=before,
                 dtw_after=after,
+                held_out=t.actual is not None,
             )
         )
 
@@ -1680,12 +1682,15 @@ def build_report(
     with clock.stage("PNG files (matplotlib)"):
         for g in groups:
             name = f"{g.number}-trajectories"
+            say(f"PNG files: {name}.png")
             pngs[name] = _trajectory_png(g, trajs, out / f"{name}.png")
             if g.kdist is not None:
                 name = f"{g.number}-clustering"
+                say(f"PNG files: {name}.png")
                 pngs[name] = _clustering_png(g, clusterer, min_cluster_size, out / f"{name}.png")
             if g.recall:
                 name = f"{g.number}-recall"
+                say(f"PNG files: {name}.png")
                 pngs[name] = _recall_png(g, out / f"{name}.png")
     if section is not None:
         pngs.update(section.pngs)
@@ -1830,6 +1835,7 @@ def _json(
             "max_shift": r.max_shift,
             "dtw_before": r.dtw_before,
             "dtw_after": r.dtw_after,
+            "held_out": r.held_out,
         }
 
     return {
