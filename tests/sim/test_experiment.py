@@ -141,3 +141,23 @@ def test_noise_and_jitter_disturb_the_log_not_the_record(experiment, tmp_path):
         errors.append(np.linalg.norm(got[:, :3] - ep.record["positions"][rows], axis=1))
     error = np.concatenate(errors)
     assert 1e-4 < np.median(error) < 0.02  # a few mm of noise through an 8-link chain
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_progress_is_told_of_every_episode_as_it_is_done(tmp_path, workers):
+    from robomem.sim.experiment import simulate
+
+    told: list[int] = []
+    results = simulate(
+        tmp_path / "sim",
+        episodes=3,
+        scene="open",
+        seed=2,
+        per_experiment=2,
+        workers=workers,
+        bags=False,
+        progress=told.append,
+    )
+    # One call an episode, from the worker processes too; not one an experiment.
+    assert [n for _, n, _ in results] == [2, 1]
+    assert told == [1, 1, 1]

@@ -43,7 +43,9 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
 import os
+import queue
 import string
 import zlib
 from collections.abc import Callable, Mapping, Sequence
@@ -584,6 +586,7 @@ def simulate_experiment(
     noise: float = 0.0,
     jitter_ms: int = 0,
     household: bool | Timeline = False,
+    on_episode: Callable[[int], None] | None = None,
 ) -> ExperimentResult:
     """Simulate ``episodes`` episodes in one experiment and write its folder.
 
@@ -611,6 +614,9 @@ def simulate_experiment(
         True for a timeline of its own drawn from ``seed``, or the slice of a
         simulation's timeline for this experiment's episodes (as :func:`simulate` passes
         it). False (the default): a new scene every episode.
+    on_episode : callable, optional
+        Called with each episode's index once it is simulated (before the files are
+        written), e.g. to show progress.
 
     Returns
     -------
@@ -698,6 +704,8 @@ def simulate_experiment(
         if timeline is not None and step is not None and sightings is not None:
             truth.update(_household_truth(timeline, step, sightings, grasp, others))
         truth_episodes.append(truth)
+        if on_episode is not None:
+            on_episode(index)
     assert logger is not None
     first = min(task.start for task in top_tasks)
     top = LoggedTask(
@@ -815,7 +823,25 @@ class _Job:
     timeline: Timeline | None
 
 
-def _run_one(job: _Job) -> tuple[str, int, dict[str, int]]:
+#: In a worker process: where it reports each finished episode (see :func:`simulate`).
+_EPISODES_DONE: Any = None
+
+
+def _report_to(queue: Any) -> None:
+    """A worker process's initializer: report finished episodes to ``queue``."""
+    global _EPISODES_DONE
+    _EPISODES_DONE = queue
+
+
+def _run_one(
+    job: _Job, on_episode: Callable[[int], None] | None = None
+) -> tuple[str, int, dict[str, int]]:
+    if on_episode is None and _EPISODES_DONE is not None:
+        sink = _EPISODES_DONE
+
+        def on_episode(_: int) -> None:
+            sink.put(1)
+
     result = simulate_experiment(
         job.folder,
         scene=job.scene,
@@ -827,6 +853,7 @@ def _run_one(job: _Job) -> tuple[str, int, dict[str, int]]:
         noise=job.noise,
         jitter_ms=job.jitter_ms,
         household=job.timeline if job.timeline is not None else False,
+        on_episode=on_episode,
     )
     counts: dict[str, int] = {}
     for ep in result.episodes:
@@ -854,7 +881,8 @@ def simulate(
 
     Experiment ``k`` is written to ``out/experiment-<k>`` with seed
     ``SeedSequence(seed).spawn`` ``k``, so the result does not depend on ``workers``.
-    ``progress`` is called with the number of episodes of each finished experiment;
+    ``progress`` is called with 1 as each episode is simulated (from worker processes
+    too: they report through a queue);
     ``noise``, ``jitter_ms`` and ``config`` are as in :func:`simulate_experiment`.
 
     With ``household`` (the ``"open"`` scene only) the household's timeline for all
@@ -901,17 +929,43 @@ def simulate(
     workers = workers or os.cpu_count() or 1
     results: list[tuple[str, int, dict[str, int]]] = []
     if workers == 1 or n_exp == 1:
-        for job in jobs:
-            results.append(_run_one(job))
-            if progress:
-                progress(results[-1][1])
+        tick = (lambda _: progress(1)) if progress else None
+        results = [_run_one(job, tick) for job in jobs]
     else:
-        with ProcessPoolExecutor(max_workers=min(workers, n_exp)) as pool:
-            for res in pool.map(_run_one, jobs):
-                results.append(res)
-                if progress:
-                    progress(res[1])
+        results = _run_parallel(jobs, min(workers, n_exp), progress)
     _write_summary(root, scene, seed, [Path(folder) for folder, _, _ in results], timeline)
+    return results
+
+
+def _run_parallel(
+    jobs: Sequence[_Job], workers: int, progress: Callable[[int], None] | None
+) -> list[tuple[str, int, dict[str, int]]]:
+    """The jobs in worker processes, in order; ``progress(1)`` for each episode done."""
+    if progress is None:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            return list(pool.map(_run_one, jobs))
+    context = multiprocessing.get_context()
+    done = context.Queue()
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=context, initializer=_report_to, initargs=(done,)
+    ) as pool:
+        futures = [pool.submit(_run_one, job) for job in jobs]
+        told = 0
+        while not all(f.done() for f in futures):
+            try:
+                progress(done.get(timeout=0.2))
+                told += 1
+            except queue.Empty:
+                pass
+        results = [f.result() for f in futures]
+        # The last reports may still be on their way through the queue.
+        while told < sum(n for _, n, _ in results):
+            try:
+                progress(done.get(timeout=5))
+                told += 1
+            except queue.Empty:
+                break
+    done.close()
     return results
 
 
