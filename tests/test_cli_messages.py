@@ -12,6 +12,7 @@ from robomem.kb import MotionKB
 
 ROOT = Path(__file__).resolve().parents[1]
 PR2_ARM = ROOT / "examples" / "robots" / "pr2_right_arm.urdf"
+SIM = ROOT / "examples" / "data" / "sim"
 runner = CliRunner()
 
 
@@ -89,3 +90,21 @@ def test_ik_on_another_link_than_the_motions_is_refused_unless_forced(tmp_path: 
     # Told to, it checks on the links given: the empty KB is what stops it then.
     result = run("recall", "--kb", kb, *move, "--frame", "panda_hand", *pr2, "--force-chain")
     assert "not the motions'" not in said(result.output)
+
+
+# --- the ingest table -----------------------------------------------------------------------
+
+
+def test_the_ingest_table_shows_what_tells_experiments_apart(tmp_path: Path) -> None:
+    deep = tmp_path / "a-robot-lab" / "recorded-in-the-kitchen-during-the-winter-of-2026"
+    deep.mkdir(parents=True)
+    names = ["experiment-cluttered", "experiment-open", "experiment-shelf"]
+    for name in names:
+        (deep / name).symlink_to(SIM / name, target_is_directory=True)
+    args = ["--task", "GRASP", "--frame", "panda_hand", "--reference", "panda_link0"]
+    result = run("ingest", *(deep / n for n in names), *args, "-o", tmp_path / "episodes")
+    assert result.exit_code == 0, result.output
+    rows = [line for line in result.stdout.splitlines() if line.startswith("│")]
+    assert [row.split("│")[1].strip() for row in rows] == names
+    # The folder they share is said once, above the table.
+    assert str(deep) in said(result.stdout).replace(" ", "")

@@ -312,6 +312,27 @@ def find_experiments(paths: Sequence[Path]) -> list[Experiment]:
     return experiments
 
 
+def _short_names(names: Sequence[str]) -> tuple[dict[str, str], str | None]:
+    """Experiment folders as the ingest table shows them: relative to the folder they
+    share (returned too, or None) when there are several, so that the part that tells
+    them apart is what is shown."""
+    import os
+
+    folders = [n for n in names if n != "(files)"]
+    shown = {n: n for n in names}
+    if len(set(folders)) < 2:
+        return shown, None
+    full = {n: Path(n).absolute() for n in folders}
+    base = Path(os.path.commonpath(list(full.values())))
+    if base == Path(base.anchor):
+        return shown, None
+    for n in folders:
+        shown[n] = str(full[n].relative_to(base))
+    if Path(folders[0]).is_absolute():
+        return shown, str(base)
+    return shown, os.path.relpath(base)
+
+
 def _inside_bag_folder(path: Path) -> bool:
     return (path.parent / "metadata.yaml").exists()
 
@@ -383,7 +404,10 @@ def ingest(
         trajectories = []
         skipped = SkipCounter()
         unplaced = SkipCounter()  # objects seen whose pose the motion log cannot place
-        table = Table("experiment", "tasks", "extracted", "skipped", title="ingested")
+        names, base = _short_names([exp.name for exp in experiments])
+        title = f"ingested (experiments in {base})" if base else "ingested"
+        table = Table("experiment", "tasks", "extracted", "skipped", title=title)
+        table.columns[0].overflow = "fold"  # never cut: what tells experiments apart may be last
         with _progress() as bar:
             job = bar.add_task("ingesting", total=len(experiments))
             for exp in experiments:
@@ -430,7 +454,7 @@ def ingest(
                 trajectories += placed
                 n_skip = len(chosen) - len(result.trajectories)
                 table.add_row(
-                    exp.name, str(len(chosen)), str(len(result.trajectories)), str(n_skip)
+                    names[exp.name], str(len(chosen)), str(len(result.trajectories)), str(n_skip)
                 )
                 bar.advance(job)
         written = write_episodes(output, trajectories, mode=mode.value)
