@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -108,3 +110,61 @@ def test_the_ingest_table_shows_what_tells_experiments_apart(tmp_path: Path) -> 
     assert [row.split("│")[1].strip() for row in rows] == names
     # The folder they share is said once, above the table.
     assert str(deep) in said(result.stdout).replace(" ", "")
+
+
+# --- reprs, --version, start-up ----------------------------------------------------------------
+
+
+def test_a_skip_count_prints_as_what_was_skipped() -> None:
+    from robomem._skips import SkipCounter
+
+    skipped = SkipCounter()
+    assert str(skipped) == "skipped no records" and repr(skipped) == "SkipCounter({})"
+    skipped.add("malformed JSON", "tf.json:3")
+    skipped.add("malformed JSON", "tf.json:9")
+    skipped.add("no transforms", "tf.json:5")
+    assert str(skipped) == (
+        "skipped 3 records: 2 malformed JSON (first at tf.json:3); "
+        "1 no transforms (first at tf.json:5)"
+    )
+    assert repr(skipped) == (
+        "SkipCounter({'malformed JSON': (2, 'tf.json:3'), 'no transforms': (1, 'tf.json:5')})"
+    )
+
+
+def test_version() -> None:
+    from importlib.metadata import version
+
+    result = run("--version")
+    assert result.exit_code == 0
+    assert result.stdout == f"robomem {version('robomem')}\n"
+
+
+HEAVY = ("numpy", "scipy", "pyarrow", "lxml", "sklearn", "matplotlib", "plotly")
+
+
+def test_the_command_and_the_package_import_only_what_is_used() -> None:
+    code = "import sys, {0}; print(' '.join(m for m in {1!r} if m in sys.modules))"
+    for module in ("robomem", "robomem.cli"):
+        out = subprocess.run(
+            [sys.executable, "-c", code.format(module, HEAVY)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        assert out.stdout.split() == [], f"import {module} imports {out.stdout}"
+    # What the package offers is still there, imported when first used.
+    out = subprocess.run(
+        [sys.executable, "-c", "import robomem; print(robomem.read_tasks.__module__)"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert out.stdout.strip() == "robomem.io.knowrob"
+
+
+def test_the_commands_default_averaging_is_the_librarys() -> None:
+    from robomem.average import DEFAULT_METHOD
+    from robomem.cli import _DEFAULT_METHOD
+
+    assert _DEFAULT_METHOD.value == DEFAULT_METHOD

@@ -640,3 +640,12 @@ def test_episodes_without_task_ids(by_approach: list[Trajectory]) -> None:
     assert m.training["excluded"] == {
         "did not move (the leakage rule: the approach is a feature)": 6
     }
+
+
+def test_a_model_prints_in_one_short_line() -> None:
+    m = from_dict(hand_model())
+    text = repr(m)
+    assert text == (
+        "OutcomeModel(GRASP: hand in base; 35 episodes, 19 succeeded; 5 rules on "
+        "object_distance, approach=0, approach=1; 2 clusters)"
+    )

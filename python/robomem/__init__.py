@@ -21,6 +21,9 @@ are: :mod:`~robomem.analysis.outcomes`, :mod:`~robomem.analysis.predict`,
 :mod:`robomem.report` (the visual report).
 """
 
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
 from robomem._core import TransformBuffer, TransformRecords, __version__
 from robomem.errors import (
     ConnectivityError,
@@ -37,13 +40,53 @@ from robomem.errors import (
     UnknownFrameError,
     UsageError,
 )
-from robomem.extract import Extraction, extract_trajectories
-from robomem.io.bags import read_bag_tf
-from robomem.io.knowrob import TaskLog, read_tasks
-from robomem.io.motion import load_buffer, read_motion
-from robomem.io.store import iter_episodes, read_episodes, write_episodes
-from robomem.io.tfjson import read_tfjson
-from robomem.model import Outcome, Task, Trajectory
+
+if TYPE_CHECKING:
+    from robomem.extract import Extraction, extract_trajectories
+    from robomem.io.bags import read_bag_tf
+    from robomem.io.knowrob import TaskLog, read_tasks
+    from robomem.io.motion import load_buffer, read_motion
+    from robomem.io.store import iter_episodes, read_episodes, write_episodes
+    from robomem.io.tfjson import read_tfjson
+    from robomem.model import Outcome, Task, Trajectory
+
+# Imported when first used (PEP 562): numpy, scipy and pyarrow take a second to import,
+# which `import robomem` (and every command's start) should not wait for.
+_LAZY = {
+    "Extraction": "robomem.extract",
+    "extract_trajectories": "robomem.extract",
+    "read_bag_tf": "robomem.io.bags",
+    "TaskLog": "robomem.io.knowrob",
+    "read_tasks": "robomem.io.knowrob",
+    "load_buffer": "robomem.io.motion",
+    "read_motion": "robomem.io.motion",
+    "iter_episodes": "robomem.io.store",
+    "read_episodes": "robomem.io.store",
+    "write_episodes": "robomem.io.store",
+    "read_tfjson": "robomem.io.tfjson",
+    "Outcome": "robomem.model",
+    "Task": "robomem.model",
+    "Trajectory": "robomem.model",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:  # a submodule, as `import robomem; robomem.io.store` had them
+        try:
+            return import_module(f"robomem.{name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"robomem.{name}":
+                raise
+        raise AttributeError(f"module 'robomem' has no attribute {name!r}")
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
+
 
 __all__ = [
     "ConnectivityError",

@@ -51,6 +51,13 @@ class SkipCounter:
     def __bool__(self) -> bool:
         return bool(self._counts)
 
+    def __str__(self) -> str:
+        """What was skipped, in words: ``skipped 3 records: 2 malformed JSON (first at …)``."""
+        return describe_skips(self.as_dict())
+
+    def __repr__(self) -> str:
+        return f"SkipCounter({self.as_dict()!r})"
+
 
 def describe_skips(reports: SkipReport | Iterable[SkipReport]) -> str:
     """One human sentence: ``skipped 3 records: 2 malformed JSON (first at …), …``."""

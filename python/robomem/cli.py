@@ -15,24 +15,22 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
-import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from robomem._core import TransformBuffer
 from robomem._skips import SkipCounter, describe_skips
-from robomem.average import DEFAULT_METHOD
 from robomem.errors import RobomemError, SourceNotFoundError, UsageError
-from robomem.extract import extract_trajectories, sample_stamps, sample_stamps_ns
-from robomem.io.knowrob import read_tasks
-from robomem.io.motion import detect_motion_kind, load_buffer
-from robomem.io.store import write_episodes
-from robomem.model import Outcome, Task
+
+# A command imports what it needs in its body: numpy, scipy, pyarrow and the readers
+# take over a second to import, which --help and --version should not wait for.
+if TYPE_CHECKING:
+    from robomem._core import TransformBuffer
+    from robomem.model import Task
 
 __all__ = ["Experiment", "app", "find_experiments", "main"]
 
@@ -48,6 +46,26 @@ app = typer.Typer(
 # Messages carry users' text and values (paths, arrays): never read them as markup.
 _err = Console(stderr=True, markup=False)
 _out = Console(soft_wrap=True, highlight=False, markup=False)
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        from robomem import __version__
+
+        print(f"robomem {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _robomem(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", help="Print the version and exit.", is_eager=True, callback=_show_version
+        ),
+    ] = False,
+) -> None:
+    """Robots learning from their own episodic memories."""
 
 
 class OnErrorChoice(StrEnum):
@@ -77,6 +95,9 @@ T = TypeVar("T")
 
 def _run(action: Callable[[], T]) -> T:
     """Runs a command body, turning robomem's errors into a message and exit code 1."""
+    import numpy as np
+
+    np.set_printoptions(precision=6, suppress=True)
     try:
         return action()
     except RobomemError as err:
@@ -141,6 +162,8 @@ def tasks(
     """
 
     def body() -> None:
+        from robomem.io.knowrob import read_tasks
+
         result = read_tasks(log, on_error=on_error.value)
         chosen = result.select(
             type=type_, context=context, outcome=outcome.value if outcome else None
@@ -221,6 +244,9 @@ def trajectory(
     """
 
     def body() -> None:
+        from robomem.extract import sample_stamps, sample_stamps_ns
+        from robomem.io.motion import load_buffer
+
         with _err.status("reading motion logs", spinner="dots") if _err.is_terminal else _quiet():
             buffer, skipped = load_buffer(sources, on_error=on_error.value)
         if start is None or end is None:
@@ -303,6 +329,8 @@ def find_experiments(paths: Sequence[Path]) -> list[Experiment]:
         elif path.is_file() and _is_xml(path):
             loose.task_logs.append(path)
         else:
+            from robomem.io.motion import detect_motion_kind
+
             detect_motion_kind(path)
             loose.motion_logs.append(path)
     if loose.task_logs or loose.motion_logs:
@@ -348,6 +376,8 @@ def _parse_window(text: str) -> tuple[float, float]:
 
 
 def _window_tasks(windows: Sequence[tuple[float, float]], context: str | None) -> list[Task]:
+    from robomem.model import Outcome, Task
+
     return [
         Task(
             id=f"window_{k}",
@@ -396,8 +426,11 @@ def ingest(
     """Extract per-task trajectories of FRAME in REFERENCE into an episode store."""
 
     def body() -> None:
-        from robomem.extract import attach_objects
+        from robomem.extract import attach_objects, extract_trajectories
+        from robomem.io.knowrob import read_tasks
+        from robomem.io.motion import load_buffer
         from robomem.io.sightings import SightingLog, read_sightings
+        from robomem.io.store import write_episodes
 
         windows = [_parse_window(w) for w in window or []]
         experiments = find_experiments(sources)
@@ -571,7 +604,8 @@ class MethodChoice(StrEnum):
     curve = "curve"
 
 
-_DEFAULT_METHOD = MethodChoice(DEFAULT_METHOD)
+# robomem.average.DEFAULT_METHOD, which imports scipy (a test checks that they agree).
+_DEFAULT_METHOD = MethodChoice.curve
 
 
 class ClustererChoice(StrEnum):
@@ -681,6 +715,8 @@ def learn_command(
 
 
 def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
+    import numpy as np
+
     c, m, st = item.candidate, item.candidate.motion, item.motion
     record: dict[str, Any] = {
         "rank": rank,
@@ -814,6 +850,8 @@ def recall_command(
     from robomem.recall import recall
 
     def body() -> None:
+        import numpy as np
+
         s, g = np.array(start, dtype=np.float64), np.array(goal, dtype=np.float64)
         solver = None
         where = reference
@@ -1119,6 +1157,7 @@ def outcomes_command(
     from robomem.analysis.locations import find_task_logs
     from robomem.analysis.outcomes import group_outcomes, motion_outcomes
     from robomem.analysis.predict import train
+    from robomem.io.knowrob import read_tasks
     from robomem.io.store import read_episodes
     from robomem.model import Trajectory
 
@@ -1293,5 +1332,4 @@ def where_command(
 
 def main() -> None:
     """Entry point of the ``robomem`` script."""
-    np.set_printoptions(precision=6, suppress=True)
     app()

@@ -873,6 +873,17 @@ class OutcomeModel:
     held_out: Evaluation | None = None
     estimator: Any = field(default=None, repr=False)
 
+    def __repr__(self) -> str:
+        """One line: the group, the training set, the rules and the clusters (the arrays
+        are in :meth:`to_dict`, the rules in words in :meth:`render`)."""
+        leaves = int(np.sum(np.asarray(self.tree.left) == _NO_CHILD))
+        return (
+            f"OutcomeModel({self.task}: {self.frame} in {self.reference}; "
+            f"{self.training['episodes']} episodes, {self.training['succeeded']} succeeded; "
+            f"{leaves} rule{'' if leaves == 1 else 's'} on {', '.join(self.needs()) or 'nothing'}; "
+            f"{len(self.clusters)} clusters)"
+        )
+
     @property
     def majority(self) -> bool:
         """The training majority outcome (True: succeeded; a tie counts as failed)."""
