@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import pytest
 from typer.testing import CliRunner
 
 from robomem.cli import app
@@ -168,3 +169,22 @@ def test_the_commands_default_averaging_is_the_librarys() -> None:
     from robomem.cli import _DEFAULT_METHOD
 
     assert _DEFAULT_METHOD.value == DEFAULT_METHOD
+
+
+# --- what the README says of `where` on real logs ---------------------------------------------
+
+
+def test_the_readme_says_what_where_says_on_the_real_logs() -> None:
+    shared = ROOT.parent / "shared" / "data" / "knowrob"
+    log = shared / "pick-and-place" / "cram_log.owl"
+    if not log.exists():
+        pytest.skip(f"{log} is absent (../shared is not beside this checkout)")
+    readme = said((ROOT / "README.md").read_text(encoding="utf-8"))
+    result = run("where", "cup", "--memories", log)
+    assert result.exit_code == 1
+    assert "13 perception results, none with a pose" in said(result.stderr)
+    assert '"13 perception results, none with a pose"' in readme
+    for other in ("pancakemaking/pf_1.owl", "tablesetting/sim_exp1.owl"):
+        result = run("where", "cup", "--memories", shared / other)
+        assert result.exit_code == 1 and "no perception results:" in said(result.stderr)
+    assert '("no perception results")' in readme
