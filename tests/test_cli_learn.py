@@ -309,3 +309,31 @@ def test_a_killed_learn_leaves_a_sound_kb(tmp_path: Path, after: int) -> None:
         report = learn(store, kb)
         assert len(report.stored) == 120
         assert len(kb) == len(held) + 120
+
+
+def test_the_readme_recall_with_the_shipped_panda_urdf(episodes: Path, tmp_path: Path) -> None:
+    """The README's --urdf panda.urdf was in no folder: the Panda's URDF ships with it."""
+    urdf = ROOT / "examples" / "robots" / "panda.urdf"
+    readme = said((ROOT / "README.md").read_text(encoding="utf-8"))
+    assert "--urdf examples/robots/panda.urdf --base-link panda_link0 --tip-link panda_hand" in (
+        readme
+    )
+    assert (
+        (ROOT / "examples" / "robots" / "panda.LICENSE.txt")
+        .read_text()
+        .lstrip()
+        .startswith("Apache License")
+    )
+    kb_path = tmp_path / "motions.sqlite"
+    assert run("learn", episodes, "--kb", kb_path).exit_code == 0
+    move = ["--start", 0.31, 0.0, 0.49, "--goal", 0.6, 0.25, 0.3, "--json"]
+    chain = ["--urdf", urdf, "--base-link", "panda_link0", "--tip-link", "panda_hand"]
+    result = run("recall", "--kb", kb_path, "--task", "GRASP", "--frame", "panda_hand", *move,
+                 *chain)  # fmt: skip
+    assert result.exit_code == 0, result.output
+    found = json.loads(result.stdout)
+    assert found["candidates"] and all(c["check"]["accepted"] for c in found["candidates"])
+    # It is pybullet's own Panda, the robot the bundled episodes were simulated with.
+    pybullet_data = pytest.importorskip("pybullet_data")
+    theirs = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+    assert urdf.read_bytes() == theirs.read_bytes()
