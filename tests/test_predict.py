@@ -178,11 +178,15 @@ def test_tree_finds_the_distance_rule(distance_model: OutcomeModel) -> None:
     assert m.columns[int(m.tree.feature[0])].name == "object_distance"
     assert float(m.tree.threshold[0]) == pytest.approx(0.7, abs=0.03)
     words = [r.text for r in m.rules()]
-    threshold = f"{float(m.tree.threshold[0]):.2f}"
+    # printed to three significant digits, rounded down (never past the threshold)
+    found = re.search(r"the object is at most ([0-9.]+) m away", " ".join(words))
+    assert found is not None, words
+    threshold = found.group(1)
+    step = 10.0 ** -len(threshold.partition(".")[2])
+    assert 0 <= float(m.tree.threshold[0]) - float(threshold) < step
     assert any(
         f"the object is farther than {threshold} m" in w and "then fails" in w for w in words
     )
-    assert any(f"the object is at most {threshold} m away" in w for w in words)
     assert "object_distance" in m.needs()
     # held out: the last 20 episodes
     held = m.held_out

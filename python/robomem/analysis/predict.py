@@ -679,7 +679,7 @@ class Rule:
 
     @property
     def text(self) -> str:
-        """E.g. ``"if the object is farther than 0.70 m then fails, p(success) = 0.10,
+        """E.g. ``"if the object is farther than 0.699 m then fails, p(success) = 0.10,
         20 episodes (2 succeeded)"``."""
         verdict = "succeeds" if self.succeeds else "fails"
         body = (
