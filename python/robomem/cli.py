@@ -97,9 +97,9 @@ def _run(action: Callable[[], T]) -> T:
     """Runs a command body, turning robomem's errors into a message and exit code 1."""
     import numpy as np
 
-    np.set_printoptions(precision=6, suppress=True)
     try:
-        return action()
+        with np.printoptions(precision=6, suppress=True):
+            return action()
     except RobomemError as err:
         _err.print(f"[bold red]error:[/] {escape(str(err))}", markup=True, highlight=False)
         raise typer.Exit(1) from None
