@@ -484,3 +484,17 @@ def test_an_unknown_outcome() -> None:
     assert Outcome(False).known and Outcome(True).label == "succeeded"
     with pytest.raises(UsageError, match="unknown outcome has no escaped"):
         Outcome(None, ("ObjectLost",), ("ObjectLost",))
+
+
+def test_clusters_are_numbered_from_1_and_said_to_be_not_the_kbs(
+    two_shapes: list[Trajectory],
+) -> None:
+    m = motion_outcomes(two_shapes)
+    numbered = [c.label for c in m.clusters if c.label != "noise"]
+    assert numbered == [str(k) for k in range(1, len(numbered) + 1)]
+    assert [f.label for f in m.failure_motions] == [
+        f"F{k}" for k in range(1, len(m.failure_motions) + 1)
+    ]
+    assert set(m.labels.values()) <= {*numbered, "noise", "none"}
+    text = m.render()
+    assert "numbered from 1; not the KB's motions" in text

@@ -275,10 +275,16 @@ def test_recall_examples_show_the_stereotype_before_and_after(
         assert r["dtw_before"] > 0 and r["dtw_after"] > 0
     page = (built["out"] / "index.html").read_text(encoding="utf-8")
     assert page.count("stored (dashed) and adapted (solid)") >= len(rows)
+    steps: list[str] = []
     report = build_report(
         built["episodes"], built["kb"], built["base"] / "recall",
-        recall_tasks=[task], eps_delta=0.15,
+        recall_tasks=[task], eps_delta=0.15, progress=steps.append,
     )  # fmt: skip
+    # Progress is told step by step, each PNG file too (the slowest step, seconds).
+    assert steps[0] == "reading episodes" and steps[-1] == "writing"
+    pngs = [s for s in steps if s.startswith("PNG files: ")]
+    figures = ("1-trajectories", "1-clustering", "1-recall")
+    assert pngs == [f"PNG files: {p.name}" for p in report.pngs.values() if p.stem in figures]
     fig = report.figures["1-recall"]
     assert len(fig.layout.updatemenus[0].buttons) == len(rows)
     first = [t for t in fig.data if t.visible is True]

@@ -18,23 +18,22 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
-import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from robomem._skips import SkipCounter, describe_skips
-from robomem.average import DEFAULT_METHOD
 from robomem.errors import RobomemError, SourceNotFoundError, UsageError
-from robomem.extract import extract_trajectories, sample_stamps_ns
-from robomem.io.knowrob import read_tasks
-from robomem.io.motion import detect_motion_kind, load_buffer
-from robomem.io.store import write_episodes
-from robomem.model import Outcome, Task
-from robomem.timespan import TimeSpec, parse_time, parse_window, resolve_window
+
+# A command imports what it needs in its body: numpy, scipy, pyarrow and the readers
+# take over a second to import, which --help and --version should not wait for.
+if TYPE_CHECKING:
+    from robomem.model import Task
+    from robomem.timespan import TimeSpec
 
 __all__ = ["Experiment", "app", "find_experiments", "main"]
 
@@ -44,9 +43,32 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Help texts are plain text: rich markup would eat every [bracketed] word in them.
+    rich_markup_mode=None,
 )
-_err = Console(stderr=True)
-_out = Console(soft_wrap=True, highlight=False)
+# Messages carry users' text and values (paths, arrays): never read them as markup.
+_err = Console(stderr=True, markup=False)
+_out = Console(soft_wrap=True, highlight=False, markup=False)
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        from robomem import __version__
+
+        print(f"robomem {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _robomem(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", help="Print the version and exit.", is_eager=True, callback=_show_version
+        ),
+    ] = False,
+) -> None:
+    """Robots learning from their own episodic memories."""
 
 
 class OnErrorChoice(StrEnum):
@@ -77,17 +99,20 @@ T = TypeVar("T")
 
 def _run(action: Callable[[], T]) -> T:
     """Runs a command body, turning robomem's errors into a message and exit code 1."""
+    import numpy as np
+
     try:
-        return action()
+        with np.printoptions(precision=6, suppress=True):
+            return action()
     except RobomemError as err:
-        _err.print(f"[bold red]error:[/] {err}", markup=True, highlight=False)
+        _err.print(f"[bold red]error:[/] {escape(str(err))}", markup=True, highlight=False)
         raise typer.Exit(1) from None
 
 
 @contextmanager
 def _progress() -> Iterator[Progress]:
     bar = Progress(
-        TextColumn("{task.description}"),
+        TextColumn("{task.description}", markup=False),
         BarColumn(),
         MofNCompleteColumn(),
         TimeElapsedColumn(),
@@ -206,6 +231,8 @@ def tasks(
     """
 
     def body() -> None:
+        from robomem.io.knowrob import read_tasks
+
         result = read_tasks(log, on_error=on_error.value)
         spelled = _resolve_context("--context", context, result.tasks)
         chosen = result.select(
@@ -295,6 +322,10 @@ def trajectory(
     """
 
     def body() -> None:
+        from robomem.extract import sample_stamps_ns
+        from robomem.io.motion import load_buffer
+        from robomem.timespan import parse_time, resolve_window
+
         t_from = parse_time(start) if start is not None else None
         t_to = parse_time(end) if end is not None else None
         with _err.status("reading motion logs", spinner="dots") if _err.is_terminal else _quiet():
@@ -480,6 +511,8 @@ def find_experiments(paths: Sequence[Path]) -> list[Experiment]:
         elif path.is_file() and _is_xml(path):
             loose.task_logs.append(path)
         else:
+            from robomem.io.motion import detect_motion_kind
+
             detect_motion_kind(path)
             loose.motion_logs.append(path)
     if loose.task_logs or loose.motion_logs:
@@ -487,6 +520,27 @@ def find_experiments(paths: Sequence[Path]) -> list[Experiment]:
             raise UsageError("task logs were given without a motion log to go with them")
         experiments.append(loose)
     return experiments
+
+
+def _short_names(names: Sequence[str]) -> tuple[dict[str, str], str | None]:
+    """Experiment folders as the ingest table shows them: relative to the folder they
+    share (returned too, or None) when there are several, so that the part that tells
+    them apart is what is shown."""
+    import os
+
+    folders = [n for n in names if n != "(files)"]
+    shown = {n: n for n in names}
+    if len(set(folders)) < 2:
+        return shown, None
+    full = {n: Path(n).absolute() for n in folders}
+    base = Path(os.path.commonpath(list(full.values())))
+    if base == Path(base.anchor):
+        return shown, None
+    for n in folders:
+        shown[n] = str(full[n].relative_to(base))
+    if Path(folders[0]).is_absolute():
+        return shown, str(base)
+    return shown, os.path.relpath(base)
 
 
 def _inside_bag_folder(path: Path) -> bool:
@@ -506,6 +560,8 @@ def _window_tasks(
     stem = motion_logs[0].name.split(".")[0] or motion_logs[0].name
     where = "\n".join(str(p.resolve()) for p in motion_logs)
     digest = hashlib.sha256(where.encode("utf-8")).hexdigest()[:8]
+    from robomem.model import Outcome, Task
+
     return [
         Task(
             id=f"{stem}-{digest}@{_seconds_text(a)}-{_seconds_text(b)}",
@@ -562,9 +618,12 @@ def ingest(
     """Extract per-task trajectories of FRAME in REFERENCE into an episode store."""
 
     def body() -> None:
-        from robomem.extract import attach_objects
-        from robomem.io.knowrob import TaskLog
+        from robomem.extract import attach_objects, extract_trajectories
+        from robomem.io.knowrob import TaskLog, read_tasks
+        from robomem.io.motion import load_buffer
         from robomem.io.sightings import SightingLog, read_sightings
+        from robomem.io.store import write_episodes
+        from robomem.timespan import parse_window, resolve_window
 
         windows: list[tuple[str, TimeSpec, TimeSpec]] = [
             (text, *parse_window(text)) for text in window or []
@@ -578,7 +637,10 @@ def ingest(
         trajectories = []
         skipped = SkipCounter()
         unplaced = SkipCounter()  # objects seen whose pose the motion log cannot place
-        table = Table("experiment", "tasks", "extracted", "skipped", title="ingested")
+        names, base = _short_names([exp.name for exp in experiments])
+        title = f"ingested (experiments in {base})" if base else "ingested"
+        table = Table("experiment", "tasks", "extracted", "skipped", title=title)
+        table.columns[0].overflow = "fold"  # never cut: what tells experiments apart may be last
         logs: dict[str, list[tuple[Path, TaskLog]]] = {}
         for exp in experiments:
             if exp.task_logs and windows:
@@ -613,7 +675,7 @@ def ingest(
                 if not windows:
                     n_chosen += len(chosen)
                     if not chosen:  # nothing to cut: the motion logs need not be read
-                        table.add_row(exp.name, "0", "0", "0")
+                        table.add_row(names[exp.name], "0", "0", "0")
                         bar.advance(job)
                         continue
                 buffer, motion_skips = load_buffer(exp.motion_logs, on_error=on_error.value)
@@ -649,7 +711,7 @@ def ingest(
                 trajectories += placed
                 n_skip = len(chosen) - len(result.trajectories)
                 table.add_row(
-                    exp.name, str(len(chosen)), str(len(result.trajectories)), str(n_skip)
+                    names[exp.name], str(len(chosen)), str(len(result.trajectories)), str(n_skip)
                 )
                 bar.advance(job)
         if not trajectories:
@@ -795,7 +857,8 @@ class MethodChoice(StrEnum):
     curve = "curve"
 
 
-_DEFAULT_METHOD = MethodChoice(DEFAULT_METHOD)
+# robomem.average.DEFAULT_METHOD, which imports scipy (a test checks that they agree).
+_DEFAULT_METHOD = MethodChoice.curve
 
 
 class ClustererChoice(StrEnum):
@@ -969,6 +1032,8 @@ def learn_command(
 
 
 def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
+    import numpy as np
+
     c, m, st = item.candidate, item.candidate.motion, item.motion
     record: dict[str, Any] = {
         "rank": rank,
@@ -1007,13 +1072,44 @@ def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
     return record
 
 
+def _coordinate(text: str) -> float:
+    """One of the numbers of --start X Y Z: an option name there means one was left out."""
+    try:
+        return float(text)
+    except ValueError:
+        if text.startswith("-"):
+            raise typer.BadParameter(
+                f"{text!r} is an option, not a number: give three numbers, X Y Z"
+            ) from None
+        raise typer.BadParameter(f"{text!r} is not a number (X Y Z, metres)") from None
+
+
+def _check_chain(frame: str, reference: str | None, base_link: str, tip_link: str) -> str:
+    """The reference to recall in, once the IK chain is known to be the motions' own."""
+    if tip_link != frame:
+        raise UsageError(
+            f"--tip-link {tip_link} is not the motions' frame {frame}: the IK check would "
+            f"move {tip_link} along {frame}'s path; give --tip-link {frame} (or --force-chain)"
+        )
+    if reference is not None and reference != base_link:
+        raise UsageError(
+            f"--base-link {base_link} is not the motions' reference {reference}: the IK check "
+            f"would read their positions in the wrong frame; give --base-link {reference} "
+            "(or --force-chain)"
+        )
+    return base_link
+
+
 @app.command("recall")
 def recall_command(
     kb: Annotated[Path, typer.Option("--kb", help="The motion KB (SQLite file).")],
     start: Annotated[
-        tuple[float, float, float], typer.Option(help="Where the motion starts: X Y Z.")
+        tuple[float, float, float],
+        typer.Option(help="Where the motion starts: X Y Z.", parser=_coordinate),
     ],
-    goal: Annotated[tuple[float, float, float], typer.Option(help="Where it ends: X Y Z.")],
+    goal: Annotated[
+        tuple[float, float, float], typer.Option(help="Where it ends: X Y Z.", parser=_coordinate)
+    ],
     task: Annotated[str, typer.Option(help="The task kind, e.g. GRASP.")],
     frame: Annotated[str, typer.Option(help="The moving frame, e.g. panda_hand.")],
     reference: Annotated[
@@ -1035,8 +1131,17 @@ def recall_command(
         str | None, typer.Option(help="With --urdf: the chain's base link, e.g. panda_link0.")
     ] = None,
     tip_link: Annotated[
-        str | None, typer.Option(help="With --urdf: the chain's tip link, e.g. panda_hand.")
+        str | None,
+        typer.Option(help="With --urdf: the chain's tip link; must be --frame, e.g. panda_hand."),
     ] = None,
+    force_chain: Annotated[
+        bool,
+        typer.Option(
+            "--force-chain",
+            help="With --urdf: check on --tip-link and --base-link even where they are not "
+            "--frame and the motions' reference.",
+        ),
+    ] = False,
     max_unreachable: Annotated[
         float,
         typer.Option(help="With --urdf: discard paths with more unreachable points.", min=0, max=1),
@@ -1051,7 +1156,10 @@ def recall_command(
     (|Δ − Δ'| ≤ eps), ranked by |s' − start| + |e' − goal|; each is moved onto START and
     GOAL. With --urdf (and --base-link, --tip-link) every adapted path is checked by
     inverse kinematics along it, positions and orientations, and discarded when more
-    than --max-unreachable of its points are out of reach. Prints the candidates and the
+    than --max-unreachable of its points are out of reach. The path is that of --frame
+    in the motion's reference, so the tip link must be --frame and only motions in the
+    base link are checked (--reference defaults to it); --force-chain checks other
+    links, e.g. a tool rigidly fixed to the tip. Prints the candidates and the
     best one's adapted path (t x y z qx qy qz qw); --json prints every candidate with its
     adapted path (and, checked, its joint path).
     """
@@ -1059,11 +1167,16 @@ def recall_command(
     from robomem.recall import recall
 
     def body() -> None:
+        import numpy as np
+
         s, g = np.array(start, dtype=np.float64), np.array(goal, dtype=np.float64)
         solver = None
+        where = reference
         if urdf is not None:
             if base_link is None or tip_link is None:
                 raise UsageError("--urdf needs --base-link and --tip-link")
+            if not force_chain:
+                where = _check_chain(frame, reference, base_link, tip_link)
             from robomem.kinematics import SerialChain
 
             solver = SerialChain.from_urdf(urdf, base_link, tip_link)
@@ -1076,7 +1189,7 @@ def recall_command(
                 g,
                 task=task,
                 frame=frame,
-                reference=reference,
+                reference=where,
                 robot=robot,
                 eps_delta=eps_delta,
                 limit=limit,
@@ -1289,7 +1402,18 @@ def report_command(
             _out.print(table)
             _out.print(g.agreement)
             found = sum(1 for r in g.recall if r.motion_id is not None)
-            _out.print(f"recall: {found} of {len(g.recall)} tasks found a motion")
+            held = sum(1 for r in g.recall if r.held_out)
+            given = len(g.recall) - held
+            what = [f"{given} given"] if given else []
+            if held:
+                what.append(
+                    f"{held} added from held-out episodes, each one's start and end "
+                    "(--no-held-out leaves them out)"
+                )
+            _out.print(
+                f"recall: {found} of {len(g.recall)} tasks found a motion"
+                + (f": {', '.join(what)}" if what else "")
+            )
         pngs = ", ".join(p.name for p in report.pngs.values())
         _out.print(f"PNG files: {pngs}")
         _out.print(
@@ -1363,6 +1487,7 @@ def outcomes_command(
         motion_outcomes,
     )
     from robomem.analysis.predict import train
+    from robomem.io.knowrob import read_tasks
     from robomem.io.store import read_episodes
     from robomem.kb import group_episodes
     from robomem.model import Trajectory, outcome_label
@@ -1562,5 +1687,4 @@ def where_command(
 
 def main() -> None:
     """Entry point of the ``robomem`` script."""
-    np.set_printoptions(precision=6, suppress=True)
     app()
