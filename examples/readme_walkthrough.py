@@ -14,7 +14,8 @@ It reads the fenced code blocks of ``README.md``:
 
 Everything runs in a scratch folder that holds ``examples`` (a link to this project's
 ``examples/``), so the README's relative paths work and nothing is written into the
-project. A command or block that fails stops the walk-through with its output, the
+project; each command's standard output is kept there in ``walkthrough-output/NN.out``
+(step NN). A command or block that fails stops the walk-through with its output, the
 README line it came from, and exit status 1.
 
 Usage::
@@ -111,6 +112,8 @@ def _argv(command: str, cwd: Path) -> list[str]:
 def run(work: Path, *, echo: bool = True) -> int:
     """Run every step in ``work``; the number of steps run, or SystemExit on a failure."""
     (work / "examples").symlink_to(ROOT / "examples", target_is_directory=True)
+    log = work / "walkthrough-output"  # each command's stdout, NN.out for step NN
+    log.mkdir()
     namespace: dict[str, object] = {"__name__": "__readme__"}
     todo = steps()
     for n, step in enumerate(todo, 1):
@@ -122,6 +125,7 @@ def run(work: Path, *, echo: bool = True) -> int:
             done = subprocess.run(  # argv from our own README, no shell
                 _argv(step.text, work), cwd=work, capture_output=True, text=True, check=False
             )
+            (log / f"{n:02d}.out").write_text(done.stdout, encoding="utf-8")
             if done.returncode != 0:
                 sys.stderr.write(done.stdout[-4000:] + done.stderr[-4000:])
                 raise SystemExit(f"{where}: `{step.text}` exited with {done.returncode}")

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from robomem.kb import MotionKB
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "examples"))
@@ -56,5 +59,11 @@ def test_every_command_of_the_readme_runs_as_shown(tmp_path: Path) -> None:
     )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert "ran as shown" in done.stdout
-    # What the README promises a new user: learn stores motions, and recall finds one.
-    assert (tmp_path / "w" / "motions.sqlite").is_file()
+    # What the README promises a new user: learn stores motions, and recall finds one
+    # that the shipped Panda can follow.
+    with MotionKB(tmp_path / "w" / "motions.sqlite", readonly=True) as kb:
+        assert len(kb) >= 1
+    found = readme_walkthrough.steps()
+    (n,) = [k for k, s in enumerate(found, 1) if s.text.startswith("robomem recall ")]
+    answer = json.loads((tmp_path / "w" / "walkthrough-output" / f"{n:02d}.out").read_text())
+    assert answer["candidates"] and all(c["check"]["accepted"] for c in answer["candidates"])
