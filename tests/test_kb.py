@@ -236,7 +236,8 @@ def test_schema_version_wal_and_migrations_table(path: Path) -> None:
     with sqlite3.connect(path) as raw:
         assert raw.execute("PRAGMA user_version").fetchone()[0] == kb_module.SCHEMA_VERSION
         assert raw.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
-        assert [r[0] for r in raw.execute("SELECT version FROM migrations")] == [1]
+        versions = [r[0] for r in raw.execute("SELECT version FROM migrations")]
+        assert versions == list(range(1, kb_module.SCHEMA_VERSION + 1))
         fmt = raw.execute("SELECT value FROM kb_info WHERE key = 'format'").fetchone()[0]
         assert fmt == "robomem-motion-kb"
         plans = " ".join(
@@ -260,21 +261,55 @@ def test_an_older_schema_is_upgraded_when_opened(
     def add_notes(conn: sqlite3.Connection) -> None:
         conn.execute("ALTER TABLE motions ADD COLUMN note TEXT NOT NULL DEFAULT ''")
 
-    monkeypatch.setattr(kb_module, "SCHEMA_VERSION", 2)
-    monkeypatch.setattr(kb_module, "MIGRATIONS", (*MIGRATIONS, Migration(2, "notes", add_notes)))
-    with pytest.raises(StoreError, match="open it writable once to upgrade it to version 2"):
+    nxt = kb_module.SCHEMA_VERSION + 1
+    monkeypatch.setattr(kb_module, "SCHEMA_VERSION", nxt)
+    monkeypatch.setattr(kb_module, "MIGRATIONS", (*MIGRATIONS, Migration(nxt, "notes", add_notes)))
+    with pytest.raises(StoreError, match=f"open it writable once to upgrade it to version {nxt}"):
         MotionKB(path, readonly=True)
     with MotionKB(path) as kb:
-        assert kb.schema_version == 2
+        assert kb.schema_version == nxt
         assert_same_stereotype(kb.get(1).stereotype, motion)
     with sqlite3.connect(path) as raw:
-        assert raw.execute("PRAGMA user_version").fetchone()[0] == 2
+        assert raw.execute("PRAGMA user_version").fetchone()[0] == nxt
         rows = raw.execute("SELECT version, description FROM migrations ORDER BY version")
-        assert [tuple(r) for r in rows] == [(1, "the motions table, kb_info"), (2, "notes")]
+        assert [tuple(r) for r in rows] == [
+            *((m.version, m.description) for m in MIGRATIONS),
+            (nxt, "notes"),
+        ]
         assert raw.execute("SELECT note FROM motions").fetchone()[0] == ""
     raw.close()
     with MotionKB(path, readonly=True) as kb:
         assert len(kb) == 1
+
+
+def test_a_version_1_file_gains_the_posture_memory(
+    path: Path, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    motion = make_stereotype(rng)
+    with monkeypatch.context() as m:  # a KB as robomem wrote it before the memory planner
+        m.setattr(kb_module, "SCHEMA_VERSION", 1)
+        m.setattr(kb_module, "MIGRATIONS", MIGRATIONS[:1])
+        with MotionKB(path) as kb:
+            kb.add(motion, task="T", frame="hand", reference="base")
+    with MotionKB(path) as kb:
+        assert kb.schema_version == 2 and kb.postures(robot="panda", workcell="shelf") == []
+        assert_same_stereotype(kb.get(1).stereotype, motion)
+        first, second = rng.normal(size=7), rng.normal(size=7)
+        kb.add_posture(first, robot="panda", workcell="shelf")
+        kb.add_posture(second, robot="panda", workcell="shelf")
+        kb.add_posture(-first, robot="panda", workcell="table")
+    with MotionKB(path, readonly=True) as kb:
+        kept = kb.postures(robot="panda", workcell="shelf")
+        # The latest first, bit for bit.
+        assert [q.tobytes() for q in kept] == [second.tobytes(), first.tobytes()]
+        assert [q.tobytes() for q in kb.postures(robot="panda", workcell="shelf", limit=1)] == [
+            second.tobytes()
+        ]
+        assert kb.postures(workcell="table") == []
+        with pytest.raises(StoreError, match="read-only"):
+            kb.add_posture(first)
+    with MotionKB(path) as kb, pytest.raises(UsageError, match="finite joint values"):
+        kb.add_posture([0.0, math.nan])
 
 
 def test_a_failed_migration_leaves_the_file_as_it_was(
@@ -287,12 +322,15 @@ def test_a_failed_migration_leaves_the_file_as_it_was(
         conn.execute("ALTER TABLE motions ADD COLUMN note TEXT")
         conn.execute("SELECT no_such_function()")
 
-    monkeypatch.setattr(kb_module, "SCHEMA_VERSION", 2)
-    monkeypatch.setattr(kb_module, "MIGRATIONS", (*MIGRATIONS, Migration(2, "broken", broken)))
+    now = kb_module.SCHEMA_VERSION
+    monkeypatch.setattr(kb_module, "SCHEMA_VERSION", now + 1)
+    monkeypatch.setattr(
+        kb_module, "MIGRATIONS", (*MIGRATIONS, Migration(now + 1, "broken", broken))
+    )
     with pytest.raises(StoreError, match="no_such_function"):
         MotionKB(path)
     with sqlite3.connect(path) as raw:
-        assert raw.execute("PRAGMA user_version").fetchone()[0] == 1
+        assert raw.execute("PRAGMA user_version").fetchone()[0] == now
         columns = [r[1] for r in raw.execute("PRAGMA table_info(motions)")]
         assert "note" not in columns
     raw.close()
@@ -308,7 +346,10 @@ def test_a_newer_schema_is_a_clear_error(path: Path) -> None:
             MotionKB(path, readonly=readonly)
         message = str(info.value)
         assert str(path) in message
-        assert "schema version 7, newer than this robomem reads (version 1)" in message
+        assert (
+            f"schema version 7, newer than this robomem reads (version {kb_module.SCHEMA_VERSION})"
+            in message
+        )
 
 
 @pytest.mark.parametrize(

@@ -28,6 +28,10 @@ table           content
 ``migrations``  one row per schema version applied: version, description, when
 ``motions``     one row per stereotype (below); index on
                 ``(task, frame, reference, robot, delta)``
+``postures``    (version 2) the posture memory of :mod:`robomem.plan.memory`: goal
+                configurations of the paths planned, per ``robot`` and ``workcell``
+                (``id``, ``robot``, ``workcell``, ``n_joints``, ``joints`` as a BLOB
+                like the arrays below, ``created``)
 =============== ====================================================================
 
 A row of ``motions``: ``id`` (never reused), the four key columns, ``delta``
@@ -126,7 +130,7 @@ __all__ = [
 KB_FORMAT = "robomem-motion-kb"
 """The ``format`` entry of ``kb_info`` and of exported JSON."""
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 """The schema version this module writes, and the newest it opens."""
 
 EXPORT_VERSION = 1
@@ -452,7 +456,24 @@ class Migration:
     apply: Callable[[sqlite3.Connection], None]
 
 
-MIGRATIONS: tuple[Migration, ...] = (Migration(1, "the motions table, kb_info", _schema_1),)
+def _schema_2(conn: sqlite3.Connection) -> None:
+    conn.execute(
+        """CREATE TABLE postures (
+            id INTEGER PRIMARY KEY AUTOINCREMENT,
+            robot TEXT NOT NULL,
+            workcell TEXT NOT NULL,
+            n_joints INTEGER NOT NULL CHECK (n_joints >= 1),
+            joints BLOB NOT NULL,
+            created TEXT NOT NULL
+        )"""
+    )
+    conn.execute("CREATE INDEX postures_by_key ON postures (robot, workcell, id)")
+
+
+MIGRATIONS: tuple[Migration, ...] = (
+    Migration(1, "the motions table, kb_info", _schema_1),
+    Migration(2, "the postures table (the memory planner's posture memory)", _schema_2),
+)
 """Every schema step, in order; step ``k`` turns version ``k − 1`` into ``k``. A future
 version appends its step (``ALTER TABLE …``, a new index) and raises
 :data:`SCHEMA_VERSION`; files of every older version then upgrade when opened."""
@@ -831,6 +852,59 @@ class MotionKB:
                 )
                 ids.append(int(cursor.lastrowid or 0))
         return ids
+
+    def add_posture(self, joints: npt.ArrayLike, *, robot: str = "", workcell: str = "") -> int:
+        """Remember a goal configuration of a planned path (one transaction); its id.
+
+        The posture memory of :class:`robomem.plan.MemoryPlanner`, kept per ``robot`` and
+        ``workcell`` (``""`` for any): the postures that workcell let the arm use.
+
+        Raises
+        ------
+        UsageError
+            ``joints`` not a non-empty 1-D array of finite numbers, or a key not a string.
+        StoreError
+            Read-only, or the write failed (nothing is written).
+        """
+        q = np.asarray(joints, dtype=np.float64)
+        if q.ndim != 1 or q.size == 0 or not np.all(np.isfinite(q)):
+            raise UsageError(f"a posture must be finite joint values, got shape {q.shape}")
+        robot = _key_text(robot, "robot", empty=True)
+        workcell = _key_text(workcell, "workcell", empty=True)
+        with self._writing() as conn:
+            cursor = conn.execute(
+                "INSERT INTO postures (robot, workcell, n_joints, joints, created) "
+                "VALUES (?, ?, ?, ?, ?)",
+                (robot, workcell, int(q.size), _blob(q), _iso(_now())),
+            )
+            return int(cursor.lastrowid or 0)
+
+    def postures(
+        self, *, robot: str = "", workcell: str = "", limit: int | None = None
+    ) -> builtins.list[FloatArray]:
+        """The postures remembered for ``robot`` and ``workcell``, the latest first (at
+        most ``limit``)."""
+        robot = _key_text(robot, "robot", empty=True)
+        workcell = _key_text(workcell, "workcell", empty=True)
+        sql = (
+            "SELECT n_joints, joints FROM postures WHERE robot = ? AND workcell = ? "
+            "ORDER BY id DESC"
+        )
+        args: tuple[Any, ...] = (robot, workcell)
+        if limit is not None:
+            if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+                raise UsageError(f"limit must be an integer >= 1, not {limit!r}")
+            sql += " LIMIT ?"
+            args += (limit,)
+        with self._reading() as conn:
+            rows = conn.execute(sql, args).fetchall()
+        out = []
+        for n, blob in rows:
+            q = np.frombuffer(blob, dtype="<f8")
+            if q.size != n:
+                raise self._fail(f"holds a posture of {q.size} values where {n} were written")
+            out.append(q.astype(np.float64))
+        return out
 
     def delete(self, id: int) -> None:
         """Remove the motion ``id`` (one transaction).

@@ -1,0 +1,726 @@
+"""The memory planner: a joint path from remembered motions, planned only where they fall short.
+
+:class:`MemoryPlanner` answers "move the tool from this configuration to that pose" with
+the motion knowledge base (:class:`robomem.kb.MotionKB`), a serial chain that solves IK
+(:class:`robomem.kinematics.SerialChain`), a collision checker (:class:`CollisionChecker`:
+``in_collision(q)``, ``motion_free(a, b, include_end=...)`` and the joint-space ``step``
+of its dense motion checks, as :class:`robomem.sim.WorldChecker` has them) and a planner
+to fall back on (:class:`Fallback`: OMPL's RRTConnect in :func:`rrt_connect_fallback`).
+
+What it does, in order (the method measured as (c) in ``benches/bench_planning.py`` and
+``docs/benchmarks.md``):
+
+1. **Recall.** The KB's motions whose start and end fit the tool's start and the goal
+   (:meth:`~robomem.kb.MotionKB.query`, at most ``limit``), tried in the order of how far
+   each one's last orientation is from the goal's, ties by the query's rank. Each is
+   adapted to the start and goal (:func:`robomem.recall.adapt`), its orientations
+   blended onto the start's and the goal's (:func:`blend_orientations`), and thinned to
+   points ``spacing`` metres apart along its path.
+2. **Joint paths, shortest first.** For each candidate, the IK solution of its points
+   forward from the start configuration, and backward from each *goal posture* (a
+   collision-free IK solution of the goal, seeded first from the postures that earlier
+   plans in this workcell ended in: the posture memory), entered by a straight joint
+   motion from the start or switched onto from the forward solution where that makes the
+   whole shortest. The first candidate forward alone is tried first (most open-table and
+   cluttered problems end there); then, ``batch`` candidates at a time, every option
+   shortest first; then the same with ``extra_postures`` more postures.
+3. **Checks, cheap first.** A joint path is checked at the configurations of its last
+   quarter first, from the goal back (where an approach meets the shelf or the clutter),
+   then thinned (Douglas–Peucker in joint space, ``thin_tolerance`` rad) and its motions
+   checked coarse to fine (:func:`coarse_to_fine`): a path that collides costs a few
+   checks.
+4. **Repair.** When no joint path is free as a whole, each candidate's longest free start
+   (from the start configuration) and end (from a free goal configuration) are found by
+   IK with every configuration checked (:func:`robomem.kinematics.validate_path`); when
+   they meet by a free straight motion the joined path is the answer; else the fallback
+   plans from the end of the longest free start to the start of its free end.
+5. **Memory grows.** The goal configuration of every path found goes to the front of the
+   posture memory (when it is at least 0.3 rad from those there), for the next plan.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Literal, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from robomem.errors import UsageError
+
+if TYPE_CHECKING:
+    from robomem.kb import MotionKB
+    from robomem.kinematics import SerialChain
+
+__all__ = [
+    "CollisionChecker",
+    "Fallback",
+    "MemoryPlanner",
+    "PlanResult",
+    "PlannerSettings",
+    "blend_orientations",
+    "by_arc_length",
+    "coarse_to_fine",
+    "rrt_connect_fallback",
+    "thin",
+    "thinned",
+]
+
+FloatArray = npt.NDArray[np.float64]
+Source = Literal["memory", "memory+planner", "planner", "none"]
+
+
+class CollisionChecker(Protocol):
+    """What the planner asks of a collision checker (as :class:`robomem.sim.WorldChecker`
+    answers it)."""
+
+    #: Joint-space distance (rad) between the configurations of a dense motion check.
+    step: float
+
+    def in_collision(self, q: npt.ArrayLike) -> bool:
+        """Whether the configuration ``q`` collides."""
+        ...
+
+    def motion_free(self, a: npt.ArrayLike, b: npt.ArrayLike, *, include_end: bool = ...) -> bool:
+        """Whether the straight joint motion from ``a`` to ``b`` is free, checked every
+        ``step`` (``a`` itself not checked; ``b`` only with ``include_end``)."""
+        ...
+
+
+class Fallback(Protocol):
+    """A planner for what memory does not cover: a free joint path from ``q_start`` to
+    ``q_goal`` (both ends included), or None when it finds none in its budget."""
+
+    def __call__(self, q_start: FloatArray, q_goal: FloatArray, *, seed: int) -> FloatArray | None:
+        """Plan."""
+        ...
+
+
+GoalSolver = Callable[[FloatArray, FloatArray, int], "FloatArray | None"]
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """The memory planner's settings, as ``docs/benchmarks.md`` measured them.
+
+    Attributes
+    ----------
+    eps_delta : float
+        Recall tolerance on ``|Δ − Δ'|`` (metres).
+    limit : int
+        Candidates recalled at most.
+    spacing : float
+        Metres between the points of a candidate's hand path followed by IK.
+    thin_tolerance : float
+        Douglas–Peucker tolerance in joint space (rad) when a joint path is thinned.
+    goal_restarts : int
+        Random IK seeds tried for goal postures (after the remembered ones).
+    postures : int
+        Goal postures for the backward options.
+    extra_postures : int
+        More postures tried when those give no free path.
+    batch : int
+        Candidates whose options are sorted together.
+    coarse : int
+        Every ``coarse``-th configuration of a motion is checked first.
+    posture_separation : float
+        Joint-space distance (rad) below which two postures are the same.
+    """
+
+    eps_delta: float = 0.15
+    limit: int = 10
+    spacing: float = 0.06
+    thin_tolerance: float = 0.2
+    goal_restarts: int = 20
+    postures: int = 2
+    extra_postures: int = 3
+    batch: int = 2
+    coarse: int = 4
+    posture_separation: float = 0.3
+
+
+@dataclass
+class PlanResult:
+    """What :meth:`MemoryPlanner.plan` found.
+
+    Attributes
+    ----------
+    path : ndarray of shape (m, n_joints) or None
+        Joint waypoints from the start configuration to a goal configuration, every
+        straight motion between them collision-free; None when nothing was found.
+    source : {"memory", "memory+planner", "planner", "none"}
+        Where it came from: a remembered motion alone (followed whole, or its free start
+        and end joined), a remembered motion repaired by the fallback, the fallback
+        alone (no candidate had a free start), or nothing.
+    how : str
+        ``"whole"``, ``"joined"``, ``"planned"`` or why nothing was found.
+    tried : list of str
+        Each candidate tried and what became of it, in order.
+    seconds : float
+        Planning time.
+    stages : dict of str to float
+        Seconds by stage (recall, IK and checks, fallback).
+    """
+
+    path: FloatArray | None
+    source: Source
+    how: str
+    tried: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    stages: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def fallback(self) -> bool:
+        """Whether memory alone found no path (the fallback planned, or nothing did)."""
+        return self.how not in ("whole", "joined")
+
+
+# --- paths ------------------------------------------------------------------------------
+
+
+def _qmul(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise quaternion products ``a b`` of (n, 4) arrays (x, y, z, w)."""
+    ax, ay, az, aw = a.T
+    bx, by, bz, bw = b.T
+    return np.column_stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
+
+
+def blend_orientations(
+    orientations: npt.ArrayLike,
+    positions: npt.ArrayLike,
+    start: npt.ArrayLike,
+    goal: npt.ArrayLike,
+) -> FloatArray:
+    """Orientations turned onto ``start`` at the first point and ``goal`` at the last.
+
+    The rotation taking the first orientation to ``start`` and the one taking the last to
+    ``goal`` are interpolated (slerp) by the path's progress and applied on the left, as
+    :func:`robomem.recall.adapt` blends the translations of the ends. Quaternions are
+    ``(x, y, z, w)``.
+    """
+    from robomem.recall import progress
+
+    # numpy quaternion algebra: scipy's Rotation and Slerp objects cost a millisecond a
+    # candidate here, a tenth of the planner's time on the shelf.
+    rot = np.asarray(orientations, dtype=np.float64)
+    ends = np.vstack([np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)])
+    inverse = rot[[0, -1]] * np.array([-1.0, -1.0, -1.0, 1.0])
+    e0, e1 = _qmul(ends, inverse)
+    if float(e0 @ e1) < 0.0:
+        e1 = -e1
+    theta = math.acos(min(1.0, float(e0 @ e1)))
+    s = progress(np.asarray(positions, dtype=np.float64))[:, np.newaxis]
+    if theta < 1e-9:
+        blend = e0 + s * (e1 - e0)
+    else:
+        blend = (np.sin((1.0 - s) * theta) * e0 + np.sin(s * theta) * e1) / math.sin(theta)
+    blend /= np.linalg.norm(blend, axis=1, keepdims=True)
+    out = _qmul(blend, rot)
+    out[-1] = ends[1]
+    return out
+
+
+def by_arc_length(positions: npt.ArrayLike, spacing: float) -> npt.NDArray[np.intp]:
+    """Indices of points about ``spacing`` apart along the path, the first and last included."""
+    p = np.asarray(positions, dtype=np.float64)
+    steps = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    along = np.concatenate([[0.0], np.cumsum(steps)])
+    total = float(along[-1])
+    if total <= 0.0:
+        return np.array([0, len(p) - 1], dtype=np.intp)
+    marks = np.linspace(0.0, total, max(2, math.ceil(total / spacing) + 1))
+    picked = np.searchsorted(along, marks, side="left").clip(0, len(p) - 1)
+    picked[-1] = len(p) - 1
+    return np.unique(picked).astype(np.intp)
+
+
+def coarse_to_fine(checker: CollisionChecker, path: FloatArray, every: int) -> bool:
+    """Whether the motions between ``path``'s waypoints (the first known free) are free.
+
+    Each motion is cut as the checker's ``motion_free`` cuts it (``step`` apart); every
+    ``every``-th configuration of every motion (and its end) is checked first, then the
+    others, so that a path that collides is found at a fraction of the dense checks. The
+    last motion goes first, then the others in order (the planner passes paths from the
+    goal back: the straight joint motion out of the start, where most paths that collide
+    do, comes first).
+    """
+    motions = []
+    for a, b in itertools.pairwise(path):
+        m = max(1, math.ceil(float(np.linalg.norm(b - a)) / checker.step))
+        motions.append((a, b, m))
+    motions = motions[-1:] + motions[:-1]
+    for coarse in (True, False):
+        for a, b, m in motions:
+            for t in range(1, m + 1):
+                if (t % every == 0 or t == m) != coarse:
+                    continue
+                if checker.in_collision(b if t == m else a + (t / m) * (b - a)):
+                    return False
+    return True
+
+
+def thin(path: FloatArray, tolerance: float) -> list[int]:
+    """Douglas–Peucker in joint space: indices of the waypoints to keep."""
+    keep = {0, len(path) - 1}
+    stack = [(0, len(path) - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j <= i + 1:
+            continue
+        a, b = path[i], path[j]
+        d = b - a
+        length = float(d @ d)
+        seg = path[i + 1 : j] - a
+        if length > 0:
+            t = np.clip(seg @ d / length, 0.0, 1.0)
+            dist = np.linalg.norm(seg - t[:, None] * d, axis=1)
+        else:
+            dist = np.linalg.norm(seg, axis=1)
+        k = int(np.argmax(dist))
+        if dist[k] > tolerance:
+            m = i + 1 + k
+            keep.add(m)
+            stack += [(i, m), (m, j)]
+    return sorted(keep)
+
+
+def thinned(
+    checker: CollisionChecker, joints: FloatArray, tolerance: float, *, waypoints: bool = False
+) -> tuple[FloatArray, int]:
+    """The path with fewer waypoints (:func:`thin`), its motions checked densely.
+
+    The waypoints are free already, or, with ``waypoints``, checked here too (the end of
+    each motion). Each motion of the thinned path is checked between its ends; where one
+    collides, the original waypoints of that stretch are kept and their motions checked
+    instead. Returns the path and how many of the original waypoints it covers free from
+    the start (``len(joints)``: all).
+    """
+    keep = thin(joints, tolerance)
+    out = [joints[0]]
+    for i, j in itertools.pairwise(keep):
+        if checker.motion_free(joints[i], joints[j], include_end=waypoints):
+            out.append(joints[j])
+            continue
+        for k in range(i + 1, j + 1):
+            if not checker.motion_free(joints[k - 1], joints[k], include_end=waypoints):
+                return np.array(out), k
+            out.append(joints[k])
+    return np.array(out), len(joints)
+
+
+# --- the planner ------------------------------------------------------------------------
+
+
+class MemoryPlanner:
+    """Plan joint paths from the motions of a knowledge base (the module docstring).
+
+    Parameters
+    ----------
+    kb : MotionKB
+        The motions to recall.
+    chain : SerialChain
+        The arm from the motions' reference frame (its base link) to their moving frame
+        (its tip link): IK of the goal and along the candidates, FK of the start.
+    checker : CollisionChecker
+        Checks configurations and straight joint motions.
+    fallback : Fallback, optional
+        Plans what memory does not cover; without one, a problem that needs it has no
+        answer (``PlanResult.path is None``).
+    goal_solver : callable, optional
+        ``goal_solver(position, orientation, seed)``: a collision-free goal configuration
+        when the chain's own restarts find none (e.g. the simulator's IK with collision
+        checks), used before the fallback.
+    settings : PlannerSettings
+        The tuning (defaults: what ``docs/benchmarks.md`` measured).
+    postures : sequence of array, optional
+        Goal configurations remembered from earlier plans in this workcell, the latest
+        first (:attr:`postures` after earlier plans).
+    workcell : str, optional
+        Keep the posture memory in the KB under this workcell (and ``robot``): the
+        postures remembered there are loaded (after ``postures``), and each new one is
+        stored (:meth:`robomem.kb.MotionKB.add_posture`; a read-only KB keeps them in
+        memory only). Without it the memory lives as long as the planner.
+    robot : str
+        The robot key of the stored posture memory.
+    """
+
+    def __init__(
+        self,
+        kb: MotionKB,
+        chain: SerialChain,
+        checker: CollisionChecker,
+        *,
+        fallback: Fallback | None = None,
+        goal_solver: GoalSolver | None = None,
+        settings: PlannerSettings | None = None,
+        postures: Sequence[npt.ArrayLike] = (),
+        workcell: str | None = None,
+        robot: str = "",
+    ) -> None:
+        self.kb, self.chain, self.checker = kb, chain, checker
+        self.fallback = fallback
+        self.goal_solver = goal_solver
+        self.settings = settings or PlannerSettings()
+        n = len(chain.lower)
+        self.n_joints = n
+        #: The posture memory: goal configurations of the paths found, each at least
+        #: ``posture_separation`` from those before it, the latest first.
+        self.postures: list[FloatArray] = [self._joints(q, "posture") for q in postures]
+        self.workcell, self.robot = workcell, robot
+        if workcell is not None:
+            stored = kb.postures(robot=robot, workcell=workcell)
+            self.postures += [q for q in stored if q.shape == (n,)]
+
+    def remember(self, q: FloatArray) -> bool:
+        """Put ``q`` at the front of the posture memory unless one there is within
+        ``posture_separation``; stored in the KB when the planner has a workcell. Whether
+        it was new."""
+        sep = self.settings.posture_separation
+        if any(np.linalg.norm(q - w) < sep for w in self.postures):
+            return False
+        self.postures.insert(0, np.array(q, dtype=np.float64))
+        if self.workcell is not None and not self.kb.readonly:
+            self.kb.add_posture(q, robot=self.robot, workcell=self.workcell)
+        return True
+
+    def _joints(self, q: npt.ArrayLike, name: str) -> FloatArray:
+        a = np.asarray(q, dtype=np.float64)
+        if a.shape != (self.n_joints,) or not np.all(np.isfinite(a)):
+            raise UsageError(
+                f"{name} must be {self.n_joints} finite joint values, got shape {a.shape}"
+            )
+        return a.copy()
+
+    # -- goal postures
+
+    def free_goal(
+        self, goal_p: FloatArray, goal_q: FloatArray, first: FloatArray | None
+    ) -> FloatArray | None:
+        """A collision-free IK solution of the goal: ``first`` if free, else restarts."""
+        if first is not None and not self.checker.in_collision(first):
+            return first
+        found = self.goal_postures(goal_p, goal_q, 1, remembered=False)
+        return found[0] if found else None
+
+    def goal_postures(
+        self, goal_p: FloatArray, goal_q: FloatArray, count: int, *, remembered: bool = True
+    ) -> list[FloatArray]:
+        """Up to ``count`` distinct collision-free IK solutions of the goal, seeded first
+        (unless not ``remembered``) from the latest ``settings.postures`` remembered, then
+        from up to ``settings.goal_restarts`` random ones (a fixed generator: the same
+        problem gives the same postures)."""
+        cfg = self.settings
+        rng = np.random.default_rng(0)
+        lo, hi = self.chain.lower, self.chain.upper
+        found: list[FloatArray] = []
+        seeds = list(self.postures[: cfg.postures]) if remembered else []
+        for attempt in range(cfg.goal_restarts + len(seeds)):
+            if len(found) == count:
+                break
+            seed = seeds[attempt] if attempt < len(seeds) else rng.uniform(lo, hi)
+            q = self.chain.solve(goal_p, goal_q, seed, rng_seed=attempt)
+            if q is None or any(np.linalg.norm(q - f) < cfg.posture_separation for f in found):
+                continue
+            if not self.checker.in_collision(q):
+                found.append(q)
+        return found
+
+    # -- joint paths of a candidate
+
+    def _options(
+        self,
+        start: FloatArray,
+        item: Any,
+        points: FloatArray,
+        orients: FloatArray,
+        fwd: FloatArray | None,
+        postures: list[FloatArray],
+        *,
+        forward: bool = True,
+    ) -> list[tuple[float, Any, FloatArray, str]]:
+        """The joint paths that follow one candidate's hand path, with their lengths:
+        ``fwd`` (the IK solution forward from the start; None: unreachable), unless not
+        ``forward``; and backward from each goal posture, entered at the point of the
+        path's first half that makes the whole shortest, either by a straight joint motion
+        from the start or from the forward solution of that point (the second half, the
+        approach, is always followed in the goal's posture)."""
+        n = len(points)
+        out = []
+        head = np.zeros(0)
+        if fwd is not None:
+            head = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(fwd, axis=0), axis=1))])
+            if forward:
+                out.append((float(head[-1]), item, fwd, "forward"))
+        for g, q in enumerate(postures):
+            bj, bok = self.chain.solve_path(points[::-1], orients[::-1], q)
+            if not np.all(bok):
+                continue
+            back = np.array(bj)[::-1]
+            back[-1] = q
+            seg = np.linalg.norm(np.diff(back, axis=0), axis=1)
+            rest = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
+            cost = (np.linalg.norm(back - start, axis=1) + rest)[: n // 2 + 1]
+            i = int(np.argmin(cost))
+            path = np.vstack([start[np.newaxis, :], back[i:]])
+            out.append((float(cost[i]), item, path, f"posture {g} from {i}/{n}"))
+            if fwd is not None:
+                via = (head + np.linalg.norm(back - fwd, axis=1) + rest)[1 : n // 2 + 1]
+                j = 1 + int(np.argmin(via))
+                path = np.vstack([fwd[: j + 1], back[j:]])
+                out.append((float(via[j - 1]), item, path, f"posture {g} switched at {j}/{n}"))
+        return out
+
+    def _free(self, path: FloatArray, *, goal_free: bool) -> FloatArray | None:
+        """The path thinned, if it is free; else None (the module docstring, step 3)."""
+        n = len(path)
+        quarter = max(1, (n - 1) // 4)
+        screen = path[n - quarter : n - 1] if goal_free else path[n - quarter :]
+        if any(self.checker.in_collision(q) for q in screen[::-1]):
+            return None
+        kept = path[thin(path, self.settings.thin_tolerance)]
+        return kept if coarse_to_fine(self.checker, kept[::-1], self.settings.coarse) else None
+
+    def _validate(self, points: FloatArray, orients: FloatArray, seed: FloatArray) -> Any:
+        """IK along the points from ``seed``, every configuration collision-checked."""
+        from robomem.kinematics import validate_path
+
+        return validate_path(
+            points,
+            self.chain,
+            orientations=orients,
+            seed=seed,
+            max_unreachable=1.0,
+            collision=self.checker,
+        )
+
+    # -- planning
+
+    def plan(
+        self,
+        start_joints: npt.ArrayLike,
+        goal_position: npt.ArrayLike,
+        goal_orientation: npt.ArrayLike,
+        *,
+        task: str,
+        frame: str,
+        reference: str | None = None,
+        robot: str | None = None,
+        seed: int = 0,
+    ) -> PlanResult:
+        """A free joint path from ``start_joints`` to a configuration that puts the
+        chain's tip at the goal pose (in the chain's base frame; orientation
+        ``(x, y, z, w)``), from the KB's motions of ``task`` and ``frame`` (and
+        ``reference``, ``robot``), repaired by the fallback where they fall short.
+
+        ``seed`` seeds the fallback. The goal configuration of a path found is remembered
+        in :attr:`postures`.
+
+        Raises
+        ------
+        UsageError
+            A start of the wrong width, not finite, outside the joint limits or in
+            collision; a goal pose that is not finite or not a unit quaternion.
+        """
+        from robomem.recall import adapt
+
+        cfg = self.settings
+        begin = time.perf_counter()
+        start = self._joints(start_joints, "start_joints")
+        goal_p = np.asarray(goal_position, dtype=np.float64)
+        goal_q = np.asarray(goal_orientation, dtype=np.float64)
+        if goal_p.shape != (3,) or not np.all(np.isfinite(goal_p)):
+            raise UsageError(f"goal position must be 3 finite numbers, got {goal_p.tolist()}")
+        if goal_q.shape != (4,) or not np.all(np.isfinite(goal_q)):
+            raise UsageError(f"goal orientation must be 4 finite numbers, got {goal_q.tolist()}")
+        if abs(float(np.linalg.norm(goal_q)) - 1.0) > 1e-6:
+            raise UsageError(f"goal orientation must be a unit quaternion, got {goal_q.tolist()}")
+        if np.any(start < self.chain.lower - 1e-9) or np.any(start > self.chain.upper + 1e-9):
+            raise UsageError(f"start_joints {start.tolist()} are outside the joint limits")
+        if self.checker.in_collision(start):
+            raise UsageError(f"start_joints {start.tolist()} are in collision")
+        start_p, start_q = self.chain.fk(start)
+        stages: dict[str, float] = {}
+        tried: list[str] = []
+
+        def done(path: FloatArray | None, source: Source, how: str) -> PlanResult:
+            seconds = time.perf_counter() - begin
+            if path is not None:
+                self.remember(path[-1])
+            return PlanResult(path, source, how, tried, seconds, stages)
+
+        t0 = time.perf_counter()
+        from robomem.kb import UnknownKeyError
+
+        try:
+            found = self.kb.query(
+                start_p,
+                goal_p,
+                task=task,
+                frame=frame,
+                reference=reference,
+                robot=robot,
+                eps_delta=cfg.eps_delta,
+                limit=cfg.limit,
+            )
+        except UnknownKeyError as exc:  # nothing remembered yet: the fallback plans
+            found = []
+            tried.append(f"memory: {exc}")
+        stages["recall"] = time.perf_counter() - t0
+        prepared: dict[int, tuple[FloatArray, FloatArray, FloatArray | None]] = {}
+
+        def points_of(k: int) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+            """Candidate k's points, orientations and IK forward from the start (None when
+            a point is unreachable), computed when first asked for."""
+            if k not in prepared:
+                motion = adapt(found[k].motion.stereotype, start_p, goal_p)
+                positions = np.asarray(motion.positions)
+                if motion.orientations is None:
+                    raise UsageError(f"motion {found[k].id} has no orientations to follow")
+                quats = blend_orientations(motion.orientations, positions, start_q, goal_q)
+                picked = by_arc_length(positions, cfg.spacing)
+                points, orients = positions[picked], quats[picked]
+                joints, ok = self.chain.solve_path(points, orients, start)
+                fwd = np.array(joints) if np.all(ok) else None
+                if fwd is not None:
+                    fwd[0] = start
+                prepared[k] = (points, orients, fwd)
+            return prepared[k]
+
+        def turn(k: int) -> float:
+            last = found[k].motion.stereotype.orientations
+            if last is None:
+                return math.pi
+            return 2.0 * math.acos(min(1.0, abs(float(np.dot(last[-1], goal_q)))))
+
+        candidates = [(found[k], k) for k in sorted(range(len(found)), key=turn)]
+        forwarded: set[int] = set()
+
+        def first_free(group: Sequence[tuple[Any, int]], postures: list[FloatArray]) -> Any:
+            options = []
+            for item, k in group:
+                options += self._options(
+                    start, item, *points_of(k), postures, forward=k not in forwarded
+                )
+                forwarded.add(k)
+            options.sort(key=lambda o: o[0])
+            for _, item, path, how in options:
+                kept = self._free(path, goal_free=how != "forward")
+                if kept is not None:
+                    tried.append(f"{item.id}: {how}")
+                    return kept
+            return None
+
+        t0 = time.perf_counter()
+        path = first_free(candidates[:1], []) if candidates else None
+        postures = self.goal_postures(goal_p, goal_q, cfg.postures) if path is None else []
+        for at in range(0, len(candidates), cfg.batch) if path is None else ():
+            path = first_free(candidates[at : at + cfg.batch], postures)
+            if path is not None:
+                break
+        if path is None and cfg.extra_postures:
+            more = self.goal_postures(goal_p, goal_q, cfg.postures + cfg.extra_postures)
+            sep = cfg.posture_separation
+            extra = [q for q in more if all(np.linalg.norm(q - f) >= sep for f in postures)]
+            for at in range(0, len(candidates), cfg.batch) if extra else ():
+                path = first_free(candidates[at : at + cfg.batch], extra)
+                if path is not None:
+                    break
+        stages["whole paths"] = time.perf_counter() - t0
+        if path is not None:
+            return done(path, "memory", "whole")
+
+        # Second pass, none is free as a whole: the longest free start and end of each,
+        # joined where they meet.
+        t0 = time.perf_counter()
+        best: tuple[int, FloatArray, FloatArray] | None = None
+        for item, k in candidates:
+            points, orients, _ = points_of(k)
+            n = len(points)
+            fwd_check = self._validate(points, orients, start)
+            joints = fwd_check.joints.copy()
+            joints[0] = start
+            kf = int(np.argmin(fwd_check.reachable)) if not fwd_check.reachable.all() else n
+            if kf == n:
+                kept, covered = thinned(self.checker, joints, cfg.thin_tolerance)
+                if covered == n:
+                    tried.append(f"{item.id}: whole")
+                    stages["repair"] = time.perf_counter() - t0
+                    return done(kept, "memory", "whole")
+                kf = covered
+            q_goal = self.free_goal(goal_p, goal_q, joints[-1] if fwd_check.reachable[-1] else None)
+            back, kb = joints, n
+            if q_goal is not None:
+                bwd = self._validate(points[::-1], orients[::-1], q_goal)
+                back = bwd.joints[::-1].copy()
+                back[-1] = q_goal
+                ok = bwd.reachable
+                kb = n - (int(np.argmin(ok)) if not ok.all() else n)
+                joins = ([0] if kb == 0 else []) + list(range(max(kb, 1), kf))
+                for i in joins:
+                    a = start if i == 0 else joints[i]
+                    if not self.checker.motion_free(a, back[i], include_end=False):
+                        continue
+                    head, got = (
+                        thinned(self.checker, joints[: i + 1], cfg.thin_tolerance)
+                        if i
+                        else (a[None], 1)
+                    )
+                    tail, complete = thinned(self.checker, back[i:], cfg.thin_tolerance)
+                    if got == i + 1 and complete == n - i:
+                        tried.append(f"{item.id}: joined at {i}/{n}")
+                        joined = np.vstack([head, tail[int(i == 0) :]] if i else [a[None], tail])
+                        stages["repair"] = time.perf_counter() - t0
+                        return done(joined, "memory", "joined")
+            tried.append(f"{item.id}: start {kf}/{n}, end {n - kb}/{n}")
+            if kf > 0 and (best is None or kf + n - kb > len(best[1]) + len(best[2])):
+                best = (kf, joints[:kf], back[kb:])
+        stages["repair"] = time.perf_counter() - t0
+
+        # The rest by the fallback: from the end of the longest free start to its free end.
+        t0 = time.perf_counter()
+        prefix = best[1] if best is not None else start[np.newaxis, :]
+        suffix = best[2] if best is not None else np.zeros((0, self.n_joints))
+        source: Source = "memory+planner" if best is not None else "planner"
+        if len(suffix) == 0:
+            q_end = self.free_goal(goal_p, goal_q, self.chain.solve(goal_p, goal_q, prefix[-1]))
+            if q_end is None and self.goal_solver is not None:
+                q_end = self.goal_solver(goal_p, goal_q, seed)
+            if q_end is None:
+                stages["fallback"] = time.perf_counter() - t0
+                return done(None, "none", "no goal IK")
+            suffix = q_end[np.newaxis, :]
+        if self.fallback is None:
+            stages["fallback"] = time.perf_counter() - t0
+            return done(None, "none", "memory falls short and there is no fallback planner")
+        head, _ = thinned(self.checker, prefix, cfg.thin_tolerance)
+        tail_back, _ = thinned(self.checker, suffix[::-1], cfg.thin_tolerance)
+        tail = tail_back[::-1]
+        rest = self.fallback(head[-1], tail[0], seed=seed)
+        stages["fallback"] = time.perf_counter() - t0
+        if rest is None:
+            return done(None, "none", "no plan within the time limit")
+        return done(np.vstack([head, rest[1:-1], tail]), source, "planned")
+
+
+def rrt_connect_fallback(world: Any, checker: Any, *, time_limit: float = 5.0) -> Fallback:
+    """OMPL's RRTConnect in the simulator's world (the ``sim`` extra) as a :class:`Fallback`."""
+    from robomem.sim import plan_rrt_connect
+
+    def plan(q_start: FloatArray, q_goal: FloatArray, *, seed: int) -> FloatArray | None:
+        found = plan_rrt_connect(
+            world, q_start, q_goal, time_limit=time_limit, seed=seed, checker=checker
+        )
+        return None if found is None else np.asarray(found.configurations, dtype=np.float64)
+
+    return plan
