@@ -40,7 +40,9 @@ them (other seed, other workcells, other objects). The output lists every proble
     (a), simplified. Between problems only the objects move; edges of the roadmap
     checked against earlier objects are not checked again by OMPL (the referee below
     catches paths through an object);
-(c) *robomem*: what ``recall`` does, ``MotionKB.query`` (``eps_delta``
+(c) *robomem*: :class:`robomem.plan.MemoryPlanner` (the library's memory planner, whose
+    settings are the constants below; its module docstring says the same in short):
+    what ``recall`` does, ``MotionKB.query`` (``eps_delta``
     ``EPS_DELTA``, ``limit`` ``LIMIT``) from the hand's start to the goal, both in
     ``panda_link0``, then ``adapt`` of each candidate when it is first needed, in the
     order of how far its last orientation is from the goal's: the orientations blended
@@ -101,7 +103,6 @@ scene; ``--training DIR`` keeps the training there and reuses it on the next run
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import math
 import sys
@@ -400,404 +401,52 @@ def run_prm(world: Any, prm: Any, problem: Problem, seed: int) -> Outcome:
     return Outcome(seconds, path.configurations, extra={"milestones": prm.milestones})
 
 
-def blend_orientations(
-    orientations: np.ndarray, positions: np.ndarray, start: np.ndarray, goal: np.ndarray
-) -> np.ndarray:
-    """Orientations turned onto ``start`` at the first point and ``goal`` at the last.
-
-    The rotation taking the first orientation to ``start`` and the one taking the last to
-    ``goal`` are interpolated (slerp) by the path's progress and applied on the left, as
-    :func:`robomem.recall.adapt` blends the translations of the ends.
-    """
-    from robomem.recall import progress
-
-    # numpy quaternion algebra (x, y, z, w): scipy's Rotation and Slerp objects cost a
-    # millisecond a candidate here, a tenth of method (c)'s time on the shelf.
-    rot = np.asarray(orientations, dtype=np.float64)
-    inverse = rot[[0, -1]] * np.array([-1.0, -1.0, -1.0, 1.0])
-    e0, e1 = _qmul(np.vstack([start, goal]), inverse)
-    if float(e0 @ e1) < 0.0:
-        e1 = -e1
-    theta = math.acos(min(1.0, float(e0 @ e1)))
-    s = progress(positions)[:, np.newaxis]
-    if theta < 1e-9:
-        blend = e0 + s * (e1 - e0)
-    else:
-        blend = (np.sin((1.0 - s) * theta) * e0 + np.sin(s * theta) * e1) / math.sin(theta)
-    blend /= np.linalg.norm(blend, axis=1, keepdims=True)
-    out = _qmul(blend, rot)
-    out[-1] = goal
-    return out
-
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise quaternion products ``a b`` of (n, 4) arrays (x, y, z, w)."""
-    ax, ay, az, aw = a.T
-    bx, by, bz, bw = b.T
-    return np.column_stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def by_arc_length(positions: np.ndarray, spacing: float) -> np.ndarray:
-    """Indices of points about ``spacing`` apart along the path, the first and last included."""
-    steps = np.linalg.norm(np.diff(positions, axis=0), axis=1)
-    along = np.concatenate([[0.0], np.cumsum(steps)])
-    total = float(along[-1])
-    if total <= 0.0:
-        return np.array([0, len(positions) - 1])
-    marks = np.linspace(0.0, total, max(2, math.ceil(total / spacing) + 1))
-    picked = np.searchsorted(along, marks, side="left").clip(0, len(positions) - 1)
-    picked[-1] = len(positions) - 1
-    return np.unique(picked)
-
-
-def coarse_to_fine(checker: Any, path: np.ndarray, every: int) -> bool:
-    """Whether the motions between ``path``'s waypoints (the first known free) are free.
-
-    Each motion is cut as :meth:`WorldChecker.motion_free` cuts it; every ``every``-th
-    configuration of every motion (and its end) is checked first, then the others: a
-    path that collides is found at a fraction of the dense checks. The last motion goes
-    first (``path`` runs from the goal back: the straight joint motion out of home,
-    where most paths that collide do), then the others in order.
-    """
-    motions = []
-    for a, b in itertools.pairwise(path):
-        m = max(1, math.ceil(float(np.linalg.norm(b - a)) / checker.step))
-        motions.append((a, b, m))
-    motions = motions[-1:] + motions[:-1]
-    for coarse in (True, False):
-        for a, b, m in motions:
-            for t in range(1, m + 1):
-                if (t % every == 0 or t == m) != coarse:
-                    continue
-                if checker.in_collision(b if t == m else a + (t / m) * (b - a)):
-                    return False
-    return True
-
-
-def thin(path: np.ndarray, tolerance: float) -> list[int]:
-    """Douglas–Peucker in joint space: indices of the waypoints to keep."""
-    keep = {0, len(path) - 1}
-    stack = [(0, len(path) - 1)]
-    while stack:
-        i, j = stack.pop()
-        if j <= i + 1:
-            continue
-        a, b = path[i], path[j]
-        d = b - a
-        length = float(d @ d)
-        seg = path[i + 1 : j] - a
-        if length > 0:
-            t = np.clip(seg @ d / length, 0.0, 1.0)
-            dist = np.linalg.norm(seg - t[:, None] * d, axis=1)
-        else:
-            dist = np.linalg.norm(seg, axis=1)
-        k = int(np.argmax(dist))
-        if dist[k] > tolerance:
-            m = i + 1 + k
-            keep.add(m)
-            stack += [(i, m), (m, j)]
-    return sorted(keep)
-
-
-def thinned(checker: Any, joints: np.ndarray, *, waypoints: bool = False) -> tuple[np.ndarray, int]:
-    """The path with fewer waypoints, its motions checked densely.
-
-    The waypoints are free already (checked by ``validate_path``), or, with
-    ``waypoints``, checked here too (the end of each motion). Each motion of the
-    thinned path is checked between its ends; where one collides, the original waypoints
-    of that stretch are kept and their motions checked instead. Returns the path and how
-    many of the original waypoints it covers free from the start (``len(joints)``: all).
-    """
-    keep = thin(joints, THIN_TOLERANCE)
-    out = [joints[0]]
-    for i, j in itertools.pairwise(keep):
-        if checker.motion_free(joints[i], joints[j], include_end=waypoints):
-            out.append(joints[j])
-            continue
-        for k in range(i + 1, j + 1):
-            if not checker.motion_free(joints[k - 1], joints[k], include_end=waypoints):
-                return np.array(out), k
-            out.append(joints[k])
-    return np.array(out), len(joints)
-
-
 class Robomem:
-    """Method (c): recall, validate from both ends, and plan only what is left."""
+    """Method (c): the library's memory planner (:class:`robomem.plan.MemoryPlanner`),
+    with RRTConnect as its fallback and the simulator's IK as its last goal solver."""
 
     def __init__(self, kb: Any, chain: Any, world: Any, checker: Any) -> None:
+        from robomem.plan.memory import MemoryPlanner, PlannerSettings, rrt_connect_fallback
         from robomem.sim.episode import HOME
 
-        self.kb, self.chain, self.world, self.checker = kb, chain, world, checker
+        self.world = world
         self.home = np.asarray(HOME, dtype=np.float64)
-        self.start_p, self.start_q = chain.fk(self.home)
-        #: the goal configurations of the paths found, each at least 0.3 rad from those
-        #: before it, the latest first: the postures this workcell has let the arm use
-        self.worked: list[np.ndarray] = []
-
-    def free_goal(self, goal_p: np.ndarray, goal_q: np.ndarray, first: np.ndarray | None) -> Any:
-        """A collision-free IK solution of the goal: ``first`` if free, else restarts."""
-        if first is not None and not self.checker.in_collision(first):
-            return first
-        found = self.goal_postures(goal_p, goal_q, 1, remembered=False)
-        return found[0] if found else None
-
-    def goal_postures(
-        self, goal_p: np.ndarray, goal_q: np.ndarray, count: int, *, remembered: bool = True
-    ) -> list[np.ndarray]:
-        """Up to ``count`` distinct collision-free IK solutions of the goal.
-
-        Seeded first (unless not ``remembered``) from the latest ``POSTURES`` postures
-        remembered (goal configurations of earlier paths in this workcell), then from up
-        to ``GOAL_RESTARTS`` random ones.
-        """
-        rng = np.random.default_rng(0)
-        lo, hi = self.chain.lower, self.chain.upper
-        found: list[np.ndarray] = []
-        seeds = list(self.worked[:POSTURES]) if remembered else []
-        for attempt in range(GOAL_RESTARTS + len(seeds)):
-            if len(found) == count:
-                break
-            seed = seeds[attempt] if attempt < len(seeds) else rng.uniform(lo, hi)
-            q = self.chain.solve(goal_p, goal_q, seed, rng_seed=attempt)
-            if q is None or any(np.linalg.norm(q - f) < 0.3 for f in found):
-                continue
-            if not self.checker.in_collision(q):
-                found.append(q)
-        return found
-
-    def options(
-        self,
-        item: Any,
-        points: np.ndarray,
-        orients: np.ndarray,
-        fwd: np.ndarray | None,
-        postures: list[np.ndarray],
-        *,
-        forward: bool = True,
-    ) -> list[tuple[float, Any, np.ndarray, str]]:
-        """The joint paths that follow one candidate's hand path, with their lengths.
-
-        ``fwd``, the IK solution forward from home (None: unreachable), unless not
-        ``forward``; and backward from each goal posture, entered at the point
-        of the path's first half that makes the whole shortest, either by a straight
-        joint motion from home or by one from the forward solution of that point (the
-        second half, the approach, is always followed in the goal's posture).
-        """
-        n = len(points)
-        out = []
-        if fwd is not None:
-            # the forward solution's length from home to each point
-            head = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(fwd, axis=0), axis=1))])
-            if forward:
-                out.append((float(head[-1]), item, fwd, "forward"))
-        for g, q in enumerate(postures):
-            bj, bok = self.chain.solve_path(points[::-1], orients[::-1], q)
-            if not np.all(bok):
-                continue
-            back = np.array(bj)[::-1]
-            back[-1] = q
-            seg = np.linalg.norm(np.diff(back, axis=0), axis=1)
-            rest = np.concatenate([np.cumsum(seg[::-1])[::-1], [0.0]])
-            cost = (np.linalg.norm(back - self.home, axis=1) + rest)[: n // 2 + 1]
-            i = int(np.argmin(cost))
-            path = np.vstack([self.home[np.newaxis, :], back[i:]])
-            out.append((float(cost[i]), item, path, f"posture {g} from {i}/{n}"))
-            if fwd is not None:
-                via = (head + np.linalg.norm(back - fwd, axis=1) + rest)[1 : n // 2 + 1]
-                j = 1 + int(np.argmin(via))
-                path = np.vstack([fwd[: j + 1], back[j:]])
-                out.append((float(via[j - 1]), item, path, f"posture {g} switched at {j}/{n}"))
-        return out
-
-    def free(self, path: np.ndarray, *, goal_free: bool) -> np.ndarray | None:
-        """The path thinned, if it is free; else None.
-
-        The configurations of its last quarter are checked first, from the goal back
-        (the goal's own too unless ``goal_free``): where a grasp approach meets the shelf
-        or the clutter, so that a path that collides costs a few checks. Then the
-        thinned path's motions, coarse to fine (:func:`coarse_to_fine`).
-        """
-        n = len(path)
-        quarter = max(1, (n - 1) // 4)
-        screen = path[n - quarter : n - 1] if goal_free else path[n - quarter :]
-        if any(self.checker.in_collision(q) for q in screen[::-1]):
-            return None
-        kept = path[thin(path, THIN_TOLERANCE)]
-        return kept if coarse_to_fine(self.checker, kept[::-1], COARSE) else None
-
-    def validate(self, points: np.ndarray, orients: np.ndarray, seed: np.ndarray) -> Any:
-        """IK along the points from ``seed``, every configuration collision-checked."""
-        from robomem.kinematics import validate_path
-
-        return validate_path(
-            points,
-            self.chain,
-            orientations=orients,
-            seed=seed,
-            max_unreachable=1.0,
-            collision=self.checker,
+        self.problem: Problem | None = None
+        settings = PlannerSettings(
+            eps_delta=EPS_DELTA,
+            limit=LIMIT,
+            spacing=SPACING,
+            thin_tolerance=THIN_TOLERANCE,
+            goal_restarts=GOAL_RESTARTS,
+            postures=POSTURES,
+            extra_postures=EXTRA,
+            batch=BATCH,
+            coarse=COARSE,
         )
+        self.planner = MemoryPlanner(
+            kb,
+            chain,
+            checker,
+            fallback=rrt_connect_fallback(world, checker, time_limit=TIME_LIMIT),
+            goal_solver=self.goal,
+            settings=settings,
+        )
+
+    def goal(self, position: np.ndarray, orientation: np.ndarray, seed: int) -> Any:
+        """The simulator's IK of the current problem's goal (in the map frame)."""
+        assert self.problem is not None
+        return goal_ik(self.world, self.problem, seed)
 
     def __call__(self, problem: Problem, seed: int) -> Outcome:
-        from robomem.recall import adapt
-        from robomem.sim import plan_rrt_connect
-
+        self.problem = problem
         begin = time.perf_counter()
-        goal_p, goal_q = problem.goal_position, problem.goal_orientation
-        # recall's query, and its adaptation of each candidate when the candidate is first
-        # tried: most problems take the first or second of LIMIT.
-        found = self.kb.query(self.start_p, goal_p, eps_delta=EPS_DELTA, limit=LIMIT, **KEY)
-        # the best partial answer: a free start and a free end (possibly empty)
-        best: tuple[int, np.ndarray, np.ndarray] | None = None
-        tried = []
-        prepared: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray | None]] = {}
-
-        def points_of(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-            """Candidate k's points, orientations and IK forward from home (None when a
-            point is unreachable), computed when first asked for."""
-            if k not in prepared:
-                motion = adapt(found[k].motion.stereotype, self.start_p, goal_p)
-                positions = np.asarray(motion.positions)
-                assert motion.orientations is not None
-                quats = blend_orientations(
-                    np.asarray(motion.orientations), positions, self.start_q, goal_q
-                )
-                picked = by_arc_length(positions, SPACING)
-                points, orients = positions[picked], quats[picked]
-                joints, ok = self.chain.solve_path(points, orients, self.home)
-                fwd = np.array(joints) if np.all(ok) else None
-                if fwd is not None:
-                    fwd[0] = self.home
-                prepared[k] = (points, orients, fwd)
-            return prepared[k]
-
-        # Tried in the order of how far each one's last orientation is from the goal's
-        # (the rotation its adaptation must blend in), ties by the query's rank.
-        def turn(k: int) -> float:
-            last = found[k].motion.stereotype.orientations
-            if last is None:
-                return math.pi
-            return 2.0 * math.acos(min(1.0, abs(float(np.dot(last[-1], goal_q)))))
-
-        candidates = [(found[k], k) for k in sorted(range(len(found)), key=turn)]
-        # First pass, for a joint path free as a whole: the first candidate forward from
-        # home (most problems of the open table and the clutter end there); then, in
-        # batches of BATCH candidates, every joint path that follows one (forward, or
-        # backward from a goal posture), shortest first; then the same with EXTRA more
-        # postures.
-        forwarded: set[int] = set()
-
-        def first_free(group: Sequence[tuple[Any, int]], postures: list[np.ndarray]) -> Any:
-            options = []
-            for item, k in group:
-                options += self.options(item, *points_of(k), postures, forward=k not in forwarded)
-                forwarded.add(k)
-            options.sort(key=lambda o: o[0])
-            for _, item, path, how in options:
-                kept = self.free(path, goal_free=how != "forward")
-                if kept is not None:
-                    tried.append(f"{item.id}: {how}")
-                    return kept
-            return None
-
-        path = first_free(candidates[:1], [])
-        postures = self.goal_postures(goal_p, goal_q, POSTURES) if path is None else []
-        for start in range(0, len(candidates), BATCH) if path is None else ():
-            path = first_free(candidates[start : start + BATCH], postures)
-            if path is not None:
-                break
-        if path is None and EXTRA:
-            more = self.goal_postures(goal_p, goal_q, POSTURES + EXTRA)
-            extra = [q for q in more if all(np.linalg.norm(q - f) >= 0.3 for f in postures)]
-            for start in range(0, len(candidates), BATCH) if extra else ():
-                path = first_free(candidates[start : start + BATCH], extra)
-                if path is not None:
-                    break
-        if path is not None:
-            return self.finish(begin, path, tried, "whole")
-        # Second pass, none is: the longest free start and end of each, joined if they
-        # meet.
-        for item, k in candidates:
-            points, orients, _ = points_of(k)
-            n = len(points)
-            # IK and collisions along the path from home (the first point is the hand at
-            # home, whose solution from home is home).
-            fwd = self.validate(points, orients, self.home)
-            joints = fwd.joints.copy()
-            joints[0] = self.home
-            kf = int(np.argmin(fwd.reachable)) if not fwd.reachable.all() else n
-            if kf == n:
-                path, covered = thinned(self.checker, joints)
-                if covered == n:
-                    tried.append(f"{item.id}: whole")
-                    return self.finish(begin, path, tried, "whole")
-                kf = covered
-            # From the goal back, seeded with a free goal configuration.
-            q_goal = self.free_goal(goal_p, goal_q, joints[-1] if fwd.reachable[-1] else None)
-            back, kb = joints, n
-            if q_goal is not None:
-                bwd = self.validate(points[::-1], orients[::-1], q_goal)
-                back = bwd.joints[::-1].copy()
-                back[-1] = q_goal
-                ok = bwd.reachable
-                kb = n - (int(np.argmin(ok)) if not ok.all() else n)
-                joins = ([0] if kb == 0 else []) + list(range(max(kb, 1), kf))
-                for i in joins:
-                    a = self.home if i == 0 else joints[i]
-                    if not self.checker.motion_free(a, back[i], include_end=False):
-                        continue
-                    head, got = thinned(self.checker, joints[: i + 1]) if i else (a[None], 1)
-                    tail, done = thinned(self.checker, back[i:])
-                    if got == i + 1 and done == n - i:
-                        tried.append(f"{item.id}: joined at {i}/{n}")
-                        path = np.vstack([head, tail[int(i == 0) :]] if i else [a[None], tail])
-                        return self.finish(begin, path, tried, "joined")
-            tried.append(f"{item.id}: start {kf}/{n}, end {n - kb}/{n}")
-            if kf > 0 and (best is None or kf + n - kb > len(best[1]) + len(best[2])):
-                best = (kf, joints[:kf], back[kb:])
-        # The rest by the planner: from the end of the longest free start to its free end.
-        prefix = best[1] if best is not None else self.home[np.newaxis, :]
-        suffix = best[2] if best is not None else np.zeros((0, 7))
-        if len(suffix) == 0:
-            q_end = self.free_goal(goal_p, goal_q, self.chain.solve(goal_p, goal_q, prefix[-1]))
-            if q_end is None:
-                q_end = goal_ik(self.world, problem, seed)
-            if q_end is None:
-                return Outcome(time.perf_counter() - begin, None, "no goal IK", fallback=True)
-            suffix = q_end[np.newaxis, :]
-        # Only the points were checked: keep the stretches whose motions are free too
-        # (from home forward, from the goal backward).
-        head, _ = thinned(self.checker, prefix)
-        tail_back, _ = thinned(self.checker, suffix[::-1])
-        tail = tail_back[::-1]
-        rest = plan_rrt_connect(
-            self.world, head[-1], tail[0], time_limit=TIME_LIMIT, seed=seed, checker=self.checker
+        found = self.planner.plan(
+            self.home, problem.goal_position, problem.goal_orientation, seed=seed, **KEY
         )
-        if rest is None:
-            return Outcome(
-                time.perf_counter() - begin, None, "no plan within the time limit", fallback=True
-            )
-        path = np.vstack([head, rest.configurations[1:-1], tail])
-        return self.finish(begin, path, tried, "planned")
-
-    def finish(self, begin: float, path: np.ndarray, tried: list[str], how: str) -> Outcome:
-        """Stop the clock; remember the path's goal configuration."""
         seconds = time.perf_counter() - begin
-        if not any(np.linalg.norm(path[-1] - w) < 0.3 for w in self.worked):
-            self.worked.insert(0, path[-1])
-        return Outcome(
-            seconds,
-            path,
-            fallback=how == "planned",
-            extra={"how": how, "tried": tried},
-        )
+        extra = {"how": found.how, "tried": found.tried, "source": found.source}
+        note = "" if found.path is not None else found.how
+        return Outcome(seconds, found.path, note, fallback=found.fallback, extra=extra)
 
 
 # --- referee and figures ------------------------------------------------------------------
