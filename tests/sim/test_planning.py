@@ -12,6 +12,7 @@ import pytest
 pytest.importorskip("pybullet")
 pytest.importorskip("ompl")
 
+from robomem.errors import UsageError
 from robomem.sim import (
     HOME_CONFIGURATION,
     JointPath,
@@ -21,6 +22,7 @@ from robomem.sim import (
     cartesian_path,
     make_scene,
     plan_rrt_connect,
+    rrt_connect,
     time_parameterize,
 )
 from robomem.sim.planning import PANDA_MAX_VELOCITY
@@ -86,6 +88,28 @@ def test_rrt_connect_same_seed_same_path(shelf: tuple[World, np.ndarray]) -> Non
 def test_rrt_connect_rejects_colliding_goal(shelf: tuple[World, np.ndarray]) -> None:
     w, _ = shelf
     assert plan_rrt_connect(w, HOME, np.array([0.0, 1.6, 0.0, -0.3, 0.0, 1.5, 0.8])) is None
+
+
+def test_rrt_connect_for_any_checker_is_the_worlds_planner(
+    shelf: tuple[World, np.ndarray],
+) -> None:
+    from robomem.sim import WorldChecker
+
+    w, goal = shelf
+    checker = WorldChecker(w)
+    limits = np.asarray(w.joint_limits)
+    ours = rrt_connect(limits[:, 0], limits[:, 1], checker, HOME, goal, time_limit=5.0, seed=5)
+    theirs = plan_rrt_connect(w, HOME, goal, time_limit=5.0, seed=5, checker=checker)
+    assert ours is not None and theirs is not None
+    np.testing.assert_array_equal(ours, theirs.configurations)
+    assert checker.path_free(ours)
+    # Ends in collision: no path; limits and widths that do not fit: an error.
+    down = np.array([0.0, 1.6, 0.0, -0.3, 0.0, 1.5, 0.8])
+    assert rrt_connect(limits[:, 0], limits[:, 1], checker, HOME, down) is None
+    with pytest.raises(UsageError, match="one value a joint"):
+        rrt_connect(limits[:, 0], limits[:, 1], checker, HOME[:6], goal)
+    with pytest.raises(UsageError, match="lower < upper"):
+        rrt_connect(limits[:, 1], limits[:, 0], checker, HOME, goal)
 
 
 def test_roadmap_planner_reuses_roadmap(shelf: tuple[World, np.ndarray]) -> None:

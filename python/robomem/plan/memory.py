@@ -65,6 +65,7 @@ __all__ = [
     "blend_orientations",
     "by_arc_length",
     "coarse_to_fine",
+    "ompl_fallback",
     "rrt_connect_fallback",
     "thin",
     "thinned",
@@ -722,5 +723,19 @@ def rrt_connect_fallback(world: Any, checker: Any, *, time_limit: float = 5.0) -
             world, q_start, q_goal, time_limit=time_limit, seed=seed, checker=checker
         )
         return None if found is None else np.asarray(found.configurations, dtype=np.float64)
+
+    return plan
+
+
+def ompl_fallback(
+    lower: npt.ArrayLike, upper: npt.ArrayLike, checker: Any, *, time_limit: float = 5.0
+) -> Fallback:
+    """OMPL's RRTConnect for any arm (the ``sim`` extra) as a :class:`Fallback`: within the
+    joint limits ``lower``/``upper`` (e.g. a :class:`~robomem.kinematics.SerialChain`'s),
+    states checked by ``checker`` (e.g. :class:`robomem.plan.scene.SceneChecker`)."""
+    from robomem.sim.planning import rrt_connect
+
+    def plan(q_start: FloatArray, q_goal: FloatArray, *, seed: int) -> FloatArray | None:
+        return rrt_connect(lower, upper, checker, q_start, q_goal, time_limit=time_limit, seed=seed)
 
     return plan

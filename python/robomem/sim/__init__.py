@@ -9,6 +9,7 @@ from robomem.sim.planning import (
     RoadmapPlanner,
     cartesian_path,
     plan_rrt_connect,
+    rrt_connect,
     time_parameterize,
 )
 from robomem.sim.world import (
@@ -45,5 +46,6 @@ __all__ = [
     "make_timeline",
     "plan_rrt_connect",
     "resample_objects",
+    "rrt_connect",
     "time_parameterize",
 ]

@@ -45,6 +45,7 @@ __all__ = [
     "RoadmapPlanner",
     "cartesian_path",
     "plan_rrt_connect",
+    "rrt_connect",
     "time_parameterize",
 ]
 
@@ -94,18 +95,24 @@ def _quiet() -> None:
 
 
 def _space(world: World) -> Any:
-    space = ob.RealVectorStateSpace(7)
-    bounds = ob.RealVectorBounds(7)
-    for i, (lo, hi) in enumerate(world.joint_limits):
+    return _box_space(np.asarray(world.joint_limits, dtype=np.float64))
+
+
+def _box_space(limits: FloatArray) -> Any:
+    """OMPL's real vector space over the joint box ``limits`` (n, 2)."""
+    n = len(limits)
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for i, (lo, hi) in enumerate(limits):
         bounds.setLow(i, float(lo))
         bounds.setHigh(i, float(hi))
     space.setBounds(bounds)
     return space
 
 
-def _validity(checker: WorldChecker) -> Callable[[Any], bool]:
+def _validity(checker: Any, n: int = 7) -> Callable[[Any], bool]:
     def valid(state: Any) -> bool:
-        q = [state[i] for i in range(7)]
+        q = [state[i] for i in range(n)]
         return not checker.in_collision(q)
 
     return valid
@@ -124,14 +131,14 @@ def _checker(
 
 def _state(space: Any, q: FloatArray) -> Any:
     s = space.allocState()
-    for i in range(7):
+    for i in range(len(q)):
         s[i] = float(q[i])
     return s
 
 
-def _path_array(path: Any) -> FloatArray:
+def _path_array(path: Any, dof: int = 7) -> FloatArray:
     n = path.getStateCount()
-    return np.array([[path.getState(i)[j] for j in range(7)] for i in range(n)], dtype=np.float64)
+    return np.array([[path.getState(i)[j] for j in range(dof)] for i in range(n)], dtype=np.float64)
 
 
 def _as_q(q: npt.ArrayLike, what: str) -> FloatArray:
@@ -143,6 +150,78 @@ def _as_q(q: npt.ArrayLike, what: str) -> FloatArray:
 
 def _check_ends(checker: WorldChecker, qs: FloatArray, qg: FloatArray) -> bool:
     return not (checker.in_collision(qs) or checker.in_collision(qg))
+
+
+def _rrt_connect(
+    limits: FloatArray,
+    checker: Any,
+    qs: FloatArray,
+    qg: FloatArray,
+    time_limit: float,
+    seed: int,
+    simplify: bool,
+) -> FloatArray | None:
+    """RRTConnect in the joint box ``limits`` (n, 2), states checked by
+    ``checker.in_collision`` every :data:`VALIDITY_RESOLUTION` of the box: the waypoints,
+    or None without an exact solution in ``time_limit`` s."""
+    _quiet()
+    _set_seed(seed)
+    n = len(limits)
+    space = _box_space(limits)
+    ss = og.SimpleSetup(space)
+    ss.setStateValidityChecker(_validity(checker, n))
+    si = ss.getSpaceInformation()
+    si.setStateValidityCheckingResolution(_VALIDITY_RESOLUTION)
+    ss.setStartAndGoalStates(_state(space, qs), _state(space, qg))
+    ss.setPlanner(og.RRTConnect(si))
+    try:
+        status = ss.solve(float(time_limit))
+        if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION or not ss.haveExactSolutionPath():
+            return None
+        if simplify:
+            ss.simplifySolution()
+        path = _path_array(ss.getSolutionPath(), n)
+    finally:
+        ss.clear()
+        del ss
+    path[0], path[-1] = qs, qg
+    return path
+
+
+def rrt_connect(
+    lower: npt.ArrayLike,
+    upper: npt.ArrayLike,
+    checker: Any,
+    q_start: npt.ArrayLike,
+    q_goal: npt.ArrayLike,
+    *,
+    time_limit: float = 2.0,
+    seed: int = 0,
+    simplify: bool = True,
+) -> FloatArray | None:
+    """OMPL's RRTConnect for any arm: a joint-space path from ``q_start`` to ``q_goal``
+    within the joint limits ``lower``/``upper``, every state free by
+    ``checker.in_collision`` (e.g. :class:`robomem.plan.scene.SceneChecker`), checked every
+    :data:`VALIDITY_RESOLUTION` of the joint box's extent as OMPL does.
+
+    Returns the waypoints (ends included, straight motions between them), or None when
+    an end collides or no exact solution is found in ``time_limit`` s. Deterministic for
+    a ``seed``.
+    """
+    lo = np.asarray(lower, dtype=np.float64).reshape(-1)
+    hi = np.asarray(upper, dtype=np.float64).reshape(-1)
+    qs = np.asarray(q_start, dtype=np.float64).reshape(-1)
+    qg = np.asarray(q_goal, dtype=np.float64).reshape(-1)
+    if not (lo.shape == hi.shape == qs.shape == qg.shape) or lo.size == 0:
+        raise UsageError(
+            f"lower, upper, q_start and q_goal must have one value a joint, got shapes "
+            f"{lo.shape}, {hi.shape}, {qs.shape}, {qg.shape}"
+        )
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
+        raise UsageError("joint limits must be finite with lower < upper")
+    if checker.in_collision(qs) or checker.in_collision(qg):
+        return None
+    return _rrt_connect(np.column_stack([lo, hi]), checker, qs, qg, time_limit, seed, simplify)
 
 
 def plan_rrt_connect(
@@ -189,28 +268,13 @@ def plan_rrt_connect(
     check = _checker(world, fingers, ignore, checker)
     if not _check_ends(check, qs, qg):
         return None
-    _quiet()
     t0 = time.perf_counter()
-    _set_seed(seed)
-    space = _space(world)
-    ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(_validity(check))
-    si = ss.getSpaceInformation()
-    si.setStateValidityCheckingResolution(_VALIDITY_RESOLUTION)
-    ss.setStartAndGoalStates(_state(space, qs), _state(space, qg))
-    ss.setPlanner(og.RRTConnect(si))
-    try:
-        status = ss.solve(float(time_limit))
-        if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION or not ss.haveExactSolutionPath():
-            return None
-        if simplify:
-            ss.simplifySolution()
-        path = _path_array(ss.getSolutionPath())
-    finally:
-        ss.clear()
-        del ss
-    path[0], path[-1] = qs, qg
-    return JointPath(path, time.perf_counter() - t0, "RRTConnect")
+    found = _rrt_connect(
+        np.asarray(world.joint_limits, dtype=np.float64), check, qs, qg, time_limit, seed, simplify
+    )
+    if found is None:
+        return None
+    return JointPath(found, time.perf_counter() - t0, "RRTConnect")
 
 
 class RoadmapPlanner:
