@@ -291,6 +291,10 @@ def test_a_version_1_file_gains_the_posture_memory(
         m.setattr(kb_module, "MIGRATIONS", MIGRATIONS[:1])
         with MotionKB(path) as kb:
             kb.add(motion, task="T", frame="hand", reference="base")
+    # Read-only, it opens as it is (recall needs no postures), the posture memory empty.
+    with MotionKB(path, readonly=True) as kb:
+        assert kb.schema_version == 1 and len(kb) == 1
+        assert kb.postures(robot="panda", workcell="shelf") == []
     with MotionKB(path) as kb:
         assert kb.schema_version == 2 and kb.postures(robot="panda", workcell="shelf") == []
         assert_same_stereotype(kb.get(1).stereotype, motion)

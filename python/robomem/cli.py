@@ -1282,6 +1282,176 @@ def _read_timings(path: Path) -> list[tuple[str, float]]:
     return [(str(k), float(v)) for k, v in data.items()]
 
 
+# --- plan ----------------------------------------------------------------------------------
+
+
+class FallbackChoice(StrEnum):
+    """What plans where memory falls short."""
+
+    rrtconnect = "rrtconnect"
+    none = "none"
+
+
+def _pose_number(text: str) -> float:
+    """One of the numbers of --goal X Y Z QX QY QZ QW."""
+    try:
+        return float(text)
+    except ValueError:
+        if text.startswith("-"):
+            raise typer.BadParameter(
+                f"{text!r} is an option, not a number: give seven numbers, X Y Z QX QY QZ QW"
+            ) from None
+        raise typer.BadParameter(f"{text!r} is not a number (X Y Z QX QY QZ QW)") from None
+
+
+def _joint_values(text: str, option: str) -> list[float]:
+    """The numbers of a quoted, space- or comma-separated list of joint values."""
+    words = text.replace(",", " ").split()
+    try:
+        values = [float(w) for w in words]
+    except ValueError:
+        raise UsageError(
+            f"{option} {text!r}: expected joint values in radians, e.g. '0 -0.78 0'"
+        ) from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise UsageError(f"{option} {text!r}: expected finite joint values in radians")
+    return values
+
+
+def _fixed_joints(items: Sequence[str]) -> dict[str, float]:
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name or not math.isfinite(number):
+            raise UsageError(
+                f"--fixed-joint {item!r}: expected NAME=VALUE, e.g. panda_finger_joint1=0.04"
+            )
+        out[name] = number
+    return out
+
+
+@app.command("plan")
+def plan_command(
+    kb: Annotated[Path, typer.Option("--kb", help="The motion KB (SQLite file).")],
+    urdf: Annotated[Path, typer.Option(help="The robot (URDF with its collision geometry).")],
+    base_link: Annotated[str, typer.Option(help="The chain's base link: the motions' reference.")],
+    tip_link: Annotated[str, typer.Option(help="The chain's tip link: the motions' frame.")],
+    scene: Annotated[
+        Path, typer.Option(help="The obstacles: a JSON scene file in the base link's frame.")
+    ],
+    start_joints: Annotated[
+        str, typer.Option(help="The start configuration: joint values (rad), quoted, base to tip.")
+    ],
+    goal: Annotated[
+        tuple[float, float, float, float, float, float, float],
+        typer.Option(
+            help="The tip's goal pose in the base link: X Y Z QX QY QZ QW.", parser=_pose_number
+        ),
+    ],
+    task: Annotated[str, typer.Option(help="The task kind of the motions to recall.")] = "GRASP",
+    robot: Annotated[str | None, typer.Option(help="Only motions of this robot.")] = None,
+    workcell: Annotated[
+        str | None,
+        typer.Option(
+            help="Keep the posture memory (the goal configurations of plans) in the KB under "
+            "this name; without it, nothing is written."
+        ),
+    ] = None,
+    fallback: Annotated[
+        FallbackChoice, typer.Option(help="What plans where memory falls short (the sim extra).")
+    ] = FallbackChoice.rrtconnect,
+    time_limit: Annotated[
+        float, typer.Option(help="Seconds the fallback planner may take.", min=0)
+    ] = 5.0,
+    fixed_joint: Annotated[
+        list[str] | None,
+        typer.Option(help="A joint off the chain held at a value, NAME=VALUE (repeatable)."),
+    ] = None,
+    padding: Annotated[
+        float, typer.Option(help="Clearance (m) the robot keeps from obstacles.", min=0)
+    ] = 0.0,
+    seed: Annotated[int, typer.Option(help="Seed of the fallback planner.")] = 0,
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object.")] = False,
+) -> None:
+    """Plan a collision-free joint path from START_JOINTS to the GOAL pose from memory.
+
+    The KB's motions of TASK for the tip link in the base link are recalled, adapted and
+    followed by IK, checked against the scene's obstacles and the robot itself; where no
+    remembered motion is free, the fallback planner (OMPL's RRTConnect) plans the rest.
+    Prints where the path came from, what was tried, and the waypoints.
+    """
+
+    def body() -> None:
+        import numpy as np
+
+        from robomem.kb import MotionKB
+        from robomem.kinematics import SerialChain
+        from robomem.plan.memory import MemoryPlanner, ompl_fallback
+        from robomem.plan.scene import SceneChecker
+
+        q0 = _joint_values(start_joints, "--start-joints")
+        chain = SerialChain.from_urdf(urdf, base_link, tip_link)
+        if len(q0) != len(chain.lower):
+            raise UsageError(
+                f"--start-joints gives {len(q0)} values; the chain {base_link} → {tip_link} of "
+                f"{urdf} has {len(chain.lower)} joints"
+            )
+        checker = SceneChecker(
+            urdf, base_link, tip_link, scene, fixed_joints=_fixed_joints(fixed_joint or ()),
+            padding=padding,
+        )  # fmt: skip
+        plan_fallback = None
+        if fallback is FallbackChoice.rrtconnect:
+            try:
+                import ompl  # noqa: F401
+            except ImportError:
+                raise UsageError(
+                    "--fallback rrtconnect needs OMPL: pip install 'robomem[sim]', or give "
+                    "--fallback none"
+                ) from None
+            plan_fallback = ompl_fallback(chain.lower, chain.upper, checker, time_limit=time_limit)
+        with MotionKB(kb, readonly=workcell is None) as motions:
+            planner = MemoryPlanner(
+                motions, chain, checker, fallback=plan_fallback, workcell=workcell,
+                robot=robot or "",
+            )  # fmt: skip
+            found = planner.plan(
+                q0, goal[:3], goal[3:], task=task, frame=tip_link, reference=base_link,
+                robot=robot, seed=seed,
+            )  # fmt: skip
+        path = None if found.path is None else np.asarray(found.path)
+        record = {
+            "source": found.source,
+            "how": found.how,
+            "tried": found.tried,
+            "seconds": found.seconds,
+            "stages": found.stages,
+            "joints": list(checker.joint_names),
+            "path": None if path is None else path.tolist(),
+        }
+        if as_json:
+            _print_json(record)
+        else:
+            _out.print(
+                f"{found.source}: {found.how} in {1e3 * found.seconds:.1f} ms"
+                + (f", {len(path)} waypoints" if path is not None else "")
+            )
+            for line in found.tried:
+                _out.print(f"  tried {line}")
+            if path is not None:
+                _out.print(" ".join(checker.joint_names))
+                for q in path:
+                    _out.print(" ".join(f"{v:.6f}" for v in q))
+        if path is None:
+            raise UsageError(f"no path to the goal: {found.how}")
+
+    _run(body)
+
+
 @app.command("report")
 def report_command(
     episodes: Annotated[Path, typer.Argument(help="The episode store the KB was learned from.")],

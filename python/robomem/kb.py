@@ -50,7 +50,8 @@ Opening a file runs the migrations from its version up to :data:`SCHEMA_VERSION`
 transaction (a new or empty file starts at version 0); a file of a *newer* version, a
 file that is not SQLite, or a SQLite database that is not a motion KB is a
 :class:`~robomem.errors.StoreError` naming it. A read-only KB (``readonly=True``) never
-writes, so it must already be at this version.
+writes, so it must already be at this version, or at an older one that lacks only steps
+not needed for reading (the ``postures`` table of version 2: it reads as empty).
 
 **The query** (:meth:`MotionKB.query`): given a start ``s`` and a goal ``g``, with
 ``Δ = |g − s|``, the *candidates* are the stereotypes under the key whose own
@@ -454,6 +455,9 @@ class Migration:
     version: int
     description: str
     apply: Callable[[sqlite3.Connection], None]
+    #: Whether reading motions needs it: a read-only KB of an older version opens as it
+    #: is when no step it lacks is needed for reading (what they add reads as empty).
+    needed_to_read: bool = True
 
 
 def _schema_2(conn: sqlite3.Connection) -> None:
@@ -472,7 +476,12 @@ def _schema_2(conn: sqlite3.Connection) -> None:
 
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "the motions table, kb_info", _schema_1),
-    Migration(2, "the postures table (the memory planner's posture memory)", _schema_2),
+    Migration(
+        2,
+        "the postures table (the memory planner's posture memory)",
+        _schema_2,
+        needed_to_read=False,
+    ),
 )
 """Every schema step, in order; step ``k`` turns version ``k − 1`` into ``k``. A future
 version appends its step (``ALTER TABLE …``, a new index) and raises
@@ -621,7 +630,10 @@ class MotionKB:
                         f"tables {', '.join(tables)} and no schema version)"
                     )
             if self.readonly:
-                if version < SCHEMA_VERSION:
+                lacking = [m for m in MIGRATIONS if m.version > version]
+                if version < SCHEMA_VERSION and (
+                    version == 0 or any(m.needed_to_read for m in lacking)
+                ):
                     raise self._fail(
                         f"is a motion KB of schema version {version}; open it writable "
                         f"once to upgrade it to version {SCHEMA_VERSION}"
@@ -886,6 +898,8 @@ class MotionKB:
         most ``limit``)."""
         robot = _key_text(robot, "robot", empty=True)
         workcell = _key_text(workcell, "workcell", empty=True)
+        if self.schema_version < 2:  # a read-only KB from before the posture memory
+            return []
         sql = (
             "SELECT n_joints, joints FROM postures WHERE robot = ? AND workcell = ? "
             "ORDER BY id DESC"

@@ -531,7 +531,8 @@ class MemoryPlanner:
         ------
         UsageError
             A start of the wrong width, not finite, outside the joint limits or in
-            collision; a goal pose that is not finite or not a unit quaternion.
+            collision; a goal pose that is not finite or whose quaternion's norm is not
+            within 1e-3 of 1 (it is normalised).
         """
         from robomem.recall import adapt
 
@@ -544,8 +545,13 @@ class MemoryPlanner:
             raise UsageError(f"goal position must be 3 finite numbers, got {goal_p.tolist()}")
         if goal_q.shape != (4,) or not np.all(np.isfinite(goal_q)):
             raise UsageError(f"goal orientation must be 4 finite numbers, got {goal_q.tolist()}")
-        if abs(float(np.linalg.norm(goal_q)) - 1.0) > 1e-6:
-            raise UsageError(f"goal orientation must be a unit quaternion, got {goal_q.tolist()}")
+        norm = float(np.linalg.norm(goal_q))
+        if abs(norm - 1.0) > 1e-3:  # a quaternion typed to 4 decimals is within 1e-3
+            raise UsageError(
+                f"goal orientation must be a unit quaternion (x, y, z, w), got "
+                f"{goal_q.tolist()} of norm {norm:.6g}"
+            )
+        goal_q = goal_q / norm
         if np.any(start < self.chain.lower - 1e-9) or np.any(start > self.chain.upper + 1e-9):
             raise UsageError(f"start_joints {start.tolist()} are outside the joint limits")
         if self.checker.in_collision(start):
