@@ -1375,6 +1375,16 @@ def plan_command(
         float, typer.Option(help="Clearance (m) the robot keeps from obstacles.", min=0)
     ] = 0.0,
     seed: Annotated[int, typer.Option(help="Seed of the fallback planner.")] = 0,
+    remember: Annotated[
+        bool,
+        typer.Option(
+            "--remember", help="Keep the path found as a motion of the KB, recalled next time."
+        ),
+    ] = False,
+    store: Annotated[
+        Path | None,
+        typer.Option(help="With --remember, also write its trajectory into this episode store."),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object.")] = False,
 ) -> None:
     """Plan a collision-free joint path from START_JOINTS to the GOAL pose from memory.
@@ -1414,7 +1424,15 @@ def plan_command(
                     "--fallback none"
                 ) from None
             plan_fallback = ompl_fallback(chain.lower, chain.upper, checker, time_limit=time_limit)
-        with MotionKB(kb, readonly=workcell is None) as motions:
+        if store is not None and not remember:
+            raise UsageError("--store is where --remember writes: give --remember too")
+        writes = workcell is not None or remember
+        sidecars = [kb.with_name(kb.name + end) for end in ("-wal", "-shm", "-journal")]
+        existed = kb.exists()
+        with (
+            _undo_on_failure(*([kb, *sidecars] if writes else [])),
+            MotionKB(kb, readonly=not writes) as motions,
+        ):
             planner = MemoryPlanner(
                 motions, chain, checker, fallback=plan_fallback, workcell=workcell,
                 robot=robot or "",
@@ -1423,6 +1441,12 @@ def plan_command(
                 q0, goal[:3], goal[3:], task=task, frame=tip_link, reference=base_link,
                 robot=robot, seed=seed,
             )  # fmt: skip
+            kept = None
+            if remember and found.path is not None:
+                kept = planner.remember(
+                    found, task=task, frame=tip_link, reference=base_link, robot=robot or "",
+                    store=store,
+                )  # fmt: skip
         path = None if found.path is None else np.asarray(found.path)
         record = {
             "source": found.source,
@@ -1432,6 +1456,7 @@ def plan_command(
             "stages": found.stages,
             "joints": list(checker.joint_names),
             "path": None if path is None else path.tolist(),
+            "remembered": kept,
         }
         if as_json:
             _print_json(record)
@@ -1442,11 +1467,16 @@ def plan_command(
             )
             for line in found.tried:
                 _out.print(f"  tried {line}")
+            if kept is not None:
+                _out.print(f"remembered as motion {kept} of {kb}")
             if path is not None:
                 _out.print(" ".join(checker.joint_names))
                 for q in path:
                     _out.print(" ".join(f"{v:.6f}" for v in q))
         if path is None:
+            if writes and not existed:  # a failed plan leaves no KB of its own behind
+                for leftover in (kb, *sidecars):
+                    leftover.unlink(missing_ok=True)
             raise UsageError(f"no path to the goal: {found.how}")
 
     _run(body)

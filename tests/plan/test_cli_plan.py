@@ -153,3 +153,33 @@ def test_bad_input_is_a_clear_error(kb: Path, empty_scene: Path) -> None:
     missing = run("plan", *common, "--scene", empty_scene.with_name("nope.json"), "--start-joints",
                   HOME, "--goal", *goal)  # fmt: skip
     assert missing.exit_code == 1 and "nope.json" in said(missing.stderr)
+
+
+def test_plan_remembers_what_the_fallback_found(empty_scene: Path, tmp_path: Path) -> None:
+    pytest.importorskip("ompl")
+    from robomem.io.store import read_episodes
+    from robomem.kb import MotionKB
+
+    kb_path = tmp_path / "first-time.sqlite"
+    common = ["--urdf", PANDA, "--base-link", "panda_link0", "--tip-link", "panda_hand"]
+    goal = ["0.45", "0.2", "0.35", "1", "0", "0", "0"]
+    args = ["plan", "--kb", kb_path, *common, "--scene", empty_scene, "--start-joints", HOME]
+    first = run(
+        *args, "--goal", *goal, *FINGERS, "--remember", "--store", tmp_path / "ep", "--json"
+    )
+    assert first.exit_code == 0, first.output
+    answer = json.loads(first.stdout)
+    assert answer["source"] == "planner" and answer["remembered"] == 1
+    assert len(read_episodes(tmp_path / "ep")) == 1
+    again = run(*args, "--goal", *goal, *FINGERS, "--json")
+    assert again.exit_code == 0, again.output
+    assert json.loads(again.stdout)["source"] == "memory"
+    with MotionKB(kb_path, readonly=True) as kb:
+        assert len(kb) == 1
+    lonely = run(*args, "--goal", *goal, *FINGERS, "--store", tmp_path / "x")
+    assert lonely.exit_code == 1 and "give --remember too" in said(lonely.stderr)
+    # A failed plan leaves no KB of its own behind.
+    nowhere = tmp_path / "never.sqlite"
+    bad = ["plan", "--kb", nowhere, *common, "--scene", empty_scene, "--start-joints", HOME]
+    failed = run(*bad, "--goal", "9", "9", "9", "1", "0", "0", "0", *FINGERS, "--remember")
+    assert failed.exit_code == 1 and not nowhere.exists()

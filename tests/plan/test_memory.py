@@ -236,5 +236,38 @@ def test_the_posture_memory_is_kept_in_the_kb_per_workcell(sim: dict[str, Any]) 
     assert [q.tobytes() for q in again.postures] == [q.tobytes() for q in planner.postures]
     assert MemoryPlanner(kb, chain, checker, workcell="shelf 2", robot="panda").postures == []
     # Remembering the same posture again adds nothing.
-    assert not again.remember(planner.postures[0] + 1e-3)
+    assert not again.remember_posture(planner.postures[0] + 1e-3)
     assert len(kb.postures(robot="panda", workcell="open table 1")) == len(stored)
+
+
+def test_a_path_the_fallback_found_is_remembered_and_then_recalled(
+    sim: dict[str, Any], tmp_path: Path
+) -> None:
+    from robomem.io.store import read_episodes
+    from robomem.kb import MotionKB
+    from robomem.plan.memory import PlanResult, rrt_connect_fallback
+    from robomem.sim.episode import HOME
+
+    world, checker, chain = sim["world"], sim["checker"], sim["chain"]
+    st = sim["kb"].get(sim["kb"].list()[-1].id).stereotype
+    goal_p, goal_q = st.positions[-1], st.orientations[-1] / np.linalg.norm(st.orientations[-1])
+    key = {"task": "GRASP", "frame": "panda_hand"}
+    with MotionKB(tmp_path / "new.sqlite") as kb:
+        planner = MemoryPlanner(kb, chain, checker, fallback=rrt_connect_fallback(world, checker))
+        first = planner.plan(HOME, goal_p, goal_q, seed=4, **key)
+        assert first.source == "planner" and first.path is not None
+        new_id = planner.remember(
+            first, **key, reference="panda_link0", store=tmp_path / "episodes"
+        )
+        motion = kb.get(new_id)
+        assert motion.stereotype.member_ids[0].startswith("plan-")
+        # Its hand path is the chain's FK along the joint path: it ends at the goal.
+        assert np.linalg.norm(motion.stereotype.positions[-1] - goal_p) < 1e-3
+        (episode,) = read_episodes(tmp_path / "episodes")
+        assert episode.meta["plan_source"] == "planner"
+        again = planner.plan(HOME, goal_p, goal_q, seed=4, **key)
+        assert again.source == "memory" and again.path is not None
+        assert checker.path_free(again.path)
+        assert again.tried[0].startswith(f"{new_id}: ")
+        with pytest.raises(UsageError, match="nothing to remember"):
+            planner.remember(PlanResult(None, "none", "no goal IK"), **key, reference="x")

@@ -35,7 +35,10 @@ What it does, in order (the method measured as (c) in ``benches/bench_planning.p
    they meet by a free straight motion the joined path is the answer; else the fallback
    plans from the end of the longest free start to the start of its free end.
 5. **Memory grows.** The goal configuration of every path found goes to the front of the
-   posture memory (when it is at least 0.3 rad from those there), for the next plan.
+   posture memory (when it is at least 0.3 rad from those there), for the next plan; and
+   :meth:`MemoryPlanner.remember` turns a path found into a motion of the KB (and an
+   episode of a store): the next problem like it is answered from memory, without
+   relearning the rest (as OMPL's Thunder keeps every solved path).
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
@@ -383,7 +387,7 @@ class MemoryPlanner:
             stored = kb.postures(robot=robot, workcell=workcell)
             self.postures += [q for q in stored if q.shape == (n,)]
 
-    def remember(self, q: FloatArray) -> bool:
+    def remember_posture(self, q: FloatArray) -> bool:
         """Put ``q`` at the front of the posture memory unless one there is within
         ``posture_separation``; stored in the KB when the planner has a workcell. Whether
         it was new."""
@@ -505,6 +509,88 @@ class MemoryPlanner:
             collision=self.checker,
         )
 
+    # -- experience
+
+    def remember(
+        self,
+        result: PlanResult,
+        *,
+        task: str,
+        frame: str,
+        reference: str,
+        robot: str = "",
+        times: npt.ArrayLike | None = None,
+        store: str | Path | None = None,
+        spacing: float = 0.05,
+    ) -> int:
+        """Keep a path found as a motion of the KB (a one-member stereotype, as
+        :func:`robomem.kb.learn` keeps an episode that no cluster takes); its id.
+
+        The tip's path is the chain's FK along the joint path, each straight joint motion
+        cut into steps of at most ``spacing`` rad; its times are ``times`` (one a
+        waypoint, e.g. of the executed trajectory) spread over the steps, or else the
+        joint path's arc length at 1 rad/s. With ``store``, the same trajectory is
+        written into that episode store (``meta``: a ``plan-…`` task id, the task kind,
+        outcome ``"succeeded"``: a planned path, free by the checker; ``source`` of the
+        plan).
+
+        Raises
+        ------
+        UsageError
+            A result without a path; ``times`` not one increasing value a waypoint.
+        StoreError
+            The KB is read-only.
+        """
+        import uuid
+
+        from robomem.average import stereotype
+        from robomem.model import Trajectory
+
+        if result.path is None:
+            raise UsageError(f"nothing to remember: the plan found no path ({result.how})")
+        path = np.asarray(result.path, dtype=np.float64)
+        lengths = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        if times is None:
+            at = np.concatenate([[0.0], np.cumsum(lengths)])
+        else:
+            at = np.asarray(times, dtype=np.float64)
+            if at.shape != (len(path),) or not np.all(np.diff(at) > 0):
+                raise UsageError(
+                    f"times must be {len(path)} increasing values, one a waypoint of the path"
+                )
+        joints, stamps = [path[0]], [float(at[0])]
+        for k, (a, b) in enumerate(itertools.pairwise(path)):
+            steps = max(1, math.ceil(float(lengths[k]) / spacing))
+            for t in range(1, steps + 1):
+                joints.append(a + (t / steps) * (b - a))
+                stamps.append(float(at[k] + (t / steps) * (at[k + 1] - at[k])))
+        poses = [self.chain.fk(q) for q in joints]
+        keep = np.concatenate([[True], np.diff(stamps) > 0])
+        times_out = np.asarray(stamps)[keep]
+        positions = np.array([p for p, _ in poses])[keep]
+        orientations = np.array([o for _, o in poses])[keep]
+        task_id = f"plan-{uuid.uuid4().hex[:12]}"
+        traj = Trajectory(
+            times_out - times_out[0],
+            positions,
+            orientations,
+            frame=frame,
+            reference=reference,
+            meta={
+                "task_id": task_id,
+                "context": task,
+                "outcome": "succeeded",
+                "plan_source": result.source,
+            },
+        )
+        if store is not None:
+            from robomem.io.store import write_episodes
+
+            write_episodes(store, [traj])
+        return self.kb.add(
+            stereotype([traj]), task=task, frame=frame, reference=reference, robot=robot
+        )
+
     # -- planning
 
     def plan(
@@ -563,7 +649,7 @@ class MemoryPlanner:
         def done(path: FloatArray | None, source: Source, how: str) -> PlanResult:
             seconds = time.perf_counter() - begin
             if path is not None:
-                self.remember(path[-1])
+                self.remember_posture(path[-1])
             return PlanResult(path, source, how, tried, seconds, stages)
 
         t0 = time.perf_counter()
