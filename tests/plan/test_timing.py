@@ -220,6 +220,19 @@ def test_rounded_corner_in_an_obstacle_falls_back_to_linear() -> None:
     assert np.any(box.inside(free.positions))
 
 
+def test_only_the_corner_near_an_obstacle_stops() -> None:
+    path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    box = Box([1.0, 0.01], [1.99, 1.0])  # inside the first corner, (2, 0)
+    trajectory = time_parameterize(path, box_limits(), is_free=box, blend=0.3, dt=0.005)
+    assert trajectory.interpolation == "spline"
+    assert not np.any(box.inside(trajectory.positions))
+    gap = np.linalg.norm(trajectory.positions[:, None] - path[None], axis=2).min(axis=0)
+    assert gap[1] < 1e-3  # passes through the first corner (at rest) ...
+    assert gap[2] > 0.02  # ... and rounds the second
+    at_first = int(np.argmin(np.linalg.norm(trajectory.positions - path[1], axis=1)))
+    assert np.linalg.norm(trajectory.velocities[at_first]) < 0.05
+
+
 def test_rounded_corner_away_from_obstacles_is_kept() -> None:
     path = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0]])
     box = Box([3.0, 3.0], [4.0, 4.0])

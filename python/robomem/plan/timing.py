@@ -15,12 +15,13 @@ Executing it as it is means stopping at every waypoint. Three steps make it fast
    parameter, constant acceleration between grid points) and samples it at a fixed
    control rate.
 
-The spline leaves the checked segments near the corners, so it is checked: its samples
-(at most ``resolution`` apart in joint space) must stay within ``max_deviation`` of the
-path's segments, within the joint limits and, when ``is_free`` is given, be free. When
-they are not, the blend is halved (``retries`` times), and then the path is timed segment
-by segment, at rest at every waypoint, exactly on the segments (``interpolation ==
-"linear"``): never a trajectory that cuts a corner unchecked.
+The spline leaves the checked segments near the corners, so it is checked corner by
+corner: its samples (at most ``resolution`` apart in joint space) near each corner must
+stay within ``max_deviation`` of the path's segments, within the joint limits and, when
+``is_free`` is given, be free. Where they are not, that corner's blend is halved
+(``retries`` times), and then the motion stops at that corner: the path is split there
+and each piece is timed from rest to rest, a straight segment exactly on the path. When
+every corner is a stop, ``interpolation == "linear"``: never a corner cut unchecked.
 
 Why TOPP-RA and not ruckig: ruckig's open-source version times a motion between two
 states (intermediate waypoints are in its commercial version or its cloud service only),
@@ -40,6 +41,7 @@ acceleration, not jerk: :attr:`JointLimits.jerk` is kept for tools that do.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import warnings
@@ -350,8 +352,9 @@ def shortcut(
     between them if every configuration on it, at most ``resolution`` apart and both
     ends included, is free. The path only ever gets shorter, keeps its ends, and every
     new segment was checked (each of its points is within ``resolution / 2`` of a free
-    configuration); the kept parts are the input's (assumed checked). Waypoints in a
-    straight line are merged at the end.
+    configuration); the kept parts are the input's (assumed checked). Then, from the start,
+    each waypoint whose neighbours are joined by a free straight segment (checked alike)
+    is removed, and waypoints in a straight line are merged.
 
     Parameters
     ----------
@@ -410,6 +413,15 @@ def shortcut(
         if not is_free(candidates):
             continue
         qs = _distinct(np.concatenate([qs[: i + 1], a[None], b[None], qs[j + 1 :]]))
+    # Each shortcut adds two corners; a waypoint whose neighbours see each other goes.
+    k = 1
+    while k < len(qs) - 1:
+        candidates = np.concatenate([qs[k - 1][None], _segment(qs[k - 1], qs[k + 1], step)])
+        checks += len(candidates)
+        if is_free(candidates):
+            qs = np.delete(qs, k, axis=0)
+        else:
+            k += 1
     return Shortcut(_merge_collinear(qs), checks)
 
 
@@ -451,8 +463,8 @@ class JointTrajectory:
     positions, velocities, accelerations : ndarray of shape (m, n_joints)
         rad, rad/s, rad/s² at those times; the first and last velocities are zero.
     interpolation : {"spline", "linear"}
-        ``"spline"``: the corners were rounded (and the rounding checked);
-        ``"linear"``: along the segments, at rest at every waypoint.
+        ``"spline"``: some corners were rounded (and the rounding checked), the motion
+        stops at the others; ``"linear"``: along the segments, at rest at every waypoint.
     deviation : float
         The largest distance (rad, Euclidean) of the trajectory from the input path's
         segments, over samples at most ``resolution`` apart; 0 for ``"linear"``.
@@ -540,8 +552,8 @@ def _toppra(toppra: Any, path: Any, s: FloatArray, limits: JointLimits, grid: in
     return trajectory
 
 
-def _blend_knots(qs: FloatArray, blend: float, spacing: float) -> FloatArray:
-    """Points along the segments, ``blend`` before and after each corner, corners left out.
+def _blend_knots(qs: FloatArray, blend: FloatArray, spacing: float) -> FloatArray:
+    """Points along the segments, ``blend[k]`` before and after corner ``k``, corners out.
 
     The radius at a corner is at most 0.4 of either segment's length; along a segment the
     points are at most ``spacing`` apart, so the spline is straight away from the corners.
@@ -550,7 +562,7 @@ def _blend_knots(qs: FloatArray, blend: float, spacing: float) -> FloatArray:
     n = len(qs)
     radius = np.zeros(n)
     for k in range(1, n - 1):
-        radius[k] = min(blend, 0.4 * lengths[k - 1], 0.4 * lengths[k])
+        radius[k] = min(blend[k], 0.4 * lengths[k - 1], 0.4 * lengths[k])
     points = [qs[0]]
     for k in range(n - 1):
         a, b, length = qs[k], qs[k + 1], lengths[k]
@@ -563,6 +575,15 @@ def _blend_knots(qs: FloatArray, blend: float, spacing: float) -> FloatArray:
         )
     points.append(qs[-1])
     return _distinct(np.array(points))
+
+
+def _spline(
+    toppra: Any, qs: FloatArray, blend: FloatArray, spacing: float
+) -> tuple[Any, FloatArray]:
+    """The cubic spline path through the knots of :func:`_blend_knots`, and its length."""
+    knots = _blend_knots(qs, blend, spacing)
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))]
+    return toppra.SplineInterpolator(s, knots, bc_type="natural"), s
 
 
 def _within(limits: JointLimits, qd: FloatArray, qdd: FloatArray, tolerance: float) -> bool:
@@ -604,17 +625,17 @@ def time_parameterize(
     A cubic spline (natural ends, chord-length parameter) through points on the path's
     segments, ``blend`` before and after each corner, is timed with TOPP-RA under the
     velocity and acceleration limits, starting and ending at rest, and sampled every
-    ``dt``. The spline is accepted when its samples, at most ``resolution`` apart, are
-    within ``max_deviation`` of the path's segments, within the position limits, and free
-    (``is_free``, when given). Otherwise the blend is halved, up to ``retries`` times;
-    then each segment is timed on its own, at rest at the waypoints (``"linear"``), which
-    stays on the segments exactly.
+    ``dt``. A corner's rounding is accepted when the spline's samples nearest to it (at
+    most ``resolution`` apart) are within ``max_deviation`` of the path's segments, within
+    the position limits, and free (``is_free``, when given). Otherwise that corner's blend
+    is halved, up to ``retries`` times; then the motion stops at that corner (the pieces
+    between stops are timed from rest to rest, a straight piece exactly on its segment).
 
     Between TOPP-RA's grid points the acceleration of the path parameter is constant, so
     on a curve the joint velocities and accelerations can exceed the limits slightly
     between them. The samples are checked: when one exceeds ``1 + limit_tolerance``
-    times a limit, the grid is refined (2×, then 4×), and then the next blend is tried.
-    On the straight segments of ``"linear"`` the joints' accelerations are the path
+    times a limit, the grid is refined (2×, then 4×), and then the piece is split at
+    every corner. On a straight segment the joints' accelerations are the path
     parameter's scaled, so the limits hold up to rounding.
 
     Parameters
@@ -636,7 +657,7 @@ def time_parameterize(
     resolution : float
         Joint-space spacing (rad) of the samples checked for deviation and collisions.
     retries : int
-        How many times the blend is halved before falling back to ``"linear"``.
+        How many times a corner's blend is halved before the motion stops there.
     spacing : float
         Largest distance (rad) between the spline's points along a segment.
     gridpoints : int
@@ -677,57 +698,105 @@ def time_parameterize(
         return JointTrajectory(np.zeros(1), qs.copy(), zero, zero.copy())
     toppra = _import_toppra()
     checks = 0
-    radius = blend
-    for _ in range(retries + 1 if len(qs) > 2 and blend > 0 else 0):
-        knots = _blend_knots(qs, radius, spacing)
-        s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))]
-        path_ = toppra.SplineInterpolator(s, knots, bc_type="natural")
-        # The geometric path at most `resolution` apart (its speed |dq/ds| is about 1).
-        dense = np.asarray(path_(np.linspace(0.0, s[-1], math.ceil(s[-1] / (0.5 * step)) + 1)))
-        deviation = float(np.max(_distance_to_path(dense, qs)))
-        inside = bool(np.all((dense >= limits.lower) & (dense <= limits.upper)))
-        radius /= 2
-        if deviation > tolerance or not inside:
-            continue
-        if is_free is not None:
-            checks += len(dense)
-            if not is_free(dense):
+    n = len(qs)
+    radii = np.full(n, blend)
+    stops = {0, n - 1} | (set(range(1, n - 1)) if blend == 0 else set())
+    for attempt in range(retries + 1):
+        failed: set[int] = set()
+        for piece in _pieces(qs, stops):
+            if len(piece) < 3:
                 continue
-        for refine in (1, 2, 4):
-            trajectory = _toppra(toppra, path_, s, limits, gridpoints * refine)
-            times, q, qd, qdd = _sample(trajectory, dt)
-            if _within(limits, qd, qdd, limit_tolerance):
-                q[0], q[-1] = qs[0], qs[-1]
-                return JointTrajectory(times, q, qd, qdd, "spline", deviation, checks)
-    return _linear(toppra, qs, limits, dt, gridpoints, checks)
+            path_, s = _spline(toppra, qs[piece], radii[piece], spacing)
+            # The geometric path at most `resolution` apart (its speed |dq/ds| is about 1).
+            dense = np.asarray(path_(np.linspace(0.0, s[-1], math.ceil(s[-1] / (0.5 * step)) + 1)))
+            # Each sample belongs to the corner nearest to it: a corner fails alone.
+            corners = np.array(piece[1:-1])
+            owner = corners[
+                np.argmin(np.linalg.norm(dense[:, None, :] - qs[corners][None], axis=2), axis=1)
+            ]
+            near = _distance_to_path(dense, qs[piece])
+            bad = (near > tolerance) | np.any((dense < limits.lower) | (dense > limits.upper), 1)
+            for corner in corners:
+                mine = owner == corner
+                if bad[mine].any():
+                    failed.add(int(corner))
+                elif is_free is not None:
+                    checks += int(mine.sum())
+                    if not is_free(dense[mine]):
+                        failed.add(int(corner))
+        if not failed:
+            break
+        for corner in failed:
+            radii[corner] /= 2
+            if attempt == retries:
+                stops.add(corner)
+    return _timed(
+        toppra, qs, stops, radii, limits, dt, spacing, gridpoints, limit_tolerance, step, checks
+    )
 
 
-def _linear(
-    toppra: Any, qs: FloatArray, limits: JointLimits, dt: float, grid: int, checks: int
+def _pieces(qs: FloatArray, stops: set[int]) -> list[list[int]]:
+    """The waypoints' indices split at the stops (each stop ends one piece, starts the next)."""
+    ends = sorted(stops)
+    return [list(range(a, b + 1)) for a, b in itertools.pairwise(ends)]
+
+
+def _timed(
+    toppra: Any,
+    qs: FloatArray,
+    stops: set[int],
+    radii: FloatArray,
+    limits: JointLimits,
+    dt: float,
+    spacing: float,
+    grid: int,
+    limit_tolerance: float,
+    step: float,
+    checks: int,
 ) -> JointTrajectory:
-    """Each segment timed on its own, from rest to rest, sampled every ``dt`` overall."""
-    pieces = []
-    for k in range(len(qs) - 1):
-        length = float(np.linalg.norm(qs[k + 1] - qs[k]))
-        s = np.array([0.0, length])
-        line = toppra.SplineInterpolator(s, qs[k : k + 2], bc_type="natural")
-        pieces.append(_toppra(toppra, line, s, limits, grid))
-    starts = np.r_[0.0, np.cumsum([float(p.duration) for p in pieces])]
+    """Each piece between two stops timed from rest to rest, all sampled every ``dt``.
+
+    A rounded piece whose samples exceed the limits by more than ``limit_tolerance``
+    after refining the grid is split at every corner (straight segments: exact).
+    """
+    timed: list[Any] = []
+    pieces = _pieces(qs, stops)
+    while pieces:
+        piece = pieces.pop(0)
+        if len(piece) == 2:
+            s = np.array([0.0, float(np.linalg.norm(qs[piece[1]] - qs[piece[0]]))])
+            line = toppra.SplineInterpolator(s, qs[piece], bc_type="natural")
+            timed.append(_toppra(toppra, line, s, limits, grid))
+            continue
+        path_, s = _spline(toppra, qs[piece], radii[piece], spacing)
+        for refine in (1, 2, 4):
+            trajectory = _toppra(toppra, path_, s, limits, grid * refine)
+            _, _, qd, qdd = _sample(trajectory, dt)
+            if _within(limits, qd, qdd, limit_tolerance):
+                timed.append(trajectory)
+                break
+        else:
+            pieces[:0] = [[a, b] for a, b in itertools.pairwise(piece)]
+    starts = np.r_[0.0, np.cumsum([float(p.duration) for p in timed])]
     total = float(starts[-1])
     times = np.arange(math.floor(total / dt + 1e-9) + 1, dtype=np.float64) * dt
     if total - times[-1] > 1e-9:
         times = np.append(times, total)
-    which = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(pieces) - 1)
-    n = qs.shape[1]
-    q, qd, qdd = (np.empty((len(times), n)) for _ in range(3))
-    for k, piece in enumerate(pieces):
+    which = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(timed) - 1)
+    q, qd, qdd = (np.empty((len(times), qs.shape[1])) for _ in range(3))
+    for k, piece_trajectory in enumerate(timed):
         rows = np.flatnonzero(which == k)
         if rows.size == 0:
             continue
-        local = np.clip(times[rows] - starts[k], 0.0, float(piece.duration))
-        q[rows] = piece(local)
-        qd[rows] = piece(local, 1)
-        qdd[rows] = piece(local, 2)
+        local = np.clip(times[rows] - starts[k], 0.0, float(piece_trajectory.duration))
+        q[rows] = piece_trajectory(local)
+        qd[rows] = piece_trajectory(local, 1)
+        qdd[rows] = piece_trajectory(local, 2)
     q[0], q[-1] = qs[0], qs[-1]
     qd[0] = qd[-1] = 0.0
-    return JointTrajectory(times, q, qd, qdd, "linear", 0.0, checks)
+    rounded = len(timed) < len(qs) - 1
+    deviation = 0.0
+    if rounded:
+        dense = densify(q, 0.5 * step)
+        deviation = float(np.max(_distance_to_path(dense, qs)))
+    return JointTrajectory(times, q, qd, qdd, "spline" if rounded else "linear", deviation, checks)
