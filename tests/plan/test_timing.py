@@ -15,6 +15,7 @@ from robomem.plan.timing import (
     JointLimits,
     densify,
     is_free_from,
+    post_process,
     shortcut,
     time_parameterize,
 )
@@ -372,3 +373,32 @@ def test_densify() -> None:
     assert np.max(np.linalg.norm(np.diff(dense, axis=0), axis=1)) <= 0.3
     assert len(dense) == 1 + 4 + 2
     assert PANDA_ACCELERATION[1] == 7.5
+
+
+def test_post_process_shortens_and_never_collides() -> None:
+    box = Box([2.0, -0.5], [3.0, 0.5])
+    path = ZIGZAG_OVER_BOX
+    baseline = time_parameterize(path, box_limits(), blend=0.0)
+    trajectory = post_process(path, box_limits(), box, seed=1, resolution=0.01)
+    assert trajectory.checks == box.asked > 0
+    assert trajectory.duration < baseline.duration
+    assert box(densify(trajectory.positions, 0.01))
+
+
+def test_post_process_falls_back_to_the_input_when_the_result_collides() -> None:
+    # A checker that passes everything the first time it is asked, then fails everything
+    # off the input's segments: the final check catches what the first ones let through.
+    path = ZIGZAG_OVER_BOX
+    calls = []
+
+    def is_free(configurations: np.ndarray) -> bool:
+        calls.append(len(configurations))
+        near = np.min(
+            [np.linalg.norm(configurations - q, axis=1) for q in densify(path, 0.001)], axis=0
+        )
+        return bool(len(calls) == 1 or np.all(near < 1e-3))
+
+    trajectory = post_process(path, box_limits(), is_free, attempts=1, resolution=0.05)
+    assert trajectory.interpolation == "linear"
+    expected = time_parameterize(path, box_limits(), blend=0.0)
+    np.testing.assert_allclose(trajectory.positions, expected.positions)

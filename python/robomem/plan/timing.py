@@ -23,6 +23,10 @@ stay within ``max_deviation`` of the path's segments, within the joint limits an
 and each piece is timed from rest to rest, a straight segment exactly on the path. When
 every corner is a stop, ``interpolation == "linear"``: never a corner cut unchecked.
 
+:func:`post_process` does all three and checks the result whole: a shortcut or a rounded
+corner that passed its own discrete checks can still graze an obstacle between them, and
+then the planned path itself is timed, at rest at every waypoint.
+
 Why TOPP-RA and not ruckig: ruckig's open-source version times a motion between two
 states (intermediate waypoints are in its commercial version or its cloud service only),
 and without waypoints it does not follow the path: a collision-checked path can only be
@@ -41,6 +45,7 @@ acceleration, not jerk: :attr:`JointLimits.jerk` is kept for tools that do.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import re
@@ -65,6 +70,7 @@ __all__ = [
     "Shortcut",
     "densify",
     "is_free_from",
+    "post_process",
     "shortcut",
     "time_parameterize",
 ]
@@ -800,3 +806,53 @@ def _timed(
         dense = densify(q, 0.5 * step)
         deviation = float(np.max(_distance_to_path(dense, qs)))
     return JointTrajectory(times, q, qd, qdd, "spline" if rounded else "linear", deviation, checks)
+
+
+def post_process(
+    path: npt.ArrayLike,
+    limits: JointLimits,
+    is_free: IsFree,
+    *,
+    seed: int | None = 0,
+    attempts: int = 50,
+    resolution: float = 0.05,
+    dt: float = 0.02,
+    blend: float = 0.15,
+) -> JointTrajectory:
+    """:func:`shortcut`, then :func:`time_parameterize`, then the result checked whole.
+
+    The trajectory's samples, joined by straight motions checked at most ``resolution``
+    apart, must be free; when they are not (a shortcut or a rounded corner that passed its
+    own discrete checks grazes an obstacle between them), the input path itself is timed
+    at rest at every waypoint, on its own (assumed checked) segments.
+
+    Parameters
+    ----------
+    path : array_like of shape (n_waypoints, limits.dof)
+        A planner's path, waypoints joined by collision-checked straight segments.
+    limits : JointLimits
+    is_free : IsFree
+    seed, attempts
+        Of :func:`shortcut`.
+    resolution : float
+        Of the final check (rad); the shortcuts and the rounded corners are checked at
+        half of it, so that a motion that grazes an obstacle between their checks is
+        seldom what the final check finds.
+    dt, blend
+        Of :func:`time_parameterize`.
+
+    Returns
+    -------
+    JointTrajectory
+        Its ``checks`` count every configuration given to ``is_free``.
+    """
+    fine = resolution / 2
+    short = shortcut(path, is_free, seed=seed, attempts=attempts, resolution=fine)
+    trajectory = time_parameterize(
+        short.path, limits, is_free=is_free, dt=dt, blend=blend, resolution=fine
+    )
+    dense = densify(trajectory.positions, resolution)
+    checks = short.checks + trajectory.checks + len(dense)
+    if not is_free(dense):
+        trajectory = time_parameterize(path, limits, dt=dt, blend=0.0)
+    return dataclasses.replace(trajectory, checks=checks)
