@@ -1375,6 +1375,20 @@ def plan_command(
         float, typer.Option(help="Clearance (m) the robot keeps from obstacles.", min=0)
     ] = 0.0,
     seed: Annotated[int, typer.Option(help="Seed of the fallback planner.")] = 0,
+    timing: Annotated[
+        bool,
+        typer.Option(
+            help="Shortcut, smooth and time the path (TOPP-RA, the URDF's velocity limits)."
+        ),
+    ] = True,
+    max_acceleration: Annotated[
+        float | None,
+        typer.Option(
+            help="Joint acceleration limit (rad/s², every joint); the Panda's default is its "
+            "datasheet's, other robots need it for --timing.",
+            min=0,
+        ),
+    ] = None,
     remember: Annotated[
         bool,
         typer.Option(
@@ -1402,6 +1416,7 @@ def plan_command(
         from robomem.kinematics import SerialChain
         from robomem.plan.memory import MemoryPlanner, ompl_fallback
         from robomem.plan.scene import SceneChecker
+        from robomem.plan.timing import JointLimits
 
         q0 = _joint_values(start_joints, "--start-joints")
         chain = SerialChain.from_urdf(urdf, base_link, tip_link)
@@ -1424,6 +1439,11 @@ def plan_command(
                     "--fallback none"
                 ) from None
             plan_fallback = ompl_fallback(chain.lower, chain.upper, checker, time_limit=time_limit)
+        limits = (
+            JointLimits.from_urdf(urdf, base_link, tip_link, acceleration=max_acceleration)
+            if timing
+            else None
+        )
         if store is not None and not remember:
             raise UsageError("--store is where --remember writes: give --remember too")
         writes = workcell is not None or remember
@@ -1435,7 +1455,7 @@ def plan_command(
         ):
             planner = MemoryPlanner(
                 motions, chain, checker, fallback=plan_fallback, workcell=workcell,
-                robot=robot or "",
+                robot=robot or "", limits=limits,
             )  # fmt: skip
             found = planner.plan(
                 q0, goal[:3], goal[3:], task=task, frame=tip_link, reference=base_link,
@@ -1456,17 +1476,35 @@ def plan_command(
             "stages": found.stages,
             "joints": list(checker.joint_names),
             "path": None if path is None else path.tolist(),
+            "trajectory": None
+            if found.trajectory is None
+            else {
+                "times": found.trajectory.times.tolist(),
+                "positions": found.trajectory.positions.tolist(),
+                "velocities": found.trajectory.velocities.tolist(),
+                "accelerations": found.trajectory.accelerations.tolist(),
+                "duration": found.trajectory.duration,
+                "interpolation": found.trajectory.interpolation,
+            },
             "remembered": kept,
         }
         if as_json:
             _print_json(record)
         else:
+            post = found.stages.get("post-process", 0.0)
             _out.print(
-                f"{found.source}: {found.how} in {1e3 * found.seconds:.1f} ms"
+                f"{found.source}: {found.how}, planned in {1e3 * (found.seconds - post):.1f} ms"
                 + (f", {len(path)} waypoints" if path is not None else "")
+                + (f"; post-processed in {1e3 * post:.0f} ms" if post else "")
             )
             for line in found.tried:
                 _out.print(f"  tried {line}")
+            if found.trajectory is not None:
+                tr = found.trajectory
+                _out.print(
+                    f"trajectory: {len(tr.times)} samples every {tr.dt:g} s, {tr.duration:.2f} s "
+                    f"to execute ({tr.interpolation}); --json gives it"
+                )
             if kept is not None:
                 _out.print(f"remembered as motion {kept} of {kb}")
             if path is not None:

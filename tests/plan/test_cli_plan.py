@@ -62,6 +62,15 @@ def goals(kb: Path) -> list[list[float]]:
     return out
 
 
+def velocity_limits() -> np.ndarray:
+    import xml.etree.ElementTree as ET
+
+    joints = {j.get("name"): j for j in ET.parse(PANDA).getroot().iter("joint")}
+    return np.array(
+        [float(joints[f"panda_joint{k}"].find("limit").get("velocity")) for k in range(1, 8)]
+    )
+
+
 def hand_pose(q: Any) -> tuple[np.ndarray, np.ndarray]:
     """panda_hand in panda_link0 by pybullet's own FK (the planner's IK is the Rust chain)."""
     import pybullet as pb
@@ -103,6 +112,13 @@ def test_plan_from_memory_reaches_the_goal(kb: Path, empty_scene: Path) -> None:
         p, q = hand_pose(path[-1])
         assert np.linalg.norm(p - goal[:3]) < 1e-3
         assert 2 * math.acos(min(1.0, abs(float(q @ goal[3:])))) < 1e-2
+        # The timed trajectory: from the start to the path's end, within the URDF's
+        # velocity limits (read here with the standard library's XML parser).
+        tr = answer["trajectory"]
+        times, positions = np.array(tr["times"]), np.array(tr["positions"])
+        assert np.all(np.diff(times) > 0) and tr["duration"] == pytest.approx(times[-1])
+        assert np.allclose(positions[0], path[0]) and np.allclose(positions[-1], path[-1])
+        assert np.all(np.abs(np.array(tr["velocities"])) <= 1.02 * velocity_limits())
         reached += 1
     assert reached >= 1
 

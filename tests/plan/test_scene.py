@@ -377,7 +377,7 @@ def test_self_collision(world: Any) -> None:
         assert c.self_pairs == frozenset()
 
 
-def test_bad_configurations_and_arguments() -> None:
+def test_bad_configurations_and_arguments(tmp_path: Path) -> None:
     with _checker(Scene(())) as c:
         with pytest.raises(UsageError, match=r"has shape \(7,\), got \(6,\)"):
             c.in_collision(HOME[:6])
@@ -406,5 +406,9 @@ def test_bad_configurations_and_arguments() -> None:
         SceneChecker(URDF, "panda_link0", "wrist", Scene(()), mesh_dirs=[MESHES])
     with pytest.raises(UsageError, match="not below"):
         SceneChecker(URDF, "panda_hand", "panda_link3", Scene(()), mesh_dirs=[MESHES])
+    alone = tmp_path / "panda.urdf"  # the URDF without the meshes shipped beside it
+    alone.write_bytes(URDF.read_bytes())
     with pytest.raises(SourceNotFoundError, match="no collision mesh 'package://meshes/coll"):
-        SceneChecker(URDF, "panda_link0", "panda_hand", Scene(()))
+        SceneChecker(alone, "panda_link0", "panda_hand", Scene(()))
+    # Beside it, the shipped collision meshes are found without mesh_dirs.
+    SceneChecker(URDF, "panda_link0", "panda_hand", Scene(())).close()

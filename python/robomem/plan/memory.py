@@ -59,6 +59,7 @@ from robomem.errors import UsageError
 if TYPE_CHECKING:
     from robomem.kb import MotionKB
     from robomem.kinematics import SerialChain
+    from robomem.plan.timing import JointLimits, JointTrajectory
 
 __all__ = [
     "CollisionChecker",
@@ -168,7 +169,11 @@ class PlanResult:
     seconds : float
         Planning time.
     stages : dict of str to float
-        Seconds by stage (recall, IK and checks, fallback).
+        Seconds by stage (recall, IK and checks, fallback, post-processing).
+    trajectory : JointTrajectory or None
+        With the planner's ``limits``: the path shortcut, smoothed and timed
+        (:func:`robomem.plan.timing.post_process`): times, positions, velocities,
+        accelerations. None without limits or without a path.
     """
 
     path: FloatArray | None
@@ -177,6 +182,7 @@ class PlanResult:
     tried: list[str] = field(default_factory=list)
     seconds: float = 0.0
     stages: dict[str, float] = field(default_factory=dict)
+    trajectory: JointTrajectory | None = None
 
     @property
     def fallback(self) -> bool:
@@ -358,6 +364,11 @@ class MemoryPlanner:
         memory only). Without it the memory lives as long as the planner.
     robot : str
         The robot key of the stored posture memory.
+    limits : JointLimits, optional
+        With them, every path found is post-processed into a time-parameterised
+        trajectory (:attr:`PlanResult.trajectory`; shortcut and smoothed, its samples
+        checked, timed by TOPP-RA; ``post_process_attempts`` shortcut attempts), timed as
+        part of the plan.
     """
 
     def __init__(
@@ -372,6 +383,8 @@ class MemoryPlanner:
         postures: Sequence[npt.ArrayLike] = (),
         workcell: str | None = None,
         robot: str = "",
+        limits: JointLimits | None = None,
+        post_process_attempts: int = 50,
     ) -> None:
         self.kb, self.chain, self.checker = kb, chain, checker
         self.fallback = fallback
@@ -383,6 +396,7 @@ class MemoryPlanner:
         #: ``posture_separation`` from those before it, the latest first.
         self.postures: list[FloatArray] = [self._joints(q, "posture") for q in postures]
         self.workcell, self.robot = workcell, robot
+        self.limits, self.post_process_attempts = limits, post_process_attempts
         if workcell is not None:
             stored = kb.postures(robot=robot, workcell=workcell)
             self.postures += [q for q in stored if q.shape == (n,)]
@@ -526,13 +540,13 @@ class MemoryPlanner:
         """Keep a path found as a motion of the KB (a one-member stereotype, as
         :func:`robomem.kb.learn` keeps an episode that no cluster takes); its id.
 
-        The tip's path is the chain's FK along the joint path, each straight joint motion
-        cut into steps of at most ``spacing`` rad; its times are ``times`` (one a
-        waypoint, e.g. of the executed trajectory) spread over the steps, or else the
-        joint path's arc length at 1 rad/s. With ``store``, the same trajectory is
-        written into that episode store (``meta``: a ``plan-…`` task id, the task kind,
-        outcome ``"succeeded"``: a planned path, free by the checker; ``source`` of the
-        plan).
+        The tip's path is the chain's FK along the joint path (the timed trajectory's
+        samples when the plan has one), each straight joint motion cut into steps of at
+        most ``spacing`` rad; its times are the trajectory's, or ``times`` (one a
+        waypoint) spread over the steps, or else the joint path's arc length at 1 rad/s.
+        With ``store``, the same trajectory is written into that episode store
+        (``meta``: a ``plan-…`` task id, the task kind, outcome ``"succeeded"`` (a
+        planned path, free by the checker), and the plan's source).
 
         Raises
         ------
@@ -549,6 +563,10 @@ class MemoryPlanner:
         if result.path is None:
             raise UsageError(f"nothing to remember: the plan found no path ({result.how})")
         path = np.asarray(result.path, dtype=np.float64)
+        if result.trajectory is not None and times is None:
+            # The motion as it is executed: the timed trajectory's samples.
+            path = np.asarray(result.trajectory.positions, dtype=np.float64)
+            times = result.trajectory.times
         lengths = np.linalg.norm(np.diff(path, axis=0), axis=1)
         if times is None:
             at = np.concatenate([[0.0], np.cumsum(lengths)])
@@ -647,10 +665,24 @@ class MemoryPlanner:
         tried: list[str] = []
 
         def done(path: FloatArray | None, source: Source, how: str) -> PlanResult:
+            trajectory = None
+            if path is not None and self.limits is not None:
+                from robomem.plan.timing import is_free_from, post_process
+
+                t0 = time.perf_counter()
+                trajectory = post_process(
+                    path,
+                    self.limits,
+                    is_free_from(self.checker),
+                    seed=seed,
+                    attempts=self.post_process_attempts,
+                    resolution=self.checker.step,
+                )
+                stages["post-process"] = time.perf_counter() - t0
             seconds = time.perf_counter() - begin
             if path is not None:
                 self.remember_posture(path[-1])
-            return PlanResult(path, source, how, tried, seconds, stages)
+            return PlanResult(path, source, how, tried, seconds, stages, trajectory)
 
         t0 = time.perf_counter()
         from robomem.kb import UnknownKeyError
