@@ -143,6 +143,14 @@ BATCH = 2
 COARSE = 4
 EXTRA = 3
 
+#: The post-processing shared by every method (robomem.plan.timing.post_process): on by
+#: default, --no-post-process gives the figures of issue 7 (the trapezoidal profile, no
+#: shortcutting) instead.
+POST_PROCESS = True
+POST_ATTEMPTS = 50
+EXECUTION_SPEED = 0.5
+EXECUTION_ACCELERATION = 3.0
+
 TARGET_SHELF_MEDIAN = 10.0
 TARGET_SHELF_P95 = 30.0
 TARGET_OPEN_MEDIAN = 2.0
@@ -353,6 +361,8 @@ class Outcome:
     fallback: bool = False
     checks: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
+    #: seconds of the shared post-processing (shortcut, smoothing, timing), 0 without
+    post_seconds: float = 0.0
 
 
 def goal_ik(world: Any, problem: Problem, seed: int) -> np.ndarray | None:
@@ -469,6 +479,33 @@ def referee(world: Any, checker: Any, problem: Problem, path: np.ndarray) -> str
     return ""
 
 
+def post_processed(
+    chain: Any, checker: Any, limits: Any, path: np.ndarray, seed: int
+) -> tuple[float, dict[str, float]]:
+    """The shared post-processing of every method's path (``robomem.plan.timing``), its
+    seconds, and the figures of the trajectory it gives."""
+    from robomem.plan.timing import is_free_from, post_process
+
+    begin = time.perf_counter()
+    tr = post_process(
+        path,
+        limits,
+        is_free_from(checker),
+        seed=seed,
+        attempts=POST_ATTEMPTS,
+        resolution=checker.step,
+    )
+    seconds = time.perf_counter() - begin
+    hand = np.array([chain.fk(v)[0] for v in tr.positions])
+    return seconds, {
+        "joint_length": tr.path_length(),
+        "hand_length": float(np.sum(np.linalg.norm(np.diff(hand, axis=0), axis=1))),
+        "duration": tr.duration,
+        "jerk": tr.jerk_squared_sum(),
+        "waypoints": float(len(path)),
+    }
+
+
 def path_figures(chain: Any, path: np.ndarray) -> dict[str, float]:
     from robomem.sim import time_parameterize
 
@@ -522,7 +559,16 @@ def summarize(r: SceneResult) -> dict[str, dict[str, float]]:
         def mean(key: str, figs: list[dict[str, float]] = figs) -> float:
             return float(np.mean([f[key] for f in figs])) if figs else math.nan
 
+        post = [o.post_seconds for o in r.outcomes[m]]
+        done = [
+            o.seconds + o.post_seconds + f.get("duration", 0.0)
+            for o, f in zip(r.outcomes[m], r.figures[m], strict=True)
+        ]
         out[m] = {
+            "done_median": percentile(done, ok, 50),
+            "post_median": float(np.median([p for p, good in zip(post, ok, strict=True) if good]))
+            if any(ok)
+            else math.nan,
             "median": percentile(secs, ok, 50),
             "p95": percentile(secs, ok, 95),
             "success": float(np.mean(ok)),
@@ -564,6 +610,14 @@ def run_scene(kb: Any, s: int, kind: str, count: int, log: Callable[[str], None]
     world.replace_objects(workcell.objects)
     prm = RoadmapPlanner(world, seed=PROBLEM_SEED + s, checker=checker)
     ours = Robomem(kb, chain, world, checker)
+    from robomem.plan.timing import JointLimits
+
+    full = JointLimits.from_urdf(urdf, "panda_link0", "panda_hand")
+    # The limits today's execution figures were measured with (the simulator's
+    # trapezoidal profile's): half the URDF's velocities, 3 rad/s².
+    limits = JointLimits(
+        full.lower, full.upper, full.velocity * EXECUTION_SPEED, EXECUTION_ACCELERATION
+    )
     outcomes: dict[str, list[Outcome]] = {m: [] for m in METHODS}
     verdicts: dict[str, list[str]] = {m: [] for m in METHODS}
     figures: dict[str, list[dict[str, float]]] = {m: [] for m in METHODS}
@@ -587,9 +641,17 @@ def run_scene(kb: Any, s: int, kind: str, count: int, log: Callable[[str], None]
             )
             if problem.warmup:
                 continue
+            fig: dict[str, float] = {}
+            if not verdict and outcome.path is not None:
+                if POST_PROCESS:
+                    outcome.post_seconds, fig = post_processed(
+                        chain, checker, limits, outcome.path, seed
+                    )
+                else:
+                    fig = path_figures(chain, outcome.path)
             outcomes[m].append(outcome)
             verdicts[m].append(verdict)
-            figures[m].append(path_figures(chain, outcome.path) if not verdict else {})
+            figures[m].append(fig)
         if not problem.warmup and (problem.index + 1) % 20 == 0:
             log(
                 f"  {kind}: {problem.index + 1}/{count} problems, "
@@ -610,9 +672,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenes", nargs="+", choices=SCENES, default=list(SCENES))
     parser.add_argument("--json", type=Path, default=None, help="also write every figure here")
     parser.add_argument(
+        "--no-post-process",
+        action="store_true",
+        help="time the paths as issue 7 did (trapezoidal, at rest at every waypoint)",
+    )
+    parser.add_argument(
         "--training", type=Path, default=None, help="keep the training here (reused if there)"
     )
     args = parser.parse_args(argv)
+    global POST_PROCESS
+    POST_PROCESS = not args.no_post_process
     count = args.problems or (QUICK_PROBLEMS if args.quick else PROBLEMS)
     episodes = QUICK_TRAIN_EPISODES if args.quick else TRAIN_EPISODES
     started = time.perf_counter()
@@ -665,6 +734,23 @@ def main(argv: list[str] | None = None) -> int:
 
     failures: list[str] = []
     summaries = {r.scene: summarize(r) for r in results}
+    if POST_PROCESS:
+        print(
+            "\nTime to the task done (median over problems, failures as never): planning, "
+            "the shared post-processing (shortcut, smoothed, TOPP-RA at half the URDF's "
+            f"velocities and {EXECUTION_ACCELERATION:g} rad/s²), execution."
+        )
+        print("| scene | method | plan ms | post-process ms | execution s | done s | a / this |")
+        print("|---|---|---:|---:|---:|---:|---:|")
+        for r in results:
+            sm = summaries[r.scene]
+            for m in METHODS:
+                f = sm[m]
+                print(
+                    f"| {r.scene} | {NAMES[m]} | {ms(f['median'])} | "
+                    f"{ms(f['post_median'])} | {f['duration']:.2f} | {f['done_median']:.2f} | "
+                    f"{sm['rrt']['done_median'] / f['done_median']:.2f}× |"
+                )
     print(
         "\nTime to a path the referee accepts (ms; failures count as never), success, and "
         "the paths (means over the successes)."
