@@ -639,16 +639,16 @@ def run_scene(kb: Any, s: int, kind: str, count: int, log: Callable[[str], None]
                 if outcome.path is not None
                 else outcome.note
             )
-            if problem.warmup:
-                continue
             fig: dict[str, float] = {}
             if not verdict and outcome.path is not None:
-                if POST_PROCESS:
+                if POST_PROCESS:  # the warm-ups too: the first call imports toppra
                     outcome.post_seconds, fig = post_processed(
                         chain, checker, limits, outcome.path, seed
                     )
                 else:
                     fig = path_figures(chain, outcome.path)
+            if problem.warmup:
+                continue
             outcomes[m].append(outcome)
             verdicts[m].append(verdict)
             figures[m].append(fig)

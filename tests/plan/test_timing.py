@@ -402,3 +402,20 @@ def test_post_process_falls_back_to_the_input_when_the_result_collides() -> None
     assert trajectory.interpolation == "linear"
     expected = time_parameterize(path, box_limits(), blend=0.0)
     np.testing.assert_allclose(trajectory.positions, expected.positions)
+
+
+def test_a_path_straight_motions_can_replace_needs_no_random_draws() -> None:
+    # Free space: from the start, the middle waypoints go, each neighbour pair seeing the
+    # other; what is left is the chord, with the checks of those segments alone.
+    seen: list[int] = []
+
+    def free(q: np.ndarray) -> bool:
+        seen.append(len(q))
+        return True
+
+    path = np.array([[0.0, 0.0], [0.5, 0.4], [1.0, 0.0], [1.5, 0.3], [2.0, 0.0]])
+    out = shortcut(path, free, attempts=100, resolution=0.1)
+    assert np.allclose(out.path, [[0.0, 0.0], [2.0, 0.0]])
+    # Hand-worked: the chords 0→2 (length 1.0) then 0→3 (1.53) then 0→4 (2.0), each cut
+    # every 0.1 rad with its start: 11, 17 and 21 configurations.
+    assert seen == [11, 17, 21] and out.checks == 49

@@ -358,9 +358,9 @@ def shortcut(
     between them if every configuration on it, at most ``resolution`` apart and both
     ends included, is free. The path only ever gets shorter, keeps its ends, and every
     new segment was checked (each of its points is within ``resolution / 2`` of a free
-    configuration); the kept parts are the input's (assumed checked). Then, from the start,
-    each waypoint whose neighbours are joined by a free straight segment (checked alike)
-    is removed, and waypoints in a straight line are merged.
+    configuration); the kept parts are the input's (assumed checked). Before the draws
+    and after them, from the start, each waypoint whose neighbours are joined by a free
+    straight segment (checked alike) is removed; waypoints in a straight line are merged.
 
     Parameters
     ----------
@@ -396,7 +396,9 @@ def shortcut(
     if attempts < 0:
         raise UsageError(f"attempts must be >= 0, got {attempts}")
     generator = rng if rng is not None else np.random.default_rng(seed)
-    checks = 0
+    # Waypoints whose neighbours see each other go first: a path that a few straight
+    # motions can replace (a remembered motion's waypoints, often) needs no random draws.
+    qs, checks = _drop_seen(qs, is_free, step)
     for _ in range(attempts):
         if len(qs) < 3:
             break
@@ -420,6 +422,15 @@ def shortcut(
             continue
         qs = _distinct(np.concatenate([qs[: i + 1], a[None], b[None], qs[j + 1 :]]))
     # Each shortcut adds two corners; a waypoint whose neighbours see each other goes.
+    qs, more = _drop_seen(qs, is_free, step)
+    return Shortcut(_merge_collinear(qs), checks + more)
+
+
+def _drop_seen(qs: FloatArray, is_free: IsFree, step: float) -> tuple[FloatArray, int]:
+    """From the start, each waypoint whose neighbours are joined by a free straight
+    segment (checked at most ``step`` apart, both ends included) removed; the path and
+    the configurations checked."""
+    checks = 0
     k = 1
     while k < len(qs) - 1:
         candidates = np.concatenate([qs[k - 1][None], _segment(qs[k - 1], qs[k + 1], step)])
@@ -428,7 +439,7 @@ def shortcut(
             qs = np.delete(qs, k, axis=0)
         else:
             k += 1
-    return Shortcut(_merge_collinear(qs), checks)
+    return qs, checks
 
 
 def _merge_collinear(qs: FloatArray, tolerance: float = 1e-9) -> FloatArray:
