@@ -148,8 +148,10 @@ EXTRA = 3
 #: shortcutting) instead.
 POST_PROCESS = True
 POST_ATTEMPTS = 50
-EXECUTION_SPEED = 0.5
-EXECUTION_ACCELERATION = 3.0
+#: The robot's own limits (the URDF's velocities, Franka's datasheet accelerations) by
+#: default; --half-speed: those of issue 7's execution figures (the simulator's
+#: trapezoidal profile: half the URDF's velocities, 3 rad/s²).
+HALF_SPEED = False
 
 TARGET_SHELF_MEDIAN = 10.0
 TARGET_SHELF_P95 = 30.0
@@ -612,12 +614,9 @@ def run_scene(kb: Any, s: int, kind: str, count: int, log: Callable[[str], None]
     ours = Robomem(kb, chain, world, checker)
     from robomem.plan.timing import JointLimits
 
-    full = JointLimits.from_urdf(urdf, "panda_link0", "panda_hand")
-    # The limits today's execution figures were measured with (the simulator's
-    # trapezoidal profile's): half the URDF's velocities, 3 rad/s².
-    limits = JointLimits(
-        full.lower, full.upper, full.velocity * EXECUTION_SPEED, EXECUTION_ACCELERATION
-    )
+    limits = JointLimits.from_urdf(urdf, "panda_link0", "panda_hand")
+    if HALF_SPEED:
+        limits = JointLimits(limits.lower, limits.upper, limits.velocity * 0.5, 3.0)
     outcomes: dict[str, list[Outcome]] = {m: [] for m in METHODS}
     verdicts: dict[str, list[str]] = {m: [] for m in METHODS}
     figures: dict[str, list[dict[str, float]]] = {m: [] for m in METHODS}
@@ -672,6 +671,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenes", nargs="+", choices=SCENES, default=list(SCENES))
     parser.add_argument("--json", type=Path, default=None, help="also write every figure here")
     parser.add_argument(
+        "--half-speed",
+        action="store_true",
+        help="post-process at issue 7's execution limits (half the URDF's velocities, 3 rad/s²)",
+    )
+    parser.add_argument(
         "--no-post-process",
         action="store_true",
         help="time the paths as issue 7 did (trapezoidal, at rest at every waypoint)",
@@ -680,8 +684,9 @@ def main(argv: list[str] | None = None) -> int:
         "--training", type=Path, default=None, help="keep the training here (reused if there)"
     )
     args = parser.parse_args(argv)
-    global POST_PROCESS
+    global POST_PROCESS, HALF_SPEED
     POST_PROCESS = not args.no_post_process
+    HALF_SPEED = args.half_speed
     count = args.problems or (QUICK_PROBLEMS if args.quick else PROBLEMS)
     episodes = QUICK_TRAIN_EPISODES if args.quick else TRAIN_EPISODES
     started = time.perf_counter()
@@ -737,8 +742,13 @@ def main(argv: list[str] | None = None) -> int:
     if POST_PROCESS:
         print(
             "\nTime to the task done (median over problems, failures as never): planning, "
-            "the shared post-processing (shortcut, smoothed, TOPP-RA at half the URDF's "
-            f"velocities and {EXECUTION_ACCELERATION:g} rad/s²), execution."
+            "the shared post-processing (shortcut, smoothed, TOPP-RA at "
+            + (
+                "half the URDF's velocities and 3 rad/s²"
+                if HALF_SPEED
+                else "the URDF's velocities and the datasheet's accelerations"
+            )
+            + "), execution."
         )
         print("| scene | method | plan ms | post-process ms | execution s | done s | a / this |")
         print("|---|---|---:|---:|---:|---:|---:|")
