@@ -126,6 +126,8 @@ TRAIN_EPISODES = 150
 QUICK_TRAIN_EPISODES = 90
 MIN_CLUSTER_SIZE = 2
 PROBLEM_SEED = 2026
+#: The problems of the experience batch (--experience): the same workcells, new objects.
+EXPERIENCE_SEED = 3026
 PROBLEMS = 100
 QUICK_PROBLEMS = 20
 WARMUPS = 2
@@ -148,6 +150,9 @@ EXTRA = 3
 #: shortcutting) instead.
 POST_PROCESS = True
 POST_ATTEMPTS = 50
+#: Shortcutting stops after this many attempts in a row that shortened nothing (OMPL's
+#: maxEmptySteps); None: every attempt (--max-empty).
+POST_MAX_EMPTY: int | None = None
 #: The robot's own limits (the URDF's velocities, Franka's datasheet accelerations) by
 #: default; --half-speed: those of issue 7's execution figures (the simulator's
 #: trapezoidal profile: half the URDF's velocities, 3 rad/s²).
@@ -283,8 +288,11 @@ def relative(base: Any, pose: Any) -> tuple[np.ndarray, np.ndarray]:
     return p, q if q[3] >= 0 else -q
 
 
-def make_problems(world: Any, s: int, count: int) -> tuple[list[Problem], int]:
-    """``WARMUPS + count`` problems in ``world``'s workcell; and how many draws had none."""
+def make_problems(
+    world: Any, s: int, count: int, seed0: int | None = None
+) -> tuple[list[Problem], int]:
+    """``WARMUPS + count`` problems in ``world``'s workcell, drawn from ``seed0``
+    (``PROBLEM_SEED`` by default); and how many draws had none."""
     from robomem.sim import Pose, cartesian_path, resample_objects
     from robomem.sim.episode import (
         GRASP_CANDIDATES,
@@ -300,7 +308,7 @@ def make_problems(world: Any, s: int, count: int) -> tuple[list[Problem], int]:
     skipped = 0
     j = 0
     while len(problems) < WARMUPS + count:
-        seed = (PROBLEM_SEED, s, j)
+        seed = (PROBLEM_SEED if seed0 is None else seed0, s, j)
         j += 1
         rng = np.random.default_rng(list(seed))
         scene = resample_objects(workcell, rng)
@@ -365,6 +373,8 @@ class Outcome:
     extra: dict[str, Any] = field(default_factory=dict)
     #: seconds of the shared post-processing (shortcut, smoothing, timing), 0 without
     post_seconds: float = 0.0
+    #: the post-processed trajectory (robomem.plan.timing.JointTrajectory), if any
+    trajectory: Any = None
 
 
 def goal_ik(world: Any, problem: Problem, seed: int) -> np.ndarray | None:
@@ -456,7 +466,7 @@ class Robomem:
             self.home, problem.goal_position, problem.goal_orientation, seed=seed, **KEY
         )
         seconds = time.perf_counter() - begin
-        extra = {"how": found.how, "tried": found.tried, "source": found.source}
+        extra = {"how": found.how, "tried": found.tried, "source": found.source, "result": found}
         note = "" if found.path is not None else found.how
         return Outcome(seconds, found.path, note, fallback=found.fallback, extra=extra)
 
@@ -483,9 +493,9 @@ def referee(world: Any, checker: Any, problem: Problem, path: np.ndarray) -> str
 
 def post_processed(
     chain: Any, checker: Any, limits: Any, path: np.ndarray, seed: int
-) -> tuple[float, dict[str, float]]:
-    """The shared post-processing of every method's path (``robomem.plan.timing``), its
-    seconds, and the figures of the trajectory it gives."""
+) -> tuple[float, dict[str, float], Any]:
+    """The shared post-processing of every method's path (``robomem.plan.timing``): its
+    seconds, the figures of the trajectory it gives, and the trajectory."""
     from robomem.plan.timing import is_free_from, post_process
 
     begin = time.perf_counter()
@@ -496,16 +506,21 @@ def post_processed(
         seed=seed,
         attempts=POST_ATTEMPTS,
         resolution=checker.step,
+        max_empty=POST_MAX_EMPTY,
     )
     seconds = time.perf_counter() - begin
     hand = np.array([chain.fk(v)[0] for v in tr.positions])
-    return seconds, {
-        "joint_length": tr.path_length(),
-        "hand_length": float(np.sum(np.linalg.norm(np.diff(hand, axis=0), axis=1))),
-        "duration": tr.duration,
-        "jerk": tr.jerk_squared_sum(),
-        "waypoints": float(len(path)),
-    }
+    return (
+        seconds,
+        {
+            "joint_length": tr.path_length(),
+            "hand_length": float(np.sum(np.linalg.norm(np.diff(hand, axis=0), axis=1))),
+            "duration": tr.duration,
+            "jerk": tr.jerk_squared_sum(),
+            "waypoints": float(len(path)),
+        },
+        tr,
+    )
 
 
 def path_figures(chain: Any, path: np.ndarray) -> dict[str, float]:
@@ -545,11 +560,15 @@ class SceneResult:
     skipped: int
     milestones: int
     problems: list[Problem]
+    #: the experience batch (--experience), and what was remembered before it
+    second: SceneResult | None = None
+    remembered: int = 0
+    remember_seconds: float = 0.0
 
 
 def summarize(r: SceneResult) -> dict[str, dict[str, float]]:
     out = {}
-    for m in METHODS:
+    for m in r.outcomes:
         secs = [o.seconds for o in r.outcomes[m]]
         ok = [
             v == "" and o.path is not None
@@ -566,8 +585,10 @@ def summarize(r: SceneResult) -> dict[str, dict[str, float]]:
             o.seconds + o.post_seconds + f.get("duration", 0.0)
             for o, f in zip(r.outcomes[m], r.figures[m], strict=True)
         ]
+        ready = [o.seconds + o.post_seconds for o in r.outcomes[m]]
         out[m] = {
             "done_median": percentile(done, ok, 50),
+            "ready_median": percentile(ready, ok, 50),
             "post_median": float(np.median([p for p, good in zip(post, ok, strict=True) if good]))
             if any(ok)
             else math.nan,
@@ -597,39 +618,27 @@ def summarize(r: SceneResult) -> dict[str, dict[str, float]]:
 # --- the run ------------------------------------------------------------------------------
 
 
-def run_scene(kb: Any, s: int, kind: str, count: int, log: Callable[[str], None]) -> SceneResult:
-    import pybullet_data
-
-    from robomem.kinematics import SerialChain
-    from robomem.sim import RoadmapPlanner, World, WorldChecker, make_scene
-
-    urdf = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
-    chain = SerialChain.from_urdf(urdf, "panda_link0", "panda_hand")
-    workcell = make_scene(kind, np.random.default_rng([PROBLEM_SEED, s]))
-    world = World(workcell)
-    checker = WorldChecker(world)
-    problems, skipped = make_problems(world, s, count)
-    world.replace_objects(workcell.objects)
-    prm = RoadmapPlanner(world, seed=PROBLEM_SEED + s, checker=checker)
-    ours = Robomem(kb, chain, world, checker)
-    from robomem.plan.timing import JointLimits
-
-    limits = JointLimits.from_urdf(urdf, "panda_link0", "panda_hand")
-    if HALF_SPEED:
-        limits = JointLimits(limits.lower, limits.upper, limits.velocity * 0.5, 3.0)
-    outcomes: dict[str, list[Outcome]] = {m: [] for m in METHODS}
-    verdicts: dict[str, list[str]] = {m: [] for m in METHODS}
-    figures: dict[str, list[dict[str, float]]] = {m: [] for m in METHODS}
-    runs: dict[str, Callable[[Problem, int], Outcome]] = {
-        "rrt": lambda p, seed: run_rrt(world, checker, p, seed),
-        "prm": lambda p, seed: run_prm(world, prm, p, seed),
-        "robomem": ours,
-    }
+def run_batch(
+    problems: list[Problem],
+    methods: Sequence[str],
+    runs: dict[str, Callable[[Problem, int], Outcome]],
+    world: Any,
+    checker: Any,
+    chain: Any,
+    limits: Any,
+    log: Callable[[str], None],
+) -> tuple[dict[str, list[Outcome]], dict[str, list[str]], dict[str, list[dict[str, float]]]]:
+    """Every method on every problem: its outcome, the referee's verdict, and the figures
+    of its post-processed trajectory (kept in ``outcome.extra["trajectory"]``)."""
+    outcomes: dict[str, list[Outcome]] = {m: [] for m in methods}
+    verdicts: dict[str, list[str]] = {m: [] for m in methods}
+    figures: dict[str, list[dict[str, float]]] = {m: [] for m in methods}
+    count = sum(1 for p in problems if not p.warmup)
     begin = time.perf_counter()
     for problem in problems:
         world.replace_objects(problem.objects)
         seed = int(np.random.default_rng(list(problem.seed)).integers(1, 2**31 - 1))
-        for m in METHODS:
+        for m in methods:
             checker.checks = 0
             outcome = runs[m](problem, seed)
             outcome.checks = checker.checks
@@ -641,9 +650,10 @@ def run_scene(kb: Any, s: int, kind: str, count: int, log: Callable[[str], None]
             fig: dict[str, float] = {}
             if not verdict and outcome.path is not None:
                 if POST_PROCESS:  # the warm-ups too: the first call imports toppra
-                    outcome.post_seconds, fig = post_processed(
+                    outcome.post_seconds, fig, trajectory = post_processed(
                         chain, checker, limits, outcome.path, seed
                     )
+                    outcome.trajectory = trajectory
                 else:
                     fig = path_figures(chain, outcome.path)
             if problem.warmup:
@@ -653,16 +663,226 @@ def run_scene(kb: Any, s: int, kind: str, count: int, log: Callable[[str], None]
             figures[m].append(fig)
         if not problem.warmup and (problem.index + 1) % 20 == 0:
             log(
-                f"  {kind}: {problem.index + 1}/{count} problems, "
+                f"  {problem.scene}: {problem.index + 1}/{count} problems, "
                 f"{time.perf_counter() - begin:.0f} s"
             )
+    return outcomes, verdicts, figures
+
+
+def run_scene(
+    kb: Any, s: int, kind: str, count: int, log: Callable[[str], None], experience: bool = False
+) -> SceneResult:
+    """The problems of one scene kind, every method; with ``experience``, then (c)'s
+    solutions remembered and a second batch of problems (seed ``EXPERIENCE_SEED``, the same
+    workcell) run by (a) and (c)."""
+    import pybullet_data
+
+    from robomem.kinematics import SerialChain
+    from robomem.plan.timing import JointLimits
+    from robomem.sim import RoadmapPlanner, World, WorldChecker, make_scene
+
+    urdf = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
+    chain = SerialChain.from_urdf(urdf, "panda_link0", "panda_hand")
+    workcell = make_scene(kind, np.random.default_rng([PROBLEM_SEED, s]))
+    world = World(workcell)
+    checker = WorldChecker(world)
+    problems, skipped = make_problems(world, s, count)
+    world.replace_objects(workcell.objects)
+    prm = RoadmapPlanner(world, seed=PROBLEM_SEED + s, checker=checker)
+    ours = Robomem(kb, chain, world, checker)
+    limits = JointLimits.from_urdf(urdf, "panda_link0", "panda_hand")
+    if HALF_SPEED:
+        limits = JointLimits(limits.lower, limits.upper, limits.velocity * 0.5, 3.0)
+    runs: dict[str, Callable[[Problem, int], Outcome]] = {
+        "rrt": lambda p, seed: run_rrt(world, checker, p, seed),
+        "prm": lambda p, seed: run_prm(world, prm, p, seed),
+        "robomem": ours,
+    }
+    outcomes, verdicts, figures = run_batch(
+        problems, METHODS, runs, world, checker, chain, limits, log
+    )
     milestones = prm.milestones
     prm.close()
+    result = SceneResult(kind, outcomes, verdicts, figures, skipped, milestones, problems)
+    if experience:
+        result.second = second_batch(result, ours, kb, s, count, world, checker, chain, limits, log)
     world.close()
-    return SceneResult(kind, outcomes, verdicts, figures, skipped, milestones, problems)
+    return result
+
+
+def second_batch(
+    first: SceneResult,
+    ours: Robomem,
+    kb: Any,
+    s: int,
+    count: int,
+    world: Any,
+    checker: Any,
+    chain: Any,
+    limits: Any,
+    log: Callable[[str], None],
+) -> SceneResult:
+    """Experience: every problem (c) solved in ``first`` remembered
+    (``MemoryPlanner.remember`` of its post-processed trajectory, into a copy of the KB,
+    and its joint path shortened offline into the path memory, each with that problem's
+    objects in place; its goal posture is in the posture memory already), then ``count``
+    new problems of seed ``EXPERIENCE_SEED`` in the same workcell, run by (a), by (c) and,
+    as the control, by (c) without what was remembered (``fresh``: the first KB, the
+    posture memory as it was after the first batch, no remembered paths)."""
+    from robomem.kb import MotionKB
+
+    scratch = tempfile.TemporaryDirectory(prefix="robomem-bench-experience-")
+    copy = Path(scratch.name) / "motions.json"
+    kb.export_json(copy)
+    grown = MotionKB(Path(scratch.name) / "motions.sqlite")
+    grown.import_json(copy)
+    fresh = Robomem(kb, chain, world, checker)
+    fresh.planner.postures = list(ours.planner.postures)
+    before = len(grown.list())
+    begin = time.perf_counter()
+    planner = ours.planner
+    planner.kb = grown
+    for problem, outcome, verdict in zip(
+        [p for p in first.problems if not p.warmup],
+        first.outcomes["robomem"],
+        first.verdicts["robomem"],
+        strict=True,
+    ):
+        if verdict or outcome.path is None or outcome.trajectory is None:
+            continue
+        world.replace_objects(problem.objects)
+        found = replace(outcome.extra["result"], trajectory=outcome.trajectory)
+        planner.remember(found, **KEY)
+    remembered = len(grown.list()) - before
+    seconds = time.perf_counter() - begin
+    log(f"  {first.scene}: {remembered} solutions remembered in {seconds:.1f} s")
+    problems, skipped = make_problems(world, s, count, EXPERIENCE_SEED)
+    runs: dict[str, Callable[[Problem, int], Outcome]] = {
+        "rrt": lambda p, seed: run_rrt(world, checker, p, seed),
+        "robomem": ours,
+        "fresh": fresh,
+    }
+    outcomes, verdicts, figures = run_batch(
+        problems, tuple(runs), runs, world, checker, chain, limits, log
+    )
+    planner.kb = kb
+    grown.close()
+    scratch.cleanup()
+    result = SceneResult(first.scene, outcomes, verdicts, figures, skipped, 0, problems)
+    result.remembered, result.remember_seconds = remembered, seconds
+    return result
+
+
+def runs_json(r: SceneResult) -> dict[str, list[dict[str, Any]]]:
+    """Every run of every method of ``r``, for ``--json``."""
+    return {
+        m: [
+            {
+                "problem": p.index,
+                "seconds": o.seconds,
+                "verdict": v,
+                "fallback": o.fallback,
+                "post_seconds": o.post_seconds,
+                **f,
+                **{k: x for k, x in o.extra.items() if k != "result"},
+            }
+            for p, o, v, f in zip(
+                [p for p in r.problems if not p.warmup],
+                r.outcomes[m],
+                r.verdicts[m],
+                r.figures[m],
+                strict=True,
+            )
+        ]
+        for m in r.outcomes
+    }
+
+
+def issue18_targets(
+    results: list[SceneResult], summaries: dict[str, Any], failures: list[str]
+) -> None:
+    """Print issue 18's targets (time to the task done, the trajectories, planning to a
+    post-processed trajectory, experience) and add the missed ones to ``failures``."""
+    ready_goal = {"open": 8.0, "shelf": 10.0}
+
+    def check(name: str, ok: bool, text: str) -> None:
+        print(f"- {name}: {text}: {'met' if ok else 'MISSED'}")
+        if not ok:
+            failures.append(name)
+
+    print("\nTargets of issue 18 (medians; a / c is RRTConnect's over robomem's)")
+    for r in results:
+        a, c = summaries[r.scene]["rrt"], summaries[r.scene]["robomem"]
+        done = a["done_median"] / c["done_median"]
+        goal = 1.3 if r.scene == "shelf" else 1.0 + 1e-12
+        check(f"{r.scene}, time to the task done", done >= goal, f"{done:.2f}× (≥ {goal:.3g}×)")
+        check(
+            f"{r.scene}, execution",
+            c["duration"] <= a["duration"],
+            f"{c['duration']:.2f} s vs {a['duration']:.2f} s (no worse)",
+        )
+        check(
+            f"{r.scene}, jerk",
+            c["jerk"] <= a["jerk"],
+            f"{c['jerk']:,.0f} vs {a['jerk']:,.0f} rad²/s⁵ (no worse)",
+        )
+        length = c["joint_length"] / a["joint_length"] - 1.0
+        check(
+            f"{r.scene}, joint path length",
+            abs(length) <= 0.10,
+            f"{100 * length:+.0f} % (within 10 %)",
+        )
+        if r.scene in ready_goal:
+            ready = a["ready_median"] / c["ready_median"]
+            check(
+                f"{r.scene}, planning to a post-processed trajectory",
+                ready >= ready_goal[r.scene],
+                f"{ready:.1f}× ({1e3 * a['ready_median']:.0f} / {1e3 * c['ready_median']:.0f} ms; "
+                f"≥ {ready_goal[r.scene]:g}×; planning alone "
+                f"{a['median'] / c['median']:.1f}×)",
+            )
+        if r.second is not None:
+            two = summarize(r.second)
+            c2, a2, f2 = two["robomem"], two["rrt"], two["fresh"]
+            print(
+                f"\nExperience, {r.scene}: {r.second.remembered} solutions of (c) remembered "
+                f"in {r.second.remember_seconds:.1f} s (not timed), then "
+                f"{len(r.second.outcomes['rrt'])} new problems (seed {EXPERIENCE_SEED}, "
+                f"{r.second.skipped} draws skipped)"
+            )
+            print(
+                "| batch | method | fallback | median ms | post-process ms | execution s | "
+                "done s | a / this, done |"
+            )
+            print("|---|---|---:|---:|---:|---:|---:|---:|")
+            rows = (
+                ("first", "(a)", a, a),
+                ("first", "(c)", c, a),
+                ("second", "(a)", a2, a2),
+                ("second", "(c), remembered the first", c2, a2),
+                ("second", "(c), not (the control)", f2, a2),
+            )
+            for name, method, x, y in rows:
+                print(
+                    f"| {name} | {method} | {100 * x['fallback']:.0f} % | {ms(x['median'])} | "
+                    f"{ms(x['post_median'])} | {x['duration']:.2f} | {x['done_median']:.2f} | "
+                    f"{y['done_median'] / x['done_median']:.2f}× |"
+                )
+            hows = [o.extra.get("how", "") for o in r.second.outcomes["robomem"]]
+            print(
+                f"(c) in the second batch: {hows.count('remembered')} of {len(hows)} answered "
+                "by a remembered joint path"
+            )
+            check(
+                f"{r.scene}, experience",
+                c2["fallback"] < c["fallback"] and c2["median"] < c["median"],
+                f"fallback {100 * c['fallback']:.0f} % → {100 * c2['fallback']:.0f} %, median "
+                f"{ms(c['median'])} → {ms(c2['median'])} ms (both lower)",
+            )
 
 
 def main(argv: list[str] | None = None) -> int:
+    global POST_PROCESS, HALF_SPEED, PROBLEM_SEED, POST_MAX_EMPTY
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
         "--quick", action="store_true", help=f"{QUICK_PROBLEMS} problems a scene, less training"
@@ -683,10 +903,35 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--training", type=Path, default=None, help="keep the training here (reused if there)"
     )
+    parser.add_argument(
+        "--problem-seed",
+        type=int,
+        default=PROBLEM_SEED,
+        help=f"the workcells' and the problems' seed (default {PROBLEM_SEED}; the settings "
+        "were tuned on it)",
+    )
+    parser.add_argument(
+        "--max-empty",
+        type=int,
+        default=POST_MAX_EMPTY,
+        metavar="K",
+        help="stop shortcutting after K attempts in a row that shortened nothing",
+    )
+    parser.add_argument(
+        "--experience",
+        action="store_true",
+        help="then remember (c)'s solutions and run a second batch of new problems "
+        f"(seed {EXPERIENCE_SEED}) in the same workcells with (a) and (c)",
+    )
     args = parser.parse_args(argv)
-    global POST_PROCESS, HALF_SPEED
     POST_PROCESS = not args.no_post_process
     HALF_SPEED = args.half_speed
+    PROBLEM_SEED = args.problem_seed
+    POST_MAX_EMPTY = args.max_empty
+    if args.experience and not POST_PROCESS:
+        parser.error(
+            "--experience remembers the post-processed trajectories: drop --no-post-process"
+        )
     count = args.problems or (QUICK_PROBLEMS if args.quick else PROBLEMS)
     episodes = QUICK_TRAIN_EPISODES if args.quick else TRAIN_EPISODES
     started = time.perf_counter()
@@ -735,7 +980,7 @@ def main(argv: list[str] | None = None) -> int:
         if kind not in args.scenes:
             continue
         log(f"{kind}: problems and runs …")
-        results.append(run_scene(kbs[kind], s, kind, count, log))
+        results.append(run_scene(kbs[kind], s, kind, count, log, args.experience))
 
     failures: list[str] = []
     summaries = {r.scene: summarize(r) for r in results}
@@ -801,7 +1046,9 @@ def main(argv: list[str] | None = None) -> int:
             )
         )
 
-    print("\nTargets")
+    if POST_PROCESS:
+        issue18_targets(results, summaries, failures)
+    print("\nTargets of issue 7 (planning alone, to a path the referee accepts)")
 
     def target(name: str, value: float, goal: float, ok: bool | None = None) -> None:
         met = value >= goal if ok is None else ok
@@ -866,30 +1113,15 @@ def main(argv: list[str] | None = None) -> int:
         for p in r.problems:
             print(p.row())
     if args.json:
-        args.json.write_text(
-            json.dumps(
-                {
-                    r.scene: {
-                        "summary": summaries[r.scene],
-                        "runs": {
-                            m: [
-                                {
-                                    "seconds": o.seconds,
-                                    "verdict": v,
-                                    "fallback": o.fallback,
-                                    **o.extra,
-                                }
-                                for o, v in zip(r.outcomes[m], r.verdicts[m], strict=True)
-                            ]
-                            for m in METHODS
-                        },
-                    }
-                    for r in results
-                },
-                default=str,
-                indent=1,
-            )
-        )
+        everything = {}
+        for r in results:
+            everything[r.scene] = {"summary": summaries[r.scene], "runs": runs_json(r)}
+            if r.second is not None:
+                everything[r.scene]["second"] = {
+                    "summary": summarize(r.second),
+                    "runs": runs_json(r.second),
+                }
+        args.json.write_text(json.dumps(everything, default=str, indent=1))
     for kb in kbs.values():
         kb.close()
     tmp.cleanup()

@@ -296,7 +296,8 @@ def test_a_version_1_file_gains_the_posture_memory(
         assert kb.schema_version == 1 and len(kb) == 1
         assert kb.postures(robot="panda", workcell="shelf") == []
     with MotionKB(path) as kb:
-        assert kb.schema_version == 2 and kb.postures(robot="panda", workcell="shelf") == []
+        assert kb.schema_version == kb_module.SCHEMA_VERSION
+        assert kb.postures(robot="panda", workcell="shelf") == []
         assert_same_stereotype(kb.get(1).stereotype, motion)
         first, second = rng.normal(size=7), rng.normal(size=7)
         kb.add_posture(first, robot="panda", workcell="shelf")
@@ -314,6 +315,39 @@ def test_a_version_1_file_gains_the_posture_memory(
             kb.add_posture(first)
     with MotionKB(path) as kb, pytest.raises(UsageError, match="finite joint values"):
         kb.add_posture([0.0, math.nan])
+
+
+def test_a_version_2_file_gains_the_path_memory(
+    path: Path, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with monkeypatch.context() as m:  # a KB as robomem wrote it before the path memory
+        m.setattr(kb_module, "SCHEMA_VERSION", 2)
+        m.setattr(kb_module, "MIGRATIONS", MIGRATIONS[:2])
+        with MotionKB(path) as kb:
+            kb.add(make_stereotype(rng), task="T", frame="hand", reference="base")
+            kb.add_posture(rng.normal(size=7), robot="panda", workcell="shelf")
+    with MotionKB(path, readonly=True) as kb:  # read-only: as it is, the path memory empty
+        assert kb.schema_version == 2
+        assert kb.joint_paths(robot="panda", workcell="shelf", task="T") == []
+    with MotionKB(path) as kb:
+        assert kb.schema_version == 3 and len(kb.postures(robot="panda", workcell="shelf")) == 1
+        first, second = rng.normal(size=(4, 7)), rng.normal(size=(2, 7))
+        kb.add_joint_path(first, robot="panda", workcell="shelf", task="T")
+        kb.add_joint_path(second, robot="panda", workcell="shelf", task="T")
+        kb.add_joint_path(first, robot="panda", workcell="table", task="T")
+    with MotionKB(path, readonly=True) as kb:
+        kept = kb.joint_paths(robot="panda", workcell="shelf", task="T")
+        # The latest first, bit for bit, in their shapes.
+        assert [w.shape for w in kept] == [(2, 7), (4, 7)]
+        assert [w.tobytes() for w in kept] == [second.tobytes(), first.tobytes()]
+        assert len(kb.joint_paths(robot="panda", workcell="shelf", task="T", limit=1)) == 1
+        assert kb.joint_paths(robot="panda", workcell="shelf", task="other") == []
+        with pytest.raises(StoreError, match="read-only"):
+            kb.add_joint_path(first)
+    with MotionKB(path) as kb:
+        for bad in ([[0.0, 1.0]], [[0.0, math.inf], [1.0, 2.0]], [0.0, 1.0]):
+            with pytest.raises(UsageError, match="at least 2 waypoints of finite"):
+                kb.add_joint_path(bad)
 
 
 def test_a_failed_migration_leaves_the_file_as_it_was(

@@ -32,6 +32,11 @@ table           content
                 configurations of the paths planned, per ``robot`` and ``workcell``
                 (``id``, ``robot``, ``workcell``, ``n_joints``, ``joints`` as a BLOB
                 like the arrays below, ``created``)
+``joint_paths`` (version 3) the path memory of :mod:`robomem.plan.memory`: joint paths
+                planned and remembered, shortened offline, per ``robot``,
+                ``workcell`` and ``task`` (``id``, the three keys, ``n_joints``,
+                ``n_waypoints``, ``waypoints`` as a BLOB (n_waypoints × n_joints),
+                ``created``)
 =============== ====================================================================
 
 A row of ``motions``: ``id`` (never reused), the four key columns, ``delta``
@@ -51,7 +56,8 @@ transaction (a new or empty file starts at version 0); a file of a *newer* versi
 file that is not SQLite, or a SQLite database that is not a motion KB is a
 :class:`~robomem.errors.StoreError` naming it. A read-only KB (``readonly=True``) never
 writes, so it must already be at this version, or at an older one that lacks only steps
-not needed for reading (the ``postures`` table of version 2: it reads as empty).
+not needed for reading (the ``postures`` table of version 2 and the ``joint_paths`` of
+version 3: they read as empty).
 
 **The query** (:meth:`MotionKB.query`): given a start ``s`` and a goal ``g``, with
 ``Δ = |g − s|``, the *candidates* are the stereotypes under the key whose own
@@ -131,7 +137,7 @@ __all__ = [
 KB_FORMAT = "robomem-motion-kb"
 """The ``format`` entry of ``kb_info`` and of exported JSON."""
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 """The schema version this module writes, and the newest it opens."""
 
 EXPORT_VERSION = 1
@@ -474,12 +480,34 @@ def _schema_2(conn: sqlite3.Connection) -> None:
     conn.execute("CREATE INDEX postures_by_key ON postures (robot, workcell, id)")
 
 
+def _schema_3(conn: sqlite3.Connection) -> None:
+    conn.execute(
+        """CREATE TABLE joint_paths (
+            id INTEGER PRIMARY KEY AUTOINCREMENT,
+            robot TEXT NOT NULL,
+            workcell TEXT NOT NULL,
+            task TEXT NOT NULL,
+            n_joints INTEGER NOT NULL CHECK (n_joints >= 1),
+            n_waypoints INTEGER NOT NULL CHECK (n_waypoints >= 2),
+            waypoints BLOB NOT NULL,
+            created TEXT NOT NULL
+        )"""
+    )
+    conn.execute("CREATE INDEX joint_paths_by_key ON joint_paths (robot, workcell, task, id)")
+
+
 MIGRATIONS: tuple[Migration, ...] = (
     Migration(1, "the motions table, kb_info", _schema_1),
     Migration(
         2,
         "the postures table (the memory planner's posture memory)",
         _schema_2,
+        needed_to_read=False,
+    ),
+    Migration(
+        3,
+        "the joint_paths table (the memory planner's path memory)",
+        _schema_3,
         needed_to_read=False,
     ),
 )
@@ -918,6 +946,72 @@ class MotionKB:
             if q.size != n:
                 raise self._fail(f"holds a posture of {q.size} values where {n} were written")
             out.append(q.astype(np.float64))
+        return out
+
+    def add_joint_path(
+        self, waypoints: npt.ArrayLike, *, robot: str = "", workcell: str = "", task: str = ""
+    ) -> int:
+        """Remember a joint path planned for ``task`` (one transaction); its id.
+
+        The path memory of :class:`robomem.plan.MemoryPlanner`, kept per ``robot``,
+        ``workcell`` and ``task`` (``""`` for any): waypoints joined by straight joint
+        motions that were free in that workcell.
+
+        Raises
+        ------
+        UsageError
+            ``waypoints`` not an ``(m ≥ 2, n ≥ 1)`` array of finite numbers, or a key not
+            a string.
+        StoreError
+            Read-only, or the write failed (nothing is written).
+        """
+        w = np.asarray(waypoints, dtype=np.float64)
+        if w.ndim != 2 or w.shape[0] < 2 or w.shape[1] < 1 or not np.all(np.isfinite(w)):
+            raise UsageError(
+                f"a joint path must be at least 2 waypoints of finite joint values, got shape "
+                f"{w.shape}"
+            )
+        robot = _key_text(robot, "robot", empty=True)
+        workcell = _key_text(workcell, "workcell", empty=True)
+        task = _key_text(task, "task", empty=True)
+        with self._writing() as conn:
+            cursor = conn.execute(
+                "INSERT INTO joint_paths (robot, workcell, task, n_joints, n_waypoints, "
+                "waypoints, created) VALUES (?, ?, ?, ?, ?, ?, ?)",
+                (robot, workcell, task, int(w.shape[1]), int(w.shape[0]), _blob(w), _iso(_now())),
+            )
+            return int(cursor.lastrowid or 0)
+
+    def joint_paths(
+        self, *, robot: str = "", workcell: str = "", task: str = "", limit: int | None = None
+    ) -> builtins.list[FloatArray]:
+        """The joint paths remembered for ``robot``, ``workcell`` and ``task``, the latest
+        first (at most ``limit``), each ``(n_waypoints, n_joints)``."""
+        robot = _key_text(robot, "robot", empty=True)
+        workcell = _key_text(workcell, "workcell", empty=True)
+        task = _key_text(task, "task", empty=True)
+        if self.schema_version < 3:  # a read-only KB from before the path memory
+            return []
+        sql = (
+            "SELECT n_joints, n_waypoints, waypoints FROM joint_paths WHERE robot = ? AND "
+            "workcell = ? AND task = ? ORDER BY id DESC"
+        )
+        args: tuple[Any, ...] = (robot, workcell, task)
+        if limit is not None:
+            if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+                raise UsageError(f"limit must be an integer >= 1, not {limit!r}")
+            sql += " LIMIT ?"
+            args += (limit,)
+        with self._reading() as conn:
+            rows = conn.execute(sql, args).fetchall()
+        out = []
+        for n, m, blob in rows:
+            w = np.frombuffer(blob, dtype="<f8")
+            if w.size != n * m:
+                raise self._fail(
+                    f"holds a joint path of {w.size} values where {m} × {n} were written"
+                )
+            out.append(w.astype(np.float64).reshape(m, n))
         return out
 
     def delete(self, id: int) -> None:

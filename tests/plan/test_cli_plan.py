@@ -144,6 +144,20 @@ def test_plan_keeps_the_posture_memory_of_a_workcell(
     with MotionKB(copy, readonly=True) as motions:
         (kept,) = motions.postures(workcell="bench 1")
         assert np.allclose(kept, end)
+        assert motions.joint_paths(workcell="bench 1", task="GRASP") == []  # no --remember
+    # With --remember the joint path goes into the path memory too, and the same goal is
+    # then answered from it.
+    again = [
+        "plan", "--kb", copy, *common, "--scene", empty_scene, "--start-joints", HOME,
+        "--goal", *goal, *FINGERS, "--fallback", "none", "--workcell", "bench 1", "--json",
+    ]  # fmt: skip
+    assert run(*again, "--remember").exit_code == 0
+    with MotionKB(copy, readonly=True) as motions:
+        (path,) = motions.joint_paths(workcell="bench 1", task="GRASP")
+        assert np.allclose(path[-1], end, atol=1e-6)
+    answer = run(*again)
+    assert answer.exit_code == 0, answer.output
+    assert json.loads(answer.stdout)["how"] == "remembered"
 
 
 def test_bad_input_is_a_clear_error(kb: Path, empty_scene: Path) -> None:

@@ -265,9 +265,69 @@ def test_a_path_the_fallback_found_is_remembered_and_then_recalled(
         assert np.linalg.norm(motion.stereotype.positions[-1] - goal_p) < 1e-3
         (episode,) = read_episodes(tmp_path / "episodes")
         assert episode.meta["plan_source"] == "planner"
+        # The same planner answers from its path memory; a new one (no path memory) from
+        # the motion remembered in the KB.
         again = planner.plan(HOME, goal_p, goal_q, seed=4, **key)
-        assert again.source == "memory" and again.path is not None
-        assert checker.path_free(again.path)
-        assert again.tried[0].startswith(f"{new_id}: ")
+        assert again.source == "memory" and again.how == "remembered"
+        assert again.path is not None and checker.path_free(again.path)
+        recalled = MemoryPlanner(kb, chain, checker).plan(HOME, goal_p, goal_q, seed=4, **key)
+        assert recalled.source == "memory" and recalled.path is not None
+        assert checker.path_free(recalled.path)
+        assert recalled.tried[0].startswith(f"{new_id}: ")
         with pytest.raises(UsageError, match="nothing to remember"):
             planner.remember(PlanResult(None, "none", "no goal IK"), **key, reference="x")
+
+
+def test_the_path_memory_answers_near_goals_and_is_kept_per_workcell(
+    sim: dict[str, Any], tmp_path: Path
+) -> None:
+    from robomem.kb import MotionKB
+    from robomem.plan.memory import rrt_connect_fallback
+    from robomem.sim.episode import HOME
+
+    world, checker, chain = sim["world"], sim["checker"], sim["chain"]
+    st = sim["kb"].get(sim["kb"].list()[0].id).stereotype
+    goal_p, goal_q = st.positions[-1], st.orientations[-1] / np.linalg.norm(st.orientations[-1])
+    key = {"task": "GRASP", "frame": "panda_hand"}
+    with MotionKB(tmp_path / "paths.sqlite") as kb:
+        planner = MemoryPlanner(
+            kb,
+            chain,
+            checker,
+            fallback=rrt_connect_fallback(world, checker),
+            workcell="open table 1",
+            robot="panda",
+        )
+        first = planner.plan(HOME, goal_p, goal_q, seed=2, **key)
+        assert first.source == "planner" and first.path is not None
+        short = planner.remember_path(first.path, task="GRASP")
+
+        # Shortened offline, not lengthened, still free, the same ends.
+        def length(w: np.ndarray) -> float:
+            return float(np.sum(np.linalg.norm(np.diff(w, axis=0), axis=1)))
+
+        assert length(short) <= length(first.path) + 1e-9
+        assert checker.path_free(short)
+        np.testing.assert_array_equal(short[[0, -1]], first.path[[0, -1]])
+        (stored,) = kb.joint_paths(robot="panda", workcell="open table 1", task="GRASP")
+        assert stored.tobytes() == short.tobytes()
+        # A goal 2 cm away is answered by the remembered path, its end re-solved: the
+        # simulator's own FK puts the hand on the new goal, its dense check finds it free.
+        near = goal_p + np.array([0.0, 0.02, 0.0])
+        found = planner.plan(HOME, near, goal_q, seed=2, **key)
+        assert found.how == "remembered" and found.source == "memory" and not found.fallback
+        assert found.path is not None and checker.path_free(found.path)
+        p, q = in_base(world, found.path[-1])
+        assert np.linalg.norm(p - near) < 1e-3
+        assert 2 * math.acos(min(1.0, abs(float(q @ goal_q)))) < 1e-2
+        np.testing.assert_array_equal(found.path[1:-1], short[1:-1])
+        # A goal beyond path_radius (0.15 m) is not tried against it.
+        far = planner.plan(HOME, goal_p + np.array([0.0, 0.0, 0.25]), goal_q, seed=2, **key)
+        assert not any(t.startswith("path ") for t in far.tried)
+        # A planner opened later in the same workcell has it; another workcell's has not.
+        again = MemoryPlanner(kb, chain, checker, workcell="open table 1", robot="panda")
+        assert again.plan(HOME, near, goal_q, **key).how == "remembered"
+        other = MemoryPlanner(kb, chain, checker, workcell="shelf 2", robot="panda")
+        assert other.plan(HOME, near, goal_q, **key).how != "remembered"
+        with pytest.raises(UsageError, match="at least 2 waypoints of 7 joints"):
+            planner.remember_path(short[:, :6], task="GRASP")

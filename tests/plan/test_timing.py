@@ -339,6 +339,36 @@ def test_shortcut_counts_its_checks() -> None:
     assert result.checks == box.asked > 0
 
 
+def test_shortcut_stops_after_max_empty_draws_that_shorten_nothing() -> None:
+    # Around a box that blocks every chord: after the first pass no draw can shorten the
+    # path, so with max_empty=k exactly k draws are made; counted here by a wrapped
+    # generator, independently of the function's own check count.
+    path = np.array([[0.0, 0.0], [0.0, 2.0], [2.0, 2.0], [2.0, 0.0]])
+    box = Box([0.05, -1.0], [1.95, 1.95])
+
+    class Counting:
+        def __init__(self) -> None:
+            self.rng, self.draws = np.random.default_rng(5), 0
+
+        def uniform(self, *args: object, **kwargs: object) -> np.ndarray:
+            self.draws += 1
+            return self.rng.uniform(*args, **kwargs)  # type: ignore[arg-type]
+
+    for k in (1, 4, 9):
+        counting = Counting()
+        out = shortcut(path, box, rng=counting, attempts=100, max_empty=k)  # type: ignore[arg-type]
+        assert counting.draws == k
+        np.testing.assert_array_equal(out.path, path)
+    unlimited = Counting()
+    shortcut(path, box, rng=unlimited, attempts=100)  # type: ignore[arg-type]
+    assert unlimited.draws == 100
+    # In free space a draw that shortens resets the count: the zigzag still straightens.
+    free = shortcut(zigzag(), Box([9.0, 9.0], [9.0, 9.0]), seed=1, attempts=200, max_empty=20)
+    assert path_length(free.path) <= 1.02 * math.hypot(3.0, 1.0)
+    with pytest.raises(UsageError, match="max_empty must be >= 1"):
+        shortcut(path, box, max_empty=0)
+
+
 def test_shortcut_is_deterministic_for_a_seed() -> None:
     path = ZIGZAG_OVER_BOX
     box = Box([2.0, -0.5], [3.0, 0.5])

@@ -10,6 +10,11 @@ to fall back on (:class:`Fallback`: OMPL's RRTConnect in :func:`rrt_connect_fall
 What it does, in order (the method measured as (c) in ``benches/bench_planning.py`` and
 ``docs/benchmarks.md``):
 
+0. **Remembered paths.** The joint paths this planner remembered for the task
+   (:meth:`MemoryPlanner.remember_path`, kept in the KB per robot and workcell), whose
+   tip ends nearest the goal (within ``path_radius``, at most ``paths`` of them): each
+   one's goal configuration re-solved by IK seeded from its own, the start joined to its
+   second waypoint, and the whole checked coarse to fine; the first free is the answer.
 1. **Recall.** The KB's motions whose start and end fit the tool's start and the goal
    (:meth:`~robomem.kb.MotionKB.query`, at most ``limit``), tried in the order of how far
    each one's last orientation is from the goal's, ties by the query's rank. Each is
@@ -37,8 +42,10 @@ What it does, in order (the method measured as (c) in ``benches/bench_planning.p
 5. **Memory grows.** The goal configuration of every path found goes to the front of the
    posture memory (when it is at least 0.3 rad from those there), for the next plan; and
    :meth:`MemoryPlanner.remember` turns a path found into a motion of the KB (and an
-   episode of a store): the next problem like it is answered from memory, without
-   relearning the rest (as OMPL's Thunder keeps every solved path).
+   episode of a store) and, shortened offline (``offline_attempts`` shortcut attempts,
+   outside any planning budget), into a remembered joint path (step 0): the next
+   problem like it is answered from memory, without relearning the rest (as OMPL's
+   Thunder keeps every solved path).
 """
 
 from __future__ import annotations
@@ -135,6 +142,12 @@ class PlannerSettings:
         Every ``coarse``-th configuration of a motion is checked first.
     posture_separation : float
         Joint-space distance (rad) below which two postures are the same.
+    paths : int
+        Remembered joint paths tried at most (step 0), the nearest ends first.
+    path_radius : float
+        Metres: a remembered path whose tip ends farther from the goal is not tried.
+    offline_attempts : int
+        Shortcut attempts on a path when it is remembered (offline, not timed).
     """
 
     eps_delta: float = 0.15
@@ -147,6 +160,9 @@ class PlannerSettings:
     batch: int = 2
     coarse: int = 4
     posture_separation: float = 0.3
+    paths: int = 3
+    path_radius: float = 0.15
+    offline_attempts: int = 200
 
 
 @dataclass
@@ -163,7 +179,8 @@ class PlanResult:
         and end joined), a remembered motion repaired by the fallback, the fallback
         alone (no candidate had a free start), or nothing.
     how : str
-        ``"whole"``, ``"joined"``, ``"planned"`` or why nothing was found.
+        ``"remembered"`` (a remembered joint path, step 0), ``"whole"``, ``"joined"``,
+        ``"planned"`` or why nothing was found.
     tried : list of str
         Each candidate tried and what became of it, in order.
     seconds : float
@@ -187,7 +204,7 @@ class PlanResult:
     @property
     def fallback(self) -> bool:
         """Whether memory alone found no path (the fallback planned, or nothing did)."""
-        return self.how not in ("whole", "joined")
+        return self.how not in ("remembered", "whole", "joined")
 
 
 # --- paths ------------------------------------------------------------------------------
@@ -400,6 +417,49 @@ class MemoryPlanner:
         if workcell is not None:
             stored = kb.postures(robot=robot, workcell=workcell)
             self.postures += [q for q in stored if q.shape == (n,)]
+        #: The path memory: per task, the joint paths remembered (:meth:`remember_path`),
+        #: the latest first, each with its tip's end position (loaded from the KB, when
+        #: the planner has a workcell, at the first plan of the task).
+        self.paths: dict[str, list[tuple[FloatArray, FloatArray]]] = {}
+
+    def _paths(self, task: str) -> list[tuple[FloatArray, FloatArray]]:
+        if task not in self.paths:
+            stored = []
+            if self.workcell is not None:
+                stored = self.kb.joint_paths(robot=self.robot, workcell=self.workcell, task=task)
+            n = self.n_joints
+            self.paths[task] = [(w, self.chain.fk(w[-1])[0]) for w in stored if w.shape[1] == n]
+        return self.paths[task]
+
+    def remember_path(self, path: npt.ArrayLike, *, task: str, seed: int = 0) -> FloatArray:
+        """Shorten a free joint path offline and keep it in the path memory of ``task``
+        (first), stored in the KB when the planner has a workcell; the shortened path.
+
+        Shortened by :func:`robomem.plan.timing.shortcut` (``offline_attempts`` attempts,
+        every new motion checked at half the checker's step): the time a planner does not
+        have at run time, spent once for every later use.
+        """
+        from robomem.plan.timing import is_free_from, shortcut
+
+        w = np.asarray(path, dtype=np.float64)
+        if w.ndim != 2 or w.shape[1] != self.n_joints or len(w) < 2:
+            raise UsageError(
+                f"a joint path must be at least 2 waypoints of {self.n_joints} joints, got "
+                f"shape {w.shape}"
+            )
+        short = shortcut(
+            w,
+            is_free_from(self.checker),
+            seed=seed,
+            attempts=self.settings.offline_attempts,
+            resolution=self.checker.step / 2,
+        ).path
+        if len(short) < 2:  # start and goal the same configuration
+            short = np.vstack([short, short])
+        self._paths(task).insert(0, (short, self.chain.fk(short[-1])[0]))
+        if self.workcell is not None and not self.kb.readonly:
+            self.kb.add_joint_path(short, robot=self.robot, workcell=self.workcell, task=task)
+        return short
 
     def remember_posture(self, q: FloatArray) -> bool:
         """Put ``q`` at the front of the posture memory unless one there is within
@@ -538,7 +598,9 @@ class MemoryPlanner:
         spacing: float = 0.05,
     ) -> int:
         """Keep a path found as a motion of the KB (a one-member stereotype, as
-        :func:`robomem.kb.learn` keeps an episode that no cluster takes); its id.
+        :func:`robomem.kb.learn` keeps an episode that no cluster takes), and its joint
+        path, shortened offline, in the path memory (:meth:`remember_path`); the motion's
+        id.
 
         The tip's path is the chain's FK along the joint path (the timed trajectory's
         samples when the plan has one), each straight joint motion cut into steps of at
@@ -605,9 +667,11 @@ class MemoryPlanner:
             from robomem.io.store import write_episodes
 
             write_episodes(store, [traj])
-        return self.kb.add(
+        motion = self.kb.add(
             stereotype([traj]), task=task, frame=frame, reference=reference, robot=robot
         )
+        self.remember_path(result.path, task=task)
+        return motion
 
     # -- planning
 
@@ -683,6 +747,29 @@ class MemoryPlanner:
             if path is not None:
                 self.remember_posture(path[-1])
             return PlanResult(path, source, how, tried, seconds, stages, trajectory)
+
+        t0 = time.perf_counter()
+        remembered = self._paths(task)
+        if remembered:
+            near = sorted(
+                (float(np.linalg.norm(end - goal_p)), i) for i, (_, end) in enumerate(remembered)
+            )
+            for distance, i in near[: cfg.paths]:
+                if distance > cfg.path_radius:
+                    break
+                w = remembered[i][0]
+                # From its own end only: a restart elsewhere would not follow the path.
+                q = self.chain.solve(goal_p, goal_q, w[-1], restarts=0)
+                if q is None or self.checker.in_collision(q):
+                    tried.append(f"path {i}: no free goal configuration near its end")
+                    continue
+                candidate = np.vstack([start[np.newaxis, :], w[1:-1], q[np.newaxis, :]])
+                if coarse_to_fine(self.checker, candidate[::-1], cfg.coarse):
+                    tried.append(f"path {i}: remembered")
+                    stages["remembered paths"] = time.perf_counter() - t0
+                    return done(candidate, "memory", "remembered")
+                tried.append(f"path {i}: collides")
+            stages["remembered paths"] = time.perf_counter() - t0
 
         t0 = time.perf_counter()
         from robomem.kb import UnknownKeyError

@@ -350,6 +350,7 @@ def shortcut(
     rng: np.random.Generator | None = None,
     attempts: int = 100,
     resolution: float = 0.05,
+    max_empty: int | None = None,
 ) -> Shortcut:
     """Randomised, collision-checked shortcutting of a piecewise-linear joint path.
 
@@ -378,6 +379,10 @@ def shortcut(
         Number of draws (≥ 0).
     resolution : float
         The longest unchecked joint-space step of a new segment (rad, Euclidean).
+    max_empty : int, optional
+        Stop after this many draws in a row that did not shorten the path (≥ 1), as
+        OMPL's ``PathSimplifier::shortcutPath`` does with ``maxEmptySteps``: a path that
+        is already short stops costing checks. None: all ``attempts`` draws.
 
     Returns
     -------
@@ -395,13 +400,17 @@ def shortcut(
     step = _resolution(resolution)
     if attempts < 0:
         raise UsageError(f"attempts must be >= 0, got {attempts}")
+    if max_empty is not None and max_empty < 1:
+        raise UsageError(f"max_empty must be >= 1 or None, got {max_empty}")
     generator = rng if rng is not None else np.random.default_rng(seed)
     # Waypoints whose neighbours see each other go first: a path that a few straight
     # motions can replace (a remembered motion's waypoints, often) needs no random draws.
     qs, checks = _drop_seen(qs, is_free, step)
+    empty = 0
     for _ in range(attempts):
-        if len(qs) < 3:
+        if len(qs) < 3 or (max_empty is not None and empty >= max_empty):
             break
+        empty += 1
         lengths = np.linalg.norm(np.diff(qs, axis=0), axis=1)
         ends = np.cumsum(lengths)
         total = float(ends[-1])
@@ -421,6 +430,7 @@ def shortcut(
         if not is_free(candidates):
             continue
         qs = _distinct(np.concatenate([qs[: i + 1], a[None], b[None], qs[j + 1 :]]))
+        empty = 0
     # Each shortcut adds two corners; a waypoint whose neighbours see each other goes.
     qs, more = _drop_seen(qs, is_free, step)
     return Shortcut(_merge_collinear(qs), checks + more)
@@ -829,6 +839,7 @@ def post_process(
     resolution: float = 0.05,
     dt: float = 0.02,
     blend: float = 0.15,
+    max_empty: int | None = None,
 ) -> JointTrajectory:
     """:func:`shortcut`, then :func:`time_parameterize`, then the result checked whole.
 
@@ -843,7 +854,7 @@ def post_process(
         A planner's path, waypoints joined by collision-checked straight segments.
     limits : JointLimits
     is_free : IsFree
-    seed, attempts
+    seed, attempts, max_empty
         Of :func:`shortcut`.
     resolution : float
         Of the final check (rad); the shortcuts and the rounded corners are checked at
@@ -858,7 +869,9 @@ def post_process(
         Its ``checks`` count every configuration given to ``is_free``.
     """
     fine = resolution / 2
-    short = shortcut(path, is_free, seed=seed, attempts=attempts, resolution=fine)
+    short = shortcut(
+        path, is_free, seed=seed, attempts=attempts, resolution=fine, max_empty=max_empty
+    )
     trajectory = time_parameterize(
         short.path, limits, is_free=is_free, dt=dt, blend=blend, resolution=fine
     )
