@@ -54,6 +54,7 @@ from typing import TYPE_CHECKING, Any, Literal, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from robomem._quaternion import quat_mul
 from robomem.errors import UsageError
 
 if TYPE_CHECKING:
@@ -193,20 +194,6 @@ class PlanResult:
 # --- paths ------------------------------------------------------------------------------
 
 
-def _qmul(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Row-wise quaternion products ``a b`` of (n, 4) arrays (x, y, z, w)."""
-    ax, ay, az, aw = a.T
-    bx, by, bz, bw = b.T
-    return np.column_stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
 def blend_orientations(
     orientations: npt.ArrayLike,
     positions: npt.ArrayLike,
@@ -227,7 +214,7 @@ def blend_orientations(
     rot = np.asarray(orientations, dtype=np.float64)
     ends = np.vstack([np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)])
     inverse = rot[[0, -1]] * np.array([-1.0, -1.0, -1.0, 1.0])
-    e0, e1 = _qmul(ends, inverse)
+    e0, e1 = np.column_stack(quat_mul(ends.T, inverse.T))
     if float(e0 @ e1) < 0.0:
         e1 = -e1
     theta = math.acos(min(1.0, float(e0 @ e1)))
@@ -237,7 +224,7 @@ def blend_orientations(
     else:
         blend = (np.sin((1.0 - s) * theta) * e0 + np.sin(s * theta) * e1) / math.sin(theta)
     blend /= np.linalg.norm(blend, axis=1, keepdims=True)
-    out = _qmul(blend, rot)
+    out = np.column_stack(quat_mul(blend.T, rot.T))
     out[-1] = ends[1]
     return out
 

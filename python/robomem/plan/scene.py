@@ -55,6 +55,7 @@ import numpy as np
 import numpy.typing as npt
 from lxml import etree
 
+from robomem._quaternion import quat_mul
 from robomem.errors import (
     FormatError,
     InputError,
@@ -511,19 +512,8 @@ def _obstacle(item: Any, index: int, folder: Path, source: str | None) -> Obstac
 # --------------------------------------------------------------------------- maths
 
 
-def _quat_mul(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    )
-
-
 def _rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
-    r = _quat_mul(_quat_mul(q, (v[0], v[1], v[2], 0.0)), (-q[0], -q[1], -q[2], q[3]))
+    r = quat_mul(quat_mul(q, (v[0], v[1], v[2], 0.0)), (-q[0], -q[1], -q[2], q[3]))
     return (r[0], r[1], r[2])
 
 
@@ -531,7 +521,7 @@ def _compose(
     pa: Sequence[float], qa: Sequence[float], pb_: Sequence[float], qb: Sequence[float]
 ) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
     r = _rotate(qa, pb_)
-    q = _quat_mul(qa, qb)
+    q = quat_mul(qa, qb)
     n = math.sqrt(sum(v * v for v in q))
     return (
         (pa[0] + r[0], pa[1] + r[1], pa[2] + r[2]),

@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from robomem._quaternion import quat_mul
 from robomem.errors import UsageError
 from robomem.io.writers import (
     TASK_LOG,
@@ -136,20 +137,6 @@ class ExperimentResult:
 # --- quaternion arithmetic on arrays (x, y, z, w) -----------------------------------------
 
 
-def _qmul(a: FloatArray, b: FloatArray) -> FloatArray:
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
-
-
 def _qconj(q: FloatArray) -> FloatArray:
     out: FloatArray = q * np.array([-1.0, -1.0, -1.0, 1.0])
     return out
@@ -172,7 +159,8 @@ def _relative(
 ) -> tuple[FloatArray, FloatArray]:
     """``T(parent ← child) = T(map ← parent)⁻¹ T(map ← child)`` for arrays of poses."""
     inv = _qconj(_unit(parent_q))
-    return _rotate(inv, child_p - parent_p), _unit(_qmul(inv, _unit(child_q)))
+    product = quat_mul(np.moveaxis(inv, -1, 0), np.moveaxis(_unit(child_q), -1, 0))
+    return _rotate(inv, child_p - parent_p), _unit(np.stack(product, axis=-1))
 
 
 # --- the motion log ------------------------------------------------------------------------

@@ -39,6 +39,7 @@ import numpy.typing as npt
 import pybullet as pb
 import pybullet_data
 
+from robomem._quaternion import quat_mul
 from robomem.errors import UsageError
 
 __all__ = [
@@ -252,23 +253,12 @@ def _matrix_from_quat(q: Sequence[float]) -> FloatArray:
     )
 
 
-def _quat_mul(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return (
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-        aw * bw - ax * bx - ay * by - az * bz,
-    )
-
-
 def _quat_conj(q: Sequence[float]) -> tuple[float, float, float, float]:
     return (-q[0], -q[1], -q[2], q[3])
 
 
 def _rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
-    r = _quat_mul(_quat_mul(q, (v[0], v[1], v[2], 0.0)), _quat_conj(q))
+    r = quat_mul(quat_mul(q, (v[0], v[1], v[2], 0.0)), _quat_conj(q))
     return (r[0], r[1], r[2])
 
 
@@ -276,7 +266,7 @@ def _compose(a: Pose, b: Pose) -> Pose:
     """Return ``a * b`` (b expressed in a's frame, mapped to a's parent)."""
     r = _rotate(a.orientation, b.position)
     p = (a.position[0] + r[0], a.position[1] + r[1], a.position[2] + r[2])
-    return Pose(p, _normalized(_quat_mul(a.orientation, b.orientation)))
+    return Pose(p, _normalized(quat_mul(a.orientation, b.orientation)))
 
 
 def _inverse(a: Pose) -> Pose:
