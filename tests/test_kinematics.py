@@ -12,6 +12,7 @@ from robomem.errors import FormatError, InputError, SourceNotFoundError, UsageEr
 from robomem.kinematics import (
     CollisionChecker,
     Joint,
+    MotionChecks,
     PathCheck,
     Reachability,
     SerialChain,
@@ -660,3 +661,59 @@ def test_bad_joints_name_the_file_and_the_element(tmp_path, kind, inside, messag
         SerialChain.from_urdf(path, "a", "b")
     assert err.value.source == str(path)
     assert 'joint name="ab"' in err.value.location and "line 3" in err.value.location
+
+
+# --- motions and paths (MotionChecks) ---------------------------------------------------
+
+
+class DiscChecker(MotionChecks):
+    """A point in the plane that collides inside the disc of radius 0.3 about (1, 0)."""
+
+    step = 0.125  # exact in binary: the counts below are exact
+
+    def __init__(self) -> None:
+        self.checked: list[tuple[float, float]] = []
+
+    @property
+    def dof(self) -> int:
+        return 2
+
+    def in_collision(self, joints):
+        x, y = np.asarray(joints, dtype=np.float64)
+        self.checked.append((float(x), float(y)))
+        return bool((x - 1.0) ** 2 + y**2 < 0.3**2)
+
+
+def test_motions_are_checked_every_step():
+    c = DiscChecker()
+    assert c.motion_free([0, 0], [0, 1])  # length 1: 8 steps of 0.125, the end included
+    assert c.checked == [(0.0, k * 0.125) for k in range(1, 9)]
+    c.checked.clear()
+    assert c.motion_free([0, 0], [0, 1], include_end=False)
+    assert len(c.checked) == 7
+    c.checked.clear()
+    # along the x axis: 0.125, 0.25, … 0.75 (inside: 0.7 < x < 1.3) and no further
+    assert not c.motion_free([0, 0], [2, 0])
+    assert c.checked == [(k * 0.125, 0.0) for k in range(1, 7)]
+
+
+def test_free_prefix_and_path_free():
+    c = DiscChecker()
+    around = [[0, 0], [0, 1], [2, 1], [2, 0]]  # 1 m and more from the disc's centre
+    assert c.free_prefix(around) == 4 and c.path_free(around)
+    through = [[0, 0], [0, 1], [1, 1], [1, -1], [2, -1]]  # the third motion crosses it
+    assert c.free_prefix(through) == 3 and not c.path_free(through)
+    assert c.free_prefix([[1, 0], [0, 0]]) == 0  # starts inside
+    with pytest.raises(UsageError, match=r"shape \(n_waypoints, 2\), got \(0,\)"):
+        c.free_prefix([])
+
+
+def test_the_checkers_share_the_motion_checks():
+    pytest.importorskip("pybullet")
+    from robomem.plan.scene import SceneChecker
+    from robomem.sim.checker import WorldChecker
+
+    for name in ("motion_free", "free_prefix", "path_free"):
+        for cls in (SceneChecker, WorldChecker):
+            assert getattr(cls, name) is getattr(MotionChecks, name), (cls, name)
+            assert name not in vars(cls)

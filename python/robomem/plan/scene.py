@@ -63,7 +63,7 @@ from robomem.errors import (
     SourceNotFoundError,
     UsageError,
 )
-from robomem.kinematics import SerialChain
+from robomem.kinematics import MotionChecks, SerialChain
 
 __all__ = ["SHAPES", "Obstacle", "Scene", "SceneChecker"]
 
@@ -624,7 +624,7 @@ def _find_mesh(name: str, urdf: Path, mesh_dirs: Sequence[Path], link: str) -> P
 # --------------------------------------------------------------------------- checker
 
 
-class SceneChecker:
+class SceneChecker(MotionChecks):
     """Collision checks of a URDF robot's configurations among a scene's obstacles.
 
     Parameters
@@ -978,49 +978,8 @@ class SceneChecker:
         """``not in_collision(joints)``."""
         return not self.in_collision(joints)
 
-    def motion_free(self, a: npt.ArrayLike, b: npt.ArrayLike, *, include_end: bool = True) -> bool:
-        """Whether the straight joint-space motion ``a → b`` is free, ``a`` itself unchecked.
-
-        As :meth:`robomem.sim.checker.WorldChecker.motion_free`: a motion of Euclidean
-        length ``d`` is cut into ``n = ceil(d / step)`` equal parts and the ``n``
-        configurations after ``a`` (``b`` included unless ``include_end`` is false) are
-        checked in order; the first collision ends the check.
-        """
-        qa = np.asarray(self._configuration(a))
-        qb = np.asarray(self._configuration(b))
-        n = max(1, math.ceil(float(np.linalg.norm(qb - qa)) / self.step))
-        for k in range(1, n + 1 if include_end else n):
-            q = qb if k == n else qa + (k / n) * (qb - qa)
-            if self.in_collision(q):
-                return False
-        return True
-
-    def free_prefix(self, path: npt.ArrayLike) -> int:
-        """How many waypoints from the start a path keeps before its first collision.
-
-        ``k`` means: the waypoints ``0 … k−1`` and the motions between them are free,
-        and the motion into waypoint ``k`` (or waypoint 0 itself) is not; ``len(path)``
-        when the whole path is free.
-
-        Parameters
-        ----------
-        path : array_like of shape (n, dof)
-            Waypoints joined by straight joint-space motions.
-        """
-        qs = np.asarray(path, dtype=np.float64)
-        if qs.ndim != 2 or qs.shape[0] == 0:
-            raise UsageError(f"expected a path of shape (n_waypoints, {self.dof}), got {qs.shape}")
-        if self.in_collision(qs[0]):
-            return 0
-        for k in range(1, qs.shape[0]):
-            if not self.motion_free(qs[k - 1], qs[k]):
-                return k
-        return int(qs.shape[0])
-
-    def path_free(self, path: npt.ArrayLike) -> bool:
-        """Whether every waypoint and every motion between them is free (densely checked)."""
-        qs = np.asarray(path, dtype=np.float64)
-        return self.free_prefix(qs) == int(qs.shape[0])
+    def _motion_end(self, joints: npt.ArrayLike) -> FloatArray:
+        return np.asarray(self._configuration(joints))
 
     def close(self) -> None:
         """Disconnect the pybullet client (idempotent)."""

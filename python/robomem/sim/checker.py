@@ -33,6 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from robomem.errors import UsageError
+from robomem.kinematics import MotionChecks
 from robomem.sim.world import World
 
 __all__ = ["VALIDITY_RESOLUTION", "WorldChecker"]
@@ -44,7 +45,7 @@ FloatArray = npt.NDArray[np.float64]
 VALIDITY_RESOLUTION = 0.005
 
 
-class WorldChecker:
+class WorldChecker(MotionChecks):
     """Collision checks of arm configurations in a simulated world.
 
     Parameters
@@ -84,53 +85,15 @@ class WorldChecker:
         """The longest unchecked joint-space step of a motion (rad, Euclidean)."""
         self.checks = 0
 
+    @property
+    def dof(self) -> int:
+        """The number of joints of a configuration (the arm's: 7)."""
+        return len(self.world.arm_joints)
+
     def in_collision(self, joints: npt.ArrayLike) -> bool:
         """True when the arm at ``joints`` (shape (7,), rad) collides or is out of limits."""
         self.checks += 1
         return self.world.in_collision(joints, self.fingers, ignore=self.ignore)
-
-    def motion_free(self, a: npt.ArrayLike, b: npt.ArrayLike, *, include_end: bool = True) -> bool:
-        """Whether the straight joint-space motion ``a → b`` is free, ``a`` itself unchecked.
-
-        The configurations after ``a`` at most :attr:`step` apart, ``b`` included (unless
-        ``include_end`` is false: ``b`` is known to be free), are checked in order; the
-        first collision ends the check.
-        """
-        qa = np.asarray(a, dtype=np.float64).reshape(-1)
-        qb = np.asarray(b, dtype=np.float64).reshape(-1)
-        n = max(1, math.ceil(float(np.linalg.norm(qb - qa)) / self.step))
-        for k in range(1, n + 1 if include_end else n):
-            q = qb if k == n else qa + (k / n) * (qb - qa)
-            if self.in_collision(q):
-                return False
-        return True
-
-    def free_prefix(self, path: npt.ArrayLike) -> int:
-        """How many waypoints from the start a path keeps before its first collision.
-
-        ``k`` means: the waypoints ``0 … k−1`` and the motions between them are free,
-        and the motion into waypoint ``k`` (or waypoint 0 itself) is not; ``len(path)``
-        when the whole path is free.
-
-        Parameters
-        ----------
-        path : array_like of shape (n, 7)
-            Waypoints joined by straight joint-space motions.
-        """
-        qs = np.asarray(path, dtype=np.float64)
-        if qs.ndim != 2 or qs.shape[0] == 0:
-            raise UsageError(f"expected a path of shape (n_waypoints, 7), got {qs.shape}")
-        if self.in_collision(qs[0]):
-            return 0
-        for k in range(1, qs.shape[0]):
-            if not self.motion_free(qs[k - 1], qs[k]):
-                return k
-        return int(qs.shape[0])
-
-    def path_free(self, path: npt.ArrayLike) -> bool:
-        """Whether every waypoint and every motion between them is free (densely checked)."""
-        qs = np.asarray(path, dtype=np.float64)
-        return self.free_prefix(qs) == int(qs.shape[0])
 
     def __repr__(self) -> str:
         return (
