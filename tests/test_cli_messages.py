@@ -59,6 +59,32 @@ def test_a_help_text_keeps_its_brackets() -> None:
 # --- --start X Y Z and the IK chain ----------------------------------------------------------
 
 
+def test_the_numbers_of_an_option_have_one_parser() -> None:
+    import typer
+
+    from robomem.cli import _number_parser
+
+    parse = _number_parser("A B", "two", ", metres")
+    assert parse("1.5") == 1.5 and parse("-2") == -2.0
+    with pytest.raises(typer.BadParameter, match="'--x' is an option, not a number: give two"):
+        parse("--x")
+    with pytest.raises(typer.BadParameter, match=r"^'a' is not a number \(A B, metres\)$"):
+        parse("a")
+
+
+def test_a_pose_number_left_out_is_named_not_swallowed(tmp_path: Path) -> None:
+    kb = empty_kb(tmp_path)
+    chain = ["--urdf", "u.urdf", "--base-link", "b", "--tip-link", "t", "--scene", "s.json"]
+    start = ["--start-joints", "0 0"]
+    result = run("plan", "--kb", kb, *chain, *start, "--goal", 0.5, 0, 0.3, 1, 0, 0, "--json")
+    assert result.exit_code == 2
+    text = said(result.output)
+    assert "'--json' is an option, not a number: give seven numbers, X Y Z QX QY QZ QW" in text
+    result = run("plan", "--kb", kb, *chain, *start, "--goal", 0.5, 0, "z", 1, 0, 0, 0)
+    assert result.exit_code == 2
+    assert "'z' is not a number (X Y Z QX QY QZ QW)" in said(result.output)
+
+
 def test_a_coordinate_left_out_is_named_not_swallowed(tmp_path: Path) -> None:
     kb = empty_kb(tmp_path)
     move = ["--task", "GRASP", "--frame", "panda_hand"]

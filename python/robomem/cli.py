@@ -1072,16 +1072,40 @@ def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
     return record
 
 
-def _coordinate(text: str) -> float:
-    """One of the numbers of --start X Y Z: an option name there means one was left out."""
-    try:
-        return float(text)
-    except ValueError:
-        if text.startswith("-"):
-            raise typer.BadParameter(
-                f"{text!r} is an option, not a number: give three numbers, X Y Z"
-            ) from None
-        raise typer.BadParameter(f"{text!r} is not a number (X Y Z, metres)") from None
+def _number_parser(fields: str, count: str, unit: str = "") -> Callable[[str], float]:
+    """The parser of one of the numbers of an option of several, e.g. --start X Y Z.
+
+    Parameters
+    ----------
+    fields : str
+        The numbers' names, e.g. ``"X Y Z"``.
+    count : str
+        How many they are, in words (``"three"``).
+    unit : str
+        Said after the names when a word is not a number (``", metres"``).
+
+    Returns
+    -------
+    callable
+        ``str -> float``, raising :class:`typer.BadParameter` on a word that is not a
+        number: an option name there means a number was left out, and says so.
+    """
+
+    def parse(text: str) -> float:
+        try:
+            return float(text)
+        except ValueError:
+            if text.startswith("-"):
+                raise typer.BadParameter(
+                    f"{text!r} is an option, not a number: give {count} numbers, {fields}"
+                ) from None
+            raise typer.BadParameter(f"{text!r} is not a number ({fields}{unit})") from None
+
+    return parse
+
+
+#: One of the numbers of --start / --goal X Y Z (recall).
+_coordinate = _number_parser("X Y Z", "three", ", metres")
 
 
 def _check_chain(frame: str, reference: str | None, base_link: str, tip_link: str) -> str:
@@ -1292,16 +1316,8 @@ class FallbackChoice(StrEnum):
     none = "none"
 
 
-def _pose_number(text: str) -> float:
-    """One of the numbers of --goal X Y Z QX QY QZ QW."""
-    try:
-        return float(text)
-    except ValueError:
-        if text.startswith("-"):
-            raise typer.BadParameter(
-                f"{text!r} is an option, not a number: give seven numbers, X Y Z QX QY QZ QW"
-            ) from None
-        raise typer.BadParameter(f"{text!r} is not a number (X Y Z QX QY QZ QW)") from None
+#: One of the numbers of --goal X Y Z QX QY QZ QW (plan).
+_pose_number = _number_parser("X Y Z QX QY QZ QW", "seven")
 
 
 def _joint_values(text: str, option: str) -> list[float]:
