@@ -1357,7 +1357,10 @@ def plan_command(
     base_link: Annotated[str, typer.Option(help="The chain's base link: the motions' reference.")],
     tip_link: Annotated[str, typer.Option(help="The chain's tip link: the motions' frame.")],
     scene: Annotated[
-        Path, typer.Option(help="The obstacles: a JSON scene file in the base link's frame.")
+        Path,
+        typer.Option(
+            help="The obstacles: a JSON or YAML (.yaml/.yml) scene file in the base link's frame."
+        ),
     ],
     start_joints: Annotated[
         str, typer.Option(help="The start configuration: joint values (rad), quoted, base to tip.")

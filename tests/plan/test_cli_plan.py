@@ -171,6 +171,17 @@ def test_bad_input_is_a_clear_error(kb: Path, empty_scene: Path) -> None:
     assert missing.exit_code == 1 and "nope.json" in said(missing.stderr)
 
 
+def test_a_yaml_scene_file(kb: Path, tmp_path: Path) -> None:
+    common = ["--kb", kb, "--urdf", PANDA, "--base-link", "panda_link0", "--tip-link", "panda_hand"]
+    goal = ["0.5", "0", "0.3", "1", "0", "0", "0"]
+    bad = tmp_path / "bad.yml"
+    bad.write_text("frame: panda_link0\nobstacles:\n  - {name: b, shape: cone, pose: {}}\n")
+    result = run("plan", *common, "--scene", bad, "--start-joints", HOME, "--goal", *goal)
+    assert result.exit_code == 1
+    message = f"{bad}, line 3, obstacle 0 'b': unknown shape 'cone'; expected one of box,"
+    assert message.replace(" ", "") in result.stderr.replace(" ", "").replace("\n", "")
+
+
 def test_plan_remembers_what_the_fallback_found(empty_scene: Path, tmp_path: Path) -> None:
     pytest.importorskip("ompl")
     from robomem.io.store import read_episodes

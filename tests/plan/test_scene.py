@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 
 from robomem.errors import FormatError, RecordError, SourceNotFoundError, UsageError
 from robomem.plan.scene import Obstacle, Scene
@@ -191,17 +192,211 @@ BAD: list[tuple[Any, type[Exception], str]] = [
 
 @pytest.mark.parametrize(("data", "error", "message"), BAD)
 def test_bad_scene_files(tmp_path: Path, data: Any, error: type[Exception], message: str) -> None:
+    _refused(tmp_path, data, "scene.json", error, message)
+
+
+def _refused(tmp_path: Path, data: Any, name: str, error: type[Exception], message: str) -> None:
     folder = tmp_path / "scene"
     folder.mkdir()
     (tmp_path / "outside.obj").write_text(CUBE_OBJ)  # exists, but outside the folder
     (folder / "cube.dae").write_text("")
-    path = _write(folder, data)
+    path = _write(folder, data, name)
     with pytest.raises(error) as info:
         Scene.from_file(path)
     text = str(info.value)
     assert text.startswith(str(path)), text  # names the file
     assert message in text, text
     assert "\n" not in text
+
+
+def test_a_key_twice_is_refused(tmp_path: Path) -> None:
+    # json.loads would keep the last value and drop the first without a word
+    text = '{"obstacles": [], "obstacles": [{"name": "b"}]}'
+    with pytest.raises(FormatError, match="the key 'obstacles' twice in one object"):
+        Scene.from_file(_write(tmp_path, text))
+
+
+def test_an_integer_too_large_for_a_float(tmp_path: Path) -> None:
+    big = "1" + "0" * 400
+    text = json.dumps({"obstacles": [_box(pose={"position": [0, 0, 0]})]})
+    with pytest.raises(RecordError, match="pose.position must be finite"):
+        Scene.from_file(_write(tmp_path, text.replace("[0, 0, 0]", f"[0, {big}, 0]")))
+    with pytest.raises(RecordError, match="size must be finite"):
+        Scene.from_file(_write(tmp_path, text.replace("0.2, 0.3]", f"0.2, {big}]")))
+
+
+# --------------------------------------------------------------------------- YAML
+
+SHELF_YAML = SHELF.with_suffix(".yaml")
+
+
+def test_the_yaml_example_is_the_json_example() -> None:
+    # the raw data of both files, read without robomem, are the same
+    raw = json.loads(SHELF.read_text())
+    assert yaml.safe_load(SHELF_YAML.read_text()) == raw
+    from_json = Scene.from_file(SHELF)
+    from_yaml = Scene.from_file(SHELF_YAML)
+    assert from_yaml.source == str(SHELF_YAML)
+    assert from_yaml.frame == raw["frame"] == "panda_link0"
+    assert len(from_yaml.obstacles) == len(raw["obstacles"]) == 8
+    for ob, item in zip(from_yaml.obstacles, raw["obstacles"], strict=True):
+        assert (ob.name, ob.shape) == (item["name"], item["shape"])
+        assert ob.size == (tuple(item["size"]) if "size" in item else None)
+        assert ob.radius == item.get("radius") and ob.length == item.get("length")
+        assert ob.path is None and "path" not in item
+        assert list(ob.position) == item["pose"]["position"]
+        assert list(ob.orientation) == pytest.approx(item["pose"]["orientation"], abs=1e-15)
+    assert from_yaml.obstacles == from_json.obstacles
+
+
+def test_reads_yaml(tmp_path: Path) -> None:
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "cube.obj").write_text(CUBE_OBJ)
+    text = """\
+# comments are allowed
+frame: panda_link0
+obstacles:
+  - name: ball
+    shape: sphere
+    radius: 5.0e-2
+    pose: {position: [0.4, 0.2, 0.3]}
+  - &can
+    name: can
+    shape: cylinder
+    radius: 0.03
+    length: 0.12
+    pose:
+      position: [0.5, -0.2, 0.06]
+      orientation: [0, 0, 0.7071067811865476, 0.7071067811865476]
+  - <<: *can
+    name: can2
+  - {name: m, shape: mesh, path: meshes/cube.obj, convex: true, pose: {position: [0, 0, 0]}}
+"""
+    for suffix in (".yaml", ".yml", ".YAML"):
+        scene = Scene.from_file(_write(tmp_path, text, "scene" + suffix))
+        assert scene.frame == "panda_link0"
+        assert scene.names == ("ball", "can", "can2", "m")
+        ball, can, can2, mesh = scene.obstacles
+        assert ball.radius == 0.05 and ball.position == (0.4, 0.2, 0.3)
+        assert (can.radius, can.length) == (0.03, 0.12)
+        assert can.orientation == pytest.approx((0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5)))
+        assert (can2.radius, can2.length, can2.position) == (0.03, 0.12, can.position)
+        assert mesh.path == (tmp_path / "meshes" / "cube.obj").resolve() and mesh.convex
+
+
+def _yaml_obstacle(**over: str) -> str:
+    # one obstacle, its first line on line 3 of the file
+    lines = {
+        "name": "b",
+        "shape": "box",
+        "size": "[0.1, 0.2, 0.3]",
+        "pose": "{position: [0.5, 0.0, 0.2]}",
+    }
+    lines.update(over)
+    body = "\n".join(f"    {k}: {v}" for k, v in lines.items() if v)
+    return "frame: panda_link0\nobstacles:\n  -" + body[3:] + "\n"
+
+
+BAD_YAML: list[tuple[str, type[Exception], str]] = [
+    ("obstacles: [\n  {name: b\n", FormatError, "line 3: not YAML: while parsing a flow"),
+    (
+        "obstacles:\n\t- a\n",
+        FormatError,
+        "line 2: not YAML: while scanning for the next token, found character '\\t'",
+    ),
+    (
+        "- {name: b}\n",
+        FormatError,
+        "line 1: expected a YAML mapping with a list 'obstacles', got list",
+    ),
+    ("just text\n", FormatError, "expected a YAML mapping with a list 'obstacles', got str"),
+    ("", FormatError, "an empty YAML file; expected a mapping"),
+    ("# only a comment\n", FormatError, "an empty YAML file"),
+    ("frame: x\nobstacle: []\n", FormatError, "line 2: unknown keys ['obstacle']"),
+    ("obstacles: {a: 1}\n", FormatError, "line 1: expected a list 'obstacles'"),
+    ("frame: [a]\nobstacles: []\n", FormatError, "line 1: 'frame' must be a link name"),
+    ("obstacles: []\n---\nobstacles: []\n", FormatError, "line 2: not YAML: expected a single"),
+    (
+        "obstacles: !!python/object/apply:os.system [echo no]\n",
+        FormatError,
+        "line 1: not plain data: could not determine a constructor for the tag",
+    ),
+    ("obstacles: []\nframe: \x07\n", FormatError, "line 2: not YAML: special characters"),
+    (_yaml_obstacle(shape="cone"), RecordError, "line 3, obstacle 0 'b': unknown shape 'cone'"),
+    (
+        _yaml_obstacle(pose="{position: [0.5, .inf, 0.2]}"),
+        RecordError,
+        "line 3, obstacle 0 'b': pose.position must be finite, got [0.5, inf, 0.2]",
+    ),
+    (
+        _yaml_obstacle(pose="{position: [.nan, 0, 0]}"),
+        RecordError,
+        "pose.position must be finite",
+    ),
+    (
+        _yaml_obstacle(pose="{position: [0, 0, 0], orientation: [0, 0, 0, 2]}"),
+        RecordError,
+        "line 3, obstacle 0 'b': pose.orientation [0.0, 0.0, 0.0, 2.0] is not a unit",
+    ),
+    (
+        _yaml_obstacle(size="[0.1, 1e-2, 0.3]"),
+        RecordError,
+        "size must be a list of 3 numbers, got [0.1, '1e-2', 0.3]; '1e-2' is text: YAML "
+        "reads a number with an exponent only with a point and a signed exponent, write "
+        "1.0e-2 or 1.0e+2",
+    ),
+    (
+        _yaml_obstacle(size="[0.1, 1.0e+400, 0.3]"),
+        RecordError,
+        "size must be finite",
+    ),
+    (_yaml_obstacle(size="[0.1, yes, 0.3]"), RecordError, "size must be a list of 3 numbers"),
+    (
+        _yaml_obstacle(shape="sphere", size="", radius="'0.5'"),
+        RecordError,
+        "line 3, obstacle 0 'b': radius must be a number, got '0.5'; '0.5' is text, not a number",
+    ),
+    (
+        _yaml_obstacle(shape="sphere", size="", radius="2.0e1"),
+        RecordError,
+        "radius must be a number, got '2.0e1'; '2.0e1' is text: YAML reads a number with",
+    ),
+    (
+        _yaml_obstacle(size="[0.1, 0.2, 0.3]\n    size: [1, 1, 1]"),
+        FormatError,
+        "line 6: the key 'size' twice in one mapping (first on line 5)",
+    ),
+    (
+        "obstacles: []\nobstacles:\n  - {name: b}\n",
+        FormatError,
+        "line 2: the key 'obstacles' twice in one mapping (first on line 1)",
+    ),
+    (
+        _yaml_obstacle() + "  - name: b\n    shape: sphere\n    radius: 1.0\n"
+        "    pose: {position: [0, 0, 0]}\n",
+        RecordError,
+        "line 7, obstacle 1 'b': a second obstacle of that name",
+    ),
+    (
+        _yaml_obstacle(shape="mesh", size="", path="../outside.obj"),
+        RecordError,
+        "line 3, obstacle 0 'b': mesh path '../outside.obj' leaves the scene file's folder",
+    ),
+    (
+        _yaml_obstacle(shape="mesh", size="", path="nothing.obj"),
+        SourceNotFoundError,
+        "line 3, obstacle 0 'b': no mesh file 'nothing.obj'",
+    ),
+    ("obstacles:\n  - 3\n", RecordError, "line 2, obstacle 0: expected an object with 'name'"),
+    ("a: " + "[" * 3000 + "]" * 3000 + "\n", FormatError, "nested too deeply"),
+]
+
+
+@pytest.mark.parametrize(("text", "error", "message"), BAD_YAML)
+def test_bad_yaml_scene_files(
+    tmp_path: Path, text: str, error: type[Exception], message: str
+) -> None:
+    _refused(tmp_path, text, "scene.yaml", error, message)
 
 
 def test_missing_scene_file(tmp_path: Path) -> None:

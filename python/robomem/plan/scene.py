@@ -1,8 +1,8 @@
 """Collision checks of any URDF robot among obstacles of a scene file.
 
 A :class:`Scene` is a list of obstacles in the robot's base frame: boxes, spheres,
-cylinders and meshes, each with a name and a pose. It is read from a JSON file by
-:meth:`Scene.from_file` (data only: nothing in the file is executed)::
+cylinders and meshes, each with a name and a pose. It is read from a JSON or a YAML file
+by :meth:`Scene.from_file` (data only: nothing in the file is executed)::
 
     {
       "frame": "panda_link0",
@@ -17,6 +17,22 @@ cylinders and meshes, each with a name and a pose. It is read from a JSON file b
          "scale": [1, 1, 1], "pose": {"position": [0.5, 0.0, 0.0]}}
       ]
     }
+
+or in YAML (a file named ``*.yaml`` or ``*.yml``; comments, anchors and merge
+keys allowed, tags that build objects not; a number with an exponent needs a point and
+a signed exponent, ``1.0e-2``, as YAML reads ``1e-2`` as text)::
+
+    frame: panda_link0
+    obstacles:
+      - name: table
+        shape: box
+        size: [0.8, 1.4, 0.75]
+        pose: {position: [0.6, 0.0, -0.375], orientation: [0, 0, 0, 1]}
+      - {name: ball, shape: sphere, radius: 0.05, pose: {position: [0.4, 0.2, 0.3]}}
+
+Both are read under the same rules: unknown keys and shapes, a key given twice, missing,
+non-positive or non-finite sizes, a non-finite pose and a non-unit quaternion are errors
+that name the file, the obstacle (and, in YAML, its line) and what was expected.
 
 ``size`` is a box's full extents along its own x, y, z (m); a cylinder's axis is its z
 axis, ``length`` its full height. ``pose.orientation`` is a unit quaternion ``(x, y, z,
@@ -45,14 +61,16 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, TypeAlias, cast
 
 import numpy as np
 import numpy.typing as npt
+import yaml
 from lxml import etree
 
 from robomem._quaternion import quat_mul
@@ -75,6 +93,9 @@ SHAPES: tuple[Shape, ...] = ("box", "sphere", "cylinder", "mesh")
 #: the box of the joint limits (as :data:`robomem.sim.checker.VALIDITY_RESOLUTION`).
 VALIDITY_RESOLUTION = 0.005
 _MESH_SUFFIXES = (".obj", ".stl")
+_YAML_SUFFIXES = (".yaml", ".yml")
+#: A number with an exponent, that YAML 1.1 reads as text without a point and a sign.
+_EXPONENT = re.compile(r"[-+]?(\d[\d_]*\.?[\d_]*|\.[\d_]+)[eE][-+]?\d+")
 _UNIT_TOLERANCE = 1e-6
 _LIMIT_TOLERANCE = 1e-9
 _KEYS: dict[str, frozenset[str]] = {
@@ -225,7 +246,11 @@ class Scene:
 
     @classmethod
     def from_file(cls, path: str | Path) -> Scene:
-        """Read a JSON scene file (see the module's description).
+        """Read a JSON or YAML scene file (see the module's description).
+
+        A file named ``*.yaml`` or ``*.yml`` is read as YAML, any other as JSON. Both
+        hold the same data under the same rules; YAML is read as plain data only (the
+        loader of ``yaml.safe_load``: tags that would build objects are refused).
 
         Parameters
         ----------
@@ -240,13 +265,14 @@ class Scene:
         SourceNotFoundError
             No such file, or a mesh file it names does not exist.
         FormatError
-            Not JSON, or not an object with a list ``obstacles``.
+            Not JSON (not YAML; the error gives the line), a key given twice in one
+            object, or not an object with a list ``obstacles``.
         RecordError
             An obstacle that is not one (unknown shape or key, missing, non-finite or
             non-positive sizes, a non-finite pose or a non-unit quaternion, a mesh path
             leaving the file's folder or of another type than ``.obj``/``.stl``, a name
-            taken twice). The error names the file, the obstacle's index and name, and
-            what was expected.
+            taken twice). The error names the file, the obstacle's index and name (in a
+            YAML file also its line), and what was expected.
         """
         file = Path(path)
         source = str(file)
@@ -258,14 +284,19 @@ class Scene:
             text = file.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as err:
             raise InputError(f"cannot read: {err}", source=source) from None
+        if file.suffix.lower() in _YAML_SUFFIXES:
+            data, marks = _load_yaml(text, source)
+            return cls._read(data, file.parent, source, marks)
         try:
-            data = json.loads(text, parse_constant=_reject_constant)
+            data = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
         except json.JSONDecodeError as err:
             raise FormatError(
                 f"not JSON: {err.msg}", source=source, location=f"line {err.lineno}"
             ) from None
         except ValueError as err:
             raise FormatError(str(err), source=source) from None
+        except RecursionError:
+            raise FormatError("not JSON: nested too deeply", source=source) from None
         return cls.from_dict(data, folder=file.parent, source=source)
 
     @classmethod
@@ -286,31 +317,46 @@ class Scene:
         FormatError, RecordError, SourceNotFoundError
             As :meth:`from_file`.
         """
+        return cls._read(data, Path(folder), source, _Marks())
+
+    @classmethod
+    def _read(cls, data: Any, folder: Path, source: str | None, marks: _Marks) -> Scene:
         if not isinstance(data, dict):
             raise FormatError(
-                f"expected a JSON object with a list 'obstacles', got {type(data).__name__}",
+                f"expected {marks.kind} with a list 'obstacles', got {type(data).__name__}",
                 source=source,
+                location=marks.where(),
             )
         unknown = set(data) - {"frame", "obstacles"}
         if unknown:
             raise FormatError(
-                f"unknown keys {sorted(unknown)}; a scene has 'frame' and 'obstacles'",
+                f"unknown keys {sorted(unknown, key=str)}; a scene has 'frame' and 'obstacles'",
                 source=source,
+                location=marks.where(*unknown),
             )
         items = data.get("obstacles")
         if not isinstance(items, list):
-            raise FormatError("expected a list 'obstacles'", source=source)
+            raise FormatError(
+                "expected a list 'obstacles'", source=source, location=marks.where("obstacles")
+            )
         frame = data.get("frame")
         if frame is not None and not (isinstance(frame, str) and frame):
-            raise FormatError(f"'frame' must be a link name, got {frame!r}", source=source)
-        base = Path(folder).resolve()
+            raise FormatError(
+                f"'frame' must be a link name, got {frame!r}",
+                source=source,
+                location=marks.where("frame"),
+            )
+        base = folder.resolve()
         obstacles: list[Obstacle] = []
         names: set[str] = set()
         for i, item in enumerate(items):
-            ob = _obstacle(item, i, base, source)
+            line = marks.items[i] if i < len(marks.items) else None
+            ob = _obstacle(item, i, base, source, line)
             if ob.name in names:
                 raise RecordError(
-                    "a second obstacle of that name", source=source, location=_at(i, ob.name)
+                    "a second obstacle of that name",
+                    source=source,
+                    location=_at(i, ob.name, line),
                 )
             names.add(ob.name)
             obstacles.append(ob)
@@ -365,8 +411,154 @@ def _reject_constant(name: str) -> Any:
     raise ValueError(f"{name} is not a number a scene file may hold")
 
 
-def _at(index: int, name: Any) -> str:
-    return f"obstacle {index}" + (f" {name!r}" if isinstance(name, str) and name else "")
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"the key {key!r} twice in one object")
+        out[key] = value
+    return out
+
+
+@dataclass(frozen=True)
+class _Marks:
+    """Where the parts of a scene file are (1-based lines, for messages), if known."""
+
+    kind: str = "a JSON object"
+    """What the top level must be, in words."""
+    top: int | None = None
+    """The line the top level starts on."""
+    keys: Mapping[str, int] = field(default_factory=dict)
+    """A top-level key (as written) → the line its value starts on."""
+    items: Sequence[int] = ()
+    """The line each obstacle starts on."""
+
+    def where(self, *keys: Any) -> str | None:
+        """The line of the first of ``keys`` in the file (of the top level without)."""
+        lines = [self.keys[str(k)] for k in keys if str(k) in self.keys]
+        line = min(lines) if lines else self.top
+        return None if line is None else f"line {line}"
+
+
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+def _load_yaml(text: str, source: str) -> tuple[Any, _Marks]:
+    """The data of a YAML scene file, and where its top-level keys and obstacles are."""
+    # yaml.safe_load's own two steps (compose the nodes, build plain data from them with
+    # the safe constructors), taken one by one to keep the nodes' lines for messages.
+    loader: yaml.SafeLoader | None = None
+    try:
+        loader = yaml.SafeLoader(text)
+        root = loader.get_single_node()
+        if root is None:
+            raise FormatError(
+                "an empty YAML file; expected a mapping with a list 'obstacles'", source=source
+            )
+        _check_unique_keys(root, source)
+        marks = _yaml_marks(root)
+        data = loader.construct_document(root)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        said = ", ".join(part for part in (err.context, err.problem) if part)
+        if isinstance(err, yaml.constructor.ConstructorError):
+            message = f"not plain data: {said} (a scene file holds no tags that build objects)"
+        else:
+            message = f"not YAML: {said}"
+        raise FormatError(
+            message,
+            source=source,
+            location=None if mark is None else f"line {mark.line + 1}",
+        ) from None
+    except yaml.reader.ReaderError as err:
+        line = text.count("\n", 0, err.position) + 1
+        char = err.character
+        raise FormatError(
+            f"not YAML: {err.reason} (#x{char:04x})"
+            if isinstance(char, int)
+            else f"not YAML: {err.reason} ({char!r})",
+            source=source,
+            location=f"line {line}",
+        ) from None
+    except yaml.YAMLError as err:
+        raise FormatError(f"not YAML: {' '.join(str(err).split())}", source=source) from None
+    except RecursionError:
+        raise FormatError("not YAML: nested too deeply", source=source) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+    return data, marks
+
+
+def _check_unique_keys(root: yaml.Node, source: str) -> None:
+    """FormatError at a key given twice in one mapping (YAML would keep the last)."""
+    seen: set[int] = set()  # nodes, by id: an alias is walked once
+    todo = [root]
+    while todo:
+        node = todo.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.MappingNode):
+            first: dict[tuple[str, str], int] = {}
+            for key, value in node.value:
+                todo.extend((key, value))
+                if not isinstance(key, yaml.ScalarNode) or key.tag == _MERGE_TAG:
+                    continue
+                line = key.start_mark.line + 1
+                if (key.tag, key.value) in first:
+                    raise FormatError(
+                        f"the key {key.value!r} twice in one mapping (first on line "
+                        f"{first[key.tag, key.value]})",
+                        source=source,
+                        location=f"line {line}",
+                    )
+                first[key.tag, key.value] = line
+        elif isinstance(node, yaml.SequenceNode):
+            todo.extend(node.value)
+
+
+def _yaml_marks(root: yaml.Node) -> _Marks:
+    keys: dict[str, int] = {}
+    items: list[int] = []
+    if isinstance(root, yaml.MappingNode):
+        for key, value in root.value:
+            if not isinstance(key, yaml.ScalarNode):
+                continue
+            keys[key.value] = value.start_mark.line + 1
+            if key.value == "obstacles" and isinstance(value, yaml.SequenceNode):
+                items = [item.start_mark.line + 1 for item in value.value]
+    return _Marks("a YAML mapping", root.start_mark.line + 1, keys, items)
+
+
+def _at(index: int, name: Any, line: int | None = None) -> str:
+    where = f"line {line}, " if line is not None else ""
+    return f"{where}obstacle {index}" + (f" {name!r}" if isinstance(name, str) and name else "")
+
+
+def _float(value: float) -> float:
+    """``float(value)``; an integer too large for a float is infinite."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
+
+
+def _text_hint(values: Any) -> str:
+    """What to say of a number written as text (YAML reads ``1e-2`` so: see below)."""
+    for v in values if isinstance(values, list) else ():
+        if isinstance(v, str):
+            try:
+                float(v)
+            except ValueError:
+                continue
+            if _EXPONENT.fullmatch(v.strip()):
+                return (
+                    f"; {v!r} is text: YAML reads a number with an exponent only with a "
+                    "point and a signed exponent, write 1.0e-2 or 1.0e+2"
+                )
+            return f"; {v!r} is text, not a number"
+    return ""
 
 
 def _numbers(value: Any, count: int, what: str, where: str, source: str | None) -> list[float]:
@@ -376,11 +568,11 @@ def _numbers(value: Any, count: int, what: str, where: str, source: str | None) 
         or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
     ):
         raise RecordError(
-            f"{what} must be a list of {count} numbers, got {value!r}",
+            f"{what} must be a list of {count} numbers, got {value!r}{_text_hint(value)}",
             source=source,
             location=where,
         )
-    out = [float(v) for v in value]
+    out = [_float(v) for v in value]
     if not all(math.isfinite(v) for v in out):
         raise RecordError(f"{what} must be finite, got {value!r}", source=source, location=where)
     return out
@@ -388,8 +580,12 @@ def _numbers(value: Any, count: int, what: str, where: str, source: str | None) 
 
 def _positive(value: Any, what: str, where: str, source: str | None) -> float:
     if not isinstance(value, int | float) or isinstance(value, bool):
-        raise RecordError(f"{what} must be a number, got {value!r}", source=source, location=where)
-    v = float(value)
+        raise RecordError(
+            f"{what} must be a number, got {value!r}{_text_hint([value])}",
+            source=source,
+            location=where,
+        )
+    v = _float(value)
     if not (math.isfinite(v) and v > 0.0):
         raise RecordError(
             f"{what} must be finite and positive, got {value!r}", source=source, location=where
@@ -397,15 +593,17 @@ def _positive(value: Any, what: str, where: str, source: str | None) -> float:
     return v
 
 
-def _obstacle(item: Any, index: int, folder: Path, source: str | None) -> Obstacle:
+def _obstacle(
+    item: Any, index: int, folder: Path, source: str | None, line: int | None = None
+) -> Obstacle:
     if not isinstance(item, dict):
         raise RecordError(
             f"expected an object with 'name', 'shape' and 'pose', got {type(item).__name__}",
             source=source,
-            location=_at(index, None),
+            location=_at(index, None, line),
         )
     name = item.get("name")
-    where = _at(index, name)
+    where = _at(index, name, line)
     if not isinstance(name, str) or not name:
         raise RecordError(
             f"'name' must be a non-empty string, got {name!r}", source=source, location=where
@@ -421,7 +619,7 @@ def _obstacle(item: Any, index: int, folder: Path, source: str | None) -> Obstac
     unknown = set(item) - allowed
     if unknown:
         raise RecordError(
-            f"unknown keys {sorted(unknown)} for a {shape}; expected {sorted(allowed)}",
+            f"unknown keys {sorted(unknown, key=str)} for a {shape}; expected {sorted(allowed)}",
             source=source,
             location=where,
         )
