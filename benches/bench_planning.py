@@ -149,7 +149,10 @@ EXTRA = 3
 #: default, --no-post-process gives the figures of issue 7 (the trapezoidal profile, no
 #: shortcutting) instead.
 POST_PROCESS = True
-POST_ATTEMPTS = 50
+#: Shortcut attempts: 10 gave RRTConnect's paths their shortest median time to the task
+#: done on the shelf and among clutter (0, 10, 25, 50 tried, 20 problems a scene, problem
+#: seed 2026; docs/benchmarks.md): the baseline's own best, the same for every method.
+POST_ATTEMPTS = 10
 #: Shortcutting stops after this many attempts in a row that shortened nothing (OMPL's
 #: maxEmptySteps); None: every attempt (--max-empty).
 POST_MAX_EMPTY: int | None = None
@@ -580,6 +583,9 @@ def summarize(r: SceneResult) -> dict[str, dict[str, float]]:
         def mean(key: str, figs: list[dict[str, float]] = figs) -> float:
             return float(np.mean([f[key] for f in figs])) if figs else math.nan
 
+        def median(key: str, figs: list[dict[str, float]] = figs) -> float:
+            return float(np.median([f[key] for f in figs])) if figs else math.nan
+
         post = [o.post_seconds for o in r.outcomes[m]]
         done = [
             o.seconds + o.post_seconds + f.get("duration", 0.0)
@@ -601,6 +607,9 @@ def summarize(r: SceneResult) -> dict[str, dict[str, float]]:
             "hand_length": mean("hand_length"),
             "duration": mean("duration"),
             "jerk": mean("jerk"),
+            "duration_median": median("duration") if POST_PROCESS else math.nan,
+            "jerk_median": median("jerk") if POST_PROCESS else math.nan,
+            "joint_length_median": median("joint_length") if POST_PROCESS else math.nan,
             "waypoints": mean("waypoints"),
             "checks": float(np.mean([o.checks for o in r.outcomes[m]])),
             "fallback": float(np.mean([o.fallback for o in r.outcomes[m]])),
@@ -818,15 +827,15 @@ def issue18_targets(
         check(f"{r.scene}, time to the task done", done >= goal, f"{done:.2f}× (≥ {goal:.3g}×)")
         check(
             f"{r.scene}, execution",
-            c["duration"] <= a["duration"],
-            f"{c['duration']:.2f} s vs {a['duration']:.2f} s (no worse)",
+            c["duration_median"] <= a["duration_median"],
+            f"{c['duration_median']:.2f} s vs {a['duration_median']:.2f} s (no worse)",
         )
         check(
             f"{r.scene}, jerk",
-            c["jerk"] <= a["jerk"],
-            f"{c['jerk']:,.0f} vs {a['jerk']:,.0f} rad²/s⁵ (no worse)",
+            c["jerk_median"] <= a["jerk_median"],
+            f"{c['jerk_median']:,.0f} vs {a['jerk_median']:,.0f} rad²/s⁵ (no worse)",
         )
-        length = c["joint_length"] / a["joint_length"] - 1.0
+        length = c["joint_length_median"] / a["joint_length_median"] - 1.0
         check(
             f"{r.scene}, joint path length",
             abs(length) <= 0.10,
@@ -865,7 +874,8 @@ def issue18_targets(
             for name, method, x, y in rows:
                 print(
                     f"| {name} | {method} | {100 * x['fallback']:.0f} % | {ms(x['median'])} | "
-                    f"{ms(x['post_median'])} | {x['duration']:.2f} | {x['done_median']:.2f} | "
+                    f"{ms(x['post_median'])} | {x['duration_median']:.2f} | "
+                    f"{x['done_median']:.2f} | "
                     f"{y['done_median'] / x['done_median']:.2f}× |"
                 )
             hows = [o.extra.get("how", "") for o in r.second.outcomes["robomem"]]
@@ -986,7 +996,8 @@ def main(argv: list[str] | None = None) -> int:
     summaries = {r.scene: summarize(r) for r in results}
     if POST_PROCESS:
         print(
-            "\nTime to the task done (median over problems, failures as never): planning, "
+            "\nTime to the task done (medians over the problems; done: failures as never; "
+            "execution, jerk, joint length: over the successes): planning, "
             "the shared post-processing (shortcut, smoothed, TOPP-RA at "
             + (
                 "half the URDF's velocities and 3 rad/s²"
@@ -995,16 +1006,20 @@ def main(argv: list[str] | None = None) -> int:
             )
             + "), execution."
         )
-        print("| scene | method | plan ms | post-process ms | execution s | done s | a / this |")
-        print("|---|---|---:|---:|---:|---:|---:|")
+        print(
+            "| scene | method | plan ms | post-process ms | execution s | jerk rad²/s⁵ | "
+            "joint length rad | done s | a / this |"
+        )
+        print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
         for r in results:
             sm = summaries[r.scene]
             for m in METHODS:
                 f = sm[m]
                 print(
                     f"| {r.scene} | {NAMES[m]} | {ms(f['median'])} | "
-                    f"{ms(f['post_median'])} | {f['duration']:.2f} | {f['done_median']:.2f} | "
-                    f"{sm['rrt']['done_median'] / f['done_median']:.2f}× |"
+                    f"{ms(f['post_median'])} | {f['duration_median']:.2f} | "
+                    f"{f['jerk_median']:,.0f} | {f['joint_length_median']:.2f} | "
+                    f"{f['done_median']:.2f} | {sm['rrt']['done_median'] / f['done_median']:.2f}× |"
                 )
     print(
         "\nTime to a path the referee accepts (ms; failures count as never), success, and "

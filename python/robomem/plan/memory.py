@@ -388,7 +388,7 @@ class MemoryPlanner:
         workcell: str | None = None,
         robot: str = "",
         limits: JointLimits | None = None,
-        post_process_attempts: int = 50,
+        post_process_attempts: int = 10,
     ) -> None:
         self.kb, self.chain, self.checker = kb, chain, checker
         self.fallback = fallback

@@ -835,7 +835,7 @@ def post_process(
     is_free: IsFree,
     *,
     seed: int | None = 0,
-    attempts: int = 50,
+    attempts: int = 10,
     resolution: float = 0.05,
     dt: float = 0.02,
     blend: float = 0.15,
@@ -855,7 +855,9 @@ def post_process(
     limits : JointLimits
     is_free : IsFree
     seed, attempts, max_empty
-        Of :func:`shortcut`.
+        Of :func:`shortcut`. Ten attempts gave RRTConnect's paths the shortest time to
+        the task done (post-processing plus execution) in ``benches/bench_planning.py``:
+        more attempts cost more checks than they save in execution (``docs/benchmarks.md``).
     resolution : float
         Of the final check (rad); the shortcuts and the rounded corners are checked at
         half of it, so that a motion that grazes an obstacle between their checks is
