@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import time
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -19,6 +21,7 @@ from robomem.sim import (
     Pose,
     RoadmapPlanner,
     World,
+    WorldChecker,
     cartesian_path,
     make_scene,
     plan_rrt_connect,
@@ -110,6 +113,51 @@ def test_rrt_connect_for_any_checker_is_the_worlds_planner(
         rrt_connect(limits[:, 0], limits[:, 1], checker, HOME[:6], goal)
     with pytest.raises(UsageError, match="lower < upper"):
         rrt_connect(limits[:, 1], limits[:, 0], checker, HOME, goal)
+
+
+class _Stalling:
+    """``checker``'s answers, with one pause of ``seconds`` before its ``at``-th check: a
+    machine that another process holds up for a moment while the search runs."""
+
+    def __init__(self, checker: Any, seconds: float, at: int = 10) -> None:
+        self.checker, self.seconds, self.at = checker, seconds, at
+        self.checks = 0
+
+    def in_collision(self, q: Any) -> bool:
+        self.checks += 1
+        if self.checks == self.at:
+            time.sleep(self.seconds)
+        return bool(self.checker.in_collision(q))
+
+
+def test_rrt_connect_with_a_budget_of_checks_does_not_depend_on_the_machines_speed(
+    shelf: tuple[World, np.ndarray],
+) -> None:
+    w, goal = shelf
+    lo, hi = w.joint_limits[:, 0], w.joint_limits[:, 1]
+    # The same seeded search, given all the time it needs: the path to expect.
+    plenty = rrt_connect(lo, hi, WorldChecker(w), HOME, goal, time_limit=60.0, seed=5)
+    assert plenty is not None
+    fast = WorldChecker(w)
+    found = rrt_connect(lo, hi, fast, HOME, goal, seed=5, max_checks=5000)
+    # Held up for longer than the default time limit (2 s): a budget of checks has no
+    # clock to run out.
+    slow = _Stalling(WorldChecker(w), seconds=2.5)
+    held_up = rrt_connect(lo, hi, slow, HOME, goal, seed=5, max_checks=5000)
+    assert found is not None and held_up is not None
+    np.testing.assert_array_equal(found, plenty)
+    np.testing.assert_array_equal(held_up, plenty)
+    assert slow.checks == fast.checks
+    # A budget too small for this search: no path, after the budget was spent.
+    small = WorldChecker(w)
+    assert rrt_connect(lo, hi, small, HOME, goal, seed=5, max_checks=100) is None
+    assert small.checks >= 100
+    small.checks = 0
+    assert plan_rrt_connect(w, HOME, goal, seed=5, max_checks=100, checker=small) is None
+    assert small.checks >= 100
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(UsageError, match="max_checks must be a positive integer"):
+            plan_rrt_connect(w, HOME, goal, max_checks=bad)
 
 
 def test_roadmap_planner_reuses_roadmap(shelf: tuple[World, np.ndarray]) -> None:

@@ -15,10 +15,17 @@ edges are checked at a resolution of 0.5 % of the space's extent (about 0.065 ra
 Panda), as :meth:`WorldChecker.motion_free` checks them.
 
 Determinism: OMPL seeds every random generator it creates from one global seed
-generator. :func:`plan_rrt_connect` reseeds that generator and builds a fresh planner for
-each call, so a plan that finishes within its time limit is a function of its inputs and
-``seed``. The roadmap of :class:`RoadmapPlanner` grows for as long as it is given, so its
-answers depend on the machine's speed.
+generator. :func:`plan_rrt_connect` and :func:`rrt_connect` reseed that generator and
+build a fresh planner (and path simplifier) for each call, and simplification runs to
+its end (no time limit), so the path is a function of the inputs and ``seed`` whenever
+the search ends on its own, whatever the process did before. How long the search may run
+is what decides the rest: with a ``time_limit`` alone, a search that needs about as long
+as it is given finds its path on a fast or idle machine and gives up on a slow or busy
+one. With ``max_checks``, the search ends after that many state validity checks instead,
+so its answer (a path or None) does not depend on the machine at all; the simulator's
+episodes plan that way. The roadmap of :class:`RoadmapPlanner` grows for as long as it is
+given (and OMPL's PRM checks for a solution in a thread of its own), so its answers
+depend on the machine's speed.
 """
 
 from __future__ import annotations
@@ -110,12 +117,23 @@ def _box_space(limits: FloatArray) -> Any:
     return space
 
 
-def _validity(checker: Any, n: int = 7) -> Callable[[Any], bool]:
+def _validity(checker: Any, n: int = 7, counter: list[int] | None = None) -> Callable[[Any], bool]:
     def valid(state: Any) -> bool:
+        if counter is not None:
+            counter[0] += 1
         q = [state[i] for i in range(n)]
         return not checker.in_collision(q)
 
     return valid
+
+
+def _budget(max_checks: int | None) -> int | None:
+    if max_checks is None:
+        return None
+    integer = isinstance(max_checks, int | np.integer) and not isinstance(max_checks, bool)
+    if not integer or max_checks < 1:
+        raise UsageError(f"max_checks must be a positive integer, got {max_checks!r}")
+    return int(max_checks)
 
 
 def _checker(
@@ -160,22 +178,31 @@ def _rrt_connect(
     time_limit: float,
     seed: int,
     simplify: bool,
+    max_checks: int | None = None,
 ) -> FloatArray | None:
     """RRTConnect in the joint box ``limits`` (n, 2), states checked by
     ``checker.in_collision`` every :data:`VALIDITY_RESOLUTION` of the box: the waypoints,
-    or None without an exact solution in ``time_limit`` s."""
+    or None without an exact solution in ``time_limit`` s (or, when ``max_checks`` is
+    given, once the search has made that many state validity checks)."""
     _quiet()
     _set_seed(seed)
     n = len(limits)
     space = _box_space(limits)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(_validity(checker, n))
+    checks = [0]
+    ss.setStateValidityChecker(_validity(checker, n, checks))
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(_VALIDITY_RESOLUTION)
     ss.setStartAndGoalStates(_state(space, qs), _state(space, qg))
     ss.setPlanner(og.RRTConnect(si))
     try:
-        status = ss.solve(float(time_limit))
+        if max_checks is None:
+            status = ss.solve(float(time_limit))
+        else:
+            # Evaluated by the planner between its iterations, in this thread: the
+            # search stops at the same point of its (seeded) course on any machine.
+            budget = max_checks
+            status = ss.solve(ob.PlannerTerminationCondition(lambda: checks[0] >= budget))
         if status.getStatus() != ob.PlannerStatus.EXACT_SOLUTION or not ss.haveExactSolutionPath():
             return None
         if simplify:
@@ -198,6 +225,7 @@ def rrt_connect(
     time_limit: float = 2.0,
     seed: int = 0,
     simplify: bool = True,
+    max_checks: int | None = None,
 ) -> FloatArray | None:
     """OMPL's RRTConnect for any arm: a joint-space path from ``q_start`` to ``q_goal``
     within the joint limits ``lower``/``upper``, every state free by
@@ -205,8 +233,12 @@ def rrt_connect(
     :data:`VALIDITY_RESOLUTION` of the joint box's extent as OMPL does.
 
     Returns the waypoints (ends included, straight motions between them), or None when
-    an end collides or no exact solution is found in ``time_limit`` s. Deterministic for
-    a ``seed``.
+    an end collides or no exact solution is found in ``time_limit`` s. ``max_checks``, a
+    positive integer, replaces the time limit by a budget of state validity checks (the
+    search ends once it has made that many; ``time_limit`` is then not used). The path
+    found is the same for a ``seed`` whenever it is found; which searches find one
+    depends on the machine's speed with a time limit, on nothing but the inputs and
+    ``seed`` with ``max_checks`` (see the module docstring).
     """
     lo = np.asarray(lower, dtype=np.float64).reshape(-1)
     hi = np.asarray(upper, dtype=np.float64).reshape(-1)
@@ -219,9 +251,11 @@ def rrt_connect(
         )
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi > lo)):
         raise UsageError("joint limits must be finite with lower < upper")
+    budget = _budget(max_checks)
     if checker.in_collision(qs) or checker.in_collision(qg):
         return None
-    return _rrt_connect(np.column_stack([lo, hi]), checker, qs, qg, time_limit, seed, simplify)
+    limits = np.column_stack([lo, hi])
+    return _rrt_connect(limits, checker, qs, qg, time_limit, seed, simplify, budget)
 
 
 def plan_rrt_connect(
@@ -235,6 +269,7 @@ def plan_rrt_connect(
     fingers: float | None = None,
     simplify: bool = True,
     checker: WorldChecker | None = None,
+    max_checks: int | None = None,
 ) -> JointPath | None:
     """Plan a collision-free joint-space path with OMPL's RRTConnect.
 
@@ -246,7 +281,9 @@ def plan_rrt_connect(
     q_start, q_goal : array_like of shape (7,)
         Start and goal configurations (rad).
     time_limit : float
-        Seconds for the search (simplification comes on top).
+        Seconds for the search (simplification comes on top), unless ``max_checks`` is
+        given. A search that needs about this long may succeed on one machine and fail
+        on a slower or busier one.
     seed : int
         Seed of OMPL's random generators (same seed, same inputs → same path).
     ignore : iterable of str
@@ -258,20 +295,30 @@ def plan_rrt_connect(
     checker : WorldChecker, optional
         Check states through this checker of ``world`` (its fingers and ignored bodies
         replace ``fingers`` and ``ignore``), e.g. to share it or count its checks.
+    max_checks : int, optional
+        A budget of state validity checks in place of ``time_limit``: the search gives up
+        once it has made that many (the search's own checks; simplification's are not
+        counted), so whether a path is found, and which, depends on the inputs and
+        ``seed`` alone.
 
     Returns
     -------
     JointPath or None
         None when the start or goal is in collision or no exact solution was found.
+
+    Raises
+    ------
+    UsageError
+        ``max_checks`` is not a positive integer.
     """
     qs, qg = _as_q(q_start, "q_start"), _as_q(q_goal, "q_goal")
+    budget = _budget(max_checks)
     check = _checker(world, fingers, ignore, checker)
     if not _check_ends(check, qs, qg):
         return None
     t0 = time.perf_counter()
-    found = _rrt_connect(
-        np.asarray(world.joint_limits, dtype=np.float64), check, qs, qg, time_limit, seed, simplify
-    )
+    limits = np.asarray(world.joint_limits, dtype=np.float64)
+    found = _rrt_connect(limits, check, qs, qg, time_limit, seed, simplify, budget)
     if found is None:
         return None
     return JointPath(found, time.perf_counter() - t0, "RRTConnect")
