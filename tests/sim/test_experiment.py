@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -86,10 +87,9 @@ def test_perceived_object_pose_is_logged_as_a_knowrob_matrix(experiment):
 
 def simulate_fresh(folder, **settings):
     """simulate_experiment in a fresh interpreter, as `robomem simulate` and its workers
-    run it. In one process, the episodes also depend on what the process did with
-    pybullet and OMPL before (a world made first changes them: a hidden state not found
-    yet, see issue 18's closing note), so the determinism asked of the simulator here is
-    from run to run."""
+    run it: the determinism asked of the simulator here is from run to run, whatever the
+    interpreter's hash seed and however busy the machine (in one process too, see
+    test_a_machine_held_up_while_planning_writes_the_same_logs)."""
     code = (
         "import json, sys\n"
         "from robomem.sim.experiment import simulate_experiment\n"
@@ -104,18 +104,52 @@ def simulate_fresh(folder, **settings):
     return folder
 
 
-@pytest.mark.xfail(
-    reason="known bug, not fixed yet: the simulator's episodes for one seed differ between "
-    "some runs (two variants of the same experiment seen, in one process and across "
-    "fresh ones; hidden state in OMPL seeding, pybullet or hash order, not found yet)",
-    strict=False,
-)
 def test_the_same_seed_gives_the_same_logs(tmp_path):
     settings = {"scene": "cluttered", "episodes": 4, "seed": 5, "bags": False}
     one = simulate_fresh(tmp_path / "one", **settings)
     two = simulate_fresh(tmp_path / "two", **settings)
     for name in ("tf.json.gz", "task_log.owl", "truth.json"):
         assert (one / name).read_bytes() == (two / name).read_bytes(), name
+
+
+def test_a_machine_held_up_while_planning_writes_the_same_logs(tmp_path, monkeypatch):
+    # The two variants of one seed's logs came from a planner given seconds: on a busy
+    # machine a search ran out of time that finished on an idle one. Here every planning
+    # attempt is held up for 1.5 s, longer than a first attempt was once given (1 s);
+    # the logs must not change.
+    from robomem.sim.checker import WorldChecker
+
+    # One episode whose search takes a dozen iterations (of about 300 checks in all),
+    # so that it is held up in the middle of its course.
+    settings = {"scene": "cluttered", "episodes": 1, "seed": 1, "bags": False}
+    idle = simulate_experiment(tmp_path / "idle", **settings).folder
+    check = WorldChecker.in_collision
+
+    def held_up(self, joints):
+        if self.checks == 9:  # each attempt checks with a checker of its own
+            time.sleep(1.5)
+        return check(self, joints)
+
+    monkeypatch.setattr(WorldChecker, "in_collision", held_up)
+    busy = simulate_experiment(tmp_path / "busy", **settings).folder
+    for name in ("tf.json.gz", "task_log.owl", "truth.json"):
+        assert (idle / name).read_bytes() == (busy / name).read_bytes(), name
+
+
+def test_the_planners_budget_is_a_number_of_checks(tmp_path):
+    from robomem.sim.episode import EpisodeConfig
+
+    # The episode of the test above plans fine with the default budget; with a budget of
+    # one check no search gets past its start, the first attempt and its retry (three
+    # checks) fail and so does the GRASP.
+    settings = {"scene": "cluttered", "episodes": 1, "seed": 1, "bags": False}
+    default = simulate_experiment(tmp_path / "default", **settings).episodes[0]
+    assert default.recovered == () and default.failure != "ManipulationPoseUnreachable"
+    starved = simulate_experiment(
+        tmp_path / "starved", **settings, config=EpisodeConfig(plan_checks=1)
+    ).episodes[0]
+    assert starved.recovered == ("ManipulationPoseUnreachable",)
+    assert starved.failure == "ManipulationPoseUnreachable" and not starved.succeeded
 
 
 def test_the_command_spreads_experiments_over_processes(tmp_path):
@@ -146,12 +180,6 @@ def test_the_command_spreads_experiments_over_processes(tmp_path):
     assert "wrote 2 experiments" in two.stdout
 
 
-@pytest.mark.xfail(
-    reason="known bug, not fixed yet: the simulator's episodes for one seed differ between "
-    "some runs (two variants of the same experiment seen, in one process and across "
-    "fresh ones; hidden state in OMPL seeding, pybullet or hash order, not found yet)",
-    strict=False,
-)
 def test_noise_and_jitter_disturb_the_log_not_the_record(tmp_path):
     settings = {"scene": "cluttered", "episodes": 4, "seed": 5, "bags": False}
     clean_folder = simulate_fresh(tmp_path / "clean", **settings)

@@ -147,6 +147,11 @@ def test_the_episode_config_checks_and_travels() -> None:
         EpisodeConfig(p_drop={**DEFAULT_P_DROP, "side": 1.5})
     with pytest.raises(UsageError, match="p_not_found"):
         EpisodeConfig(p_not_found=-0.1)
+    budget = EpisodeConfig(plan_checks=500)
+    assert pickle.loads(pickle.dumps(budget)).plan_checks == 500
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(UsageError, match="plan_checks must be a positive integer"):
+            EpisodeConfig(plan_checks=bad)
     with pytest.raises(UsageError, match="unknown strategy"):
         config.drop_rate("below")
 

@@ -11,8 +11,10 @@ time order, each sampled at 50 Hz on whole milliseconds:
 3. *approach*: IK for the pre-grasp pose of the episode's strategy, OMPL RRTConnect in
    joint space from home (through a via point for ``"around"``), simplified and
    time-parameterised; no IK or no plan raises ``ManipulationPoseUnreachable`` (a first
-   planning failure is caught and retried with more time, as CRAM's failure handling
-   does; a second one fails the GRASP);
+   planning failure is caught and retried with a larger budget, as CRAM's failure
+   handling does; a second one fails the GRASP). The planner's budget is a number of
+   collision checks (:attr:`EpisodeConfig.plan_checks`), not seconds, so that a seed
+   gives the same episodes on any machine, however busy;
 4. *grasp*: a straight Cartesian approach, the fingers closing on the object;
 5. *lift*: straight up, the object attached (``ObjectLost`` at the strategy's rate);
 6. *retreat*: back home along the approach path, outside the GRASP task.
@@ -78,6 +80,8 @@ REFERENCE_FRAME = "panda_link0"
 
 DT_NS = 20_000_000  # 50 Hz
 FINGERS_OPEN = 0.04
+#: The first planning attempt's budget of collision checks (:attr:`EpisodeConfig.plan_checks`).
+PLAN_CHECKS = 20_000
 
 
 def strategies_for(kind: str) -> tuple[Strategy, ...]:
@@ -114,8 +118,13 @@ class EpisodeConfig:
         Per strategy (every one of :data:`STRATEGIES`), the probability that the object
         slips out while lifting (``ObjectLost``); default :data:`DEFAULT_P_DROP`. Kept as
         a read-only copy of what is passed.
-    plan_time : float
-        Seconds for the first planning attempt; a retry gets three times as long.
+    plan_checks : int
+        Collision checks the first planning attempt may make before it gives up (its
+        budget, in place of a time limit); a retry gets three times as many. The
+        default, :data:`PLAN_CHECKS`, lets the bundled experiments' searches succeed and
+        fail as the seconds they were given (1, then 3) did when they were made; on a
+        slower machine it is a few seconds of search. A budget of work rather than of
+        time keeps the episodes of a seed the same on any machine.
     pregrasp_offset : float
         Metres between the pre-grasp and the grasp pose, along the approach.
     lift : float
@@ -126,8 +135,8 @@ class EpisodeConfig:
     Raises
     ------
     UsageError
-        On construction, if a probability is outside [0, 1] or ``p_drop`` does not give
-        exactly one rate for each strategy.
+        On construction, if a probability is outside [0, 1], ``p_drop`` does not give
+        exactly one rate for each strategy, or ``plan_checks`` is not a positive integer.
 
     Examples
     --------
@@ -139,13 +148,16 @@ class EpisodeConfig:
 
     p_not_found: float = 0.03
     p_drop: Mapping[str, float] = field(default_factory=lambda: DEFAULT_P_DROP)
-    plan_time: float = 1.0
+    plan_checks: int = PLAN_CHECKS
     pregrasp_offset: float = 0.12
     lift: float = 0.10
     speed: float = 0.5
 
     def __post_init__(self) -> None:
         _probability(self.p_not_found, "p_not_found")
+        checks = self.plan_checks
+        if isinstance(checks, bool) or not isinstance(checks, int) or checks < 1:
+            raise UsageError(f"plan_checks must be a positive integer, got {checks!r}")
         if not isinstance(self.p_drop, Mapping):
             raise UsageError(
                 "p_drop must map every strategy (above, side, around) to a probability, "
@@ -431,11 +443,12 @@ def run_episode(
         waypoints.append(q_via)
     waypoints.append(q_pre)
 
-    # 3. approach: plan each leg; a first failure is caught and retried with more time
+    # 3. approach: plan each leg; a first failure is caught and retried with a larger
+    # budget (of collision checks, not seconds: the same on any machine)
     legs: list[FloatArray] = []
     for k in range(len(waypoints) - 1):
         path = plan_rrt_connect(
-            world, waypoints[k], waypoints[k + 1], time_limit=cfg.plan_time, seed=int(seeds[k])
+            world, waypoints[k], waypoints[k + 1], max_checks=cfg.plan_checks, seed=int(seeds[k])
         )
         if path is None:
             episode.recovered += ("ManipulationPoseUnreachable",)
@@ -443,7 +456,7 @@ def run_episode(
                 world,
                 waypoints[k],
                 waypoints[k + 1],
-                time_limit=3 * cfg.plan_time,
+                max_checks=3 * cfg.plan_checks,
                 seed=int(seeds[k]) + 1,
             )
         if path is None:

@@ -36,7 +36,11 @@ logged perception: object, id, task id, designator and the logged, noisy pose). 
 summary ``truth.json`` of :func:`simulate` carries the whole simulation's household,
 moves, steps and area usage.
 
-Everything is deterministic for a seed; experiments run in parallel, one a process.
+Everything is deterministic for a seed; experiments run in parallel, one a process. The
+same seed and settings write the same files, byte for byte, from run to run, in one
+process or in several, whatever ``PYTHONHASHSEED`` and however busy or fast the machine
+(with the same builds of pybullet, OMPL and numpy): the planners' budgets are numbers of
+collision checks, not seconds (:attr:`~robomem.sim.episode.EpisodeConfig.plan_checks`).
 """
 
 from __future__ import annotations
