@@ -128,6 +128,8 @@ MIN_CLUSTER_SIZE = 2
 PROBLEM_SEED = 2026
 #: The problems of the experience batch (--experience): the same workcells, new objects.
 EXPERIENCE_SEED = 3026
+#: Where the experience batch runs by default (issue 18's target: the shelf).
+EXPERIENCE_SCENES = ("shelf",)
 PROBLEMS = 100
 QUICK_PROBLEMS = 20
 WARMUPS = 2
@@ -929,19 +931,24 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--experience",
-        action="store_true",
-        help="then remember (c)'s solutions and run a second batch of new problems "
-        f"(seed {EXPERIENCE_SEED}) in the same workcells with (a) and (c)",
+        nargs="*",
+        choices=SCENES,
+        default=list(EXPERIENCE_SCENES),
+        metavar="SCENE",
+        help="the scenes where (c)'s solutions are then remembered and a second batch of "
+        f"new problems (seed {EXPERIENCE_SEED}) in the same workcell is run by (a) and (c); "
+        f"default: {' '.join(EXPERIENCE_SCENES)}; none: --no-experience",
+    )
+    parser.add_argument(
+        "--no-experience", action="store_const", const=[], dest="experience", help="no second batch"
     )
     args = parser.parse_args(argv)
     POST_PROCESS = not args.no_post_process
     HALF_SPEED = args.half_speed
     PROBLEM_SEED = args.problem_seed
     POST_MAX_EMPTY = args.max_empty
-    if args.experience and not POST_PROCESS:
-        parser.error(
-            "--experience remembers the post-processed trajectories: drop --no-post-process"
-        )
+    if not POST_PROCESS:
+        args.experience = []  # it remembers the post-processed trajectories
     count = args.problems or (QUICK_PROBLEMS if args.quick else PROBLEMS)
     episodes = QUICK_TRAIN_EPISODES if args.quick else TRAIN_EPISODES
     started = time.perf_counter()
@@ -990,7 +997,7 @@ def main(argv: list[str] | None = None) -> int:
         if kind not in args.scenes:
             continue
         log(f"{kind}: problems and runs …")
-        results.append(run_scene(kbs[kind], s, kind, count, log, args.experience))
+        results.append(run_scene(kbs[kind], s, kind, count, log, kind in args.experience))
 
     failures: list[str] = []
     summaries = {r.scene: summarize(r) for r in results}
