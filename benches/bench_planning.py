@@ -85,19 +85,41 @@ clock stops, checks every method's path the same way: it starts at home, ends wi
 ``WorldChecker.path_free`` holds (every waypoint and the motions between them, at most
 0.065 rad apart). A path the referee rejects is a failure.
 
+**Post-processing** (issue 18), the same for every method and timed as part of it, after
+the referee accepted the path: ``robomem.plan.timing.post_process`` (the waypoints whose
+neighbours see each other dropped, ``POST_ATTEMPTS`` = 10 shortcut attempts: the number
+that gave RRTConnect's own paths the shortest time to the task done, corners rounded and
+checked, TOPP-RA at the URDF's velocities and Franka's datasheet accelerations, the whole
+trajectory checked again). ``--half-speed``: at issue 7's execution limits;
+``--no-post-process``: the issue-7 figures (the trapezoidal profile, no shortcutting).
+
+**Experience** (issue 18; ``--experience SCENE…``, the shelf by default,
+``--no-experience``): after the timed batch, every problem (c) solved is remembered
+(``MemoryPlanner.remember``: its trajectory as a motion of a copy of the KB, its joint
+path shortened offline into the path memory; not timed, its seconds reported), then
+``--problems`` new problems of seed ``EXPERIENCE_SEED`` in the same workcell are run by
+(a), by (c), and by (c) without what was remembered (the control).
+
 **Figures** per method and scene: median and 95th percentile of the time to a path the
 referee accepts, over all problems with a failure counted as never (∞; the percentile
 is then "> budget"); success rate; over the successes: mean path length in joint space
 (rad) and of the hand in Cartesian space (m, Rust FK along the time-parameterised
 path), execution time and smoothness, the summed squared jerk ``Σ |d³q/dt³|² Δt`` of the
-path time-parameterised by ``planning.time_parameterize`` (defaults: half the velocity
-limits, 3 rad/s², 50 Hz) and differenced at 50 Hz.
+timed trajectory differenced at 50 Hz; with post-processing, the medians of the time to
+the task done (planning + post-processing + execution, failures as never), of the time
+to a post-processed trajectory, and of execution, jerk and joint length.
 
-**Targets** (issue 7): on the shelf (c) ≥ 10× faster than (a) at the median and ≥ 30×
-at the 95th percentile with a success rate at least as high; on the open table ≥ 2×
-(median); (c) faster than (b) on every scene (median). Exit status 1 when one is missed.
-``--quick``: 90 training episodes a scene, 20 problems; ``--problems N``: N problems a
-scene; ``--training DIR`` keeps the training there and reuses it on the next run.
+**Targets** of issue 18 (with post-processing): time to the task done below (a)'s on
+every scene, ≥ 1.3× on the shelf; execution and jerk no worse than (a)'s, joint length
+within 10 % (medians); planning to a post-processed trajectory ≥ 8× (open) and ≥ 10×
+(shelf); the experience batch with a lower fallback rate and median than the first.
+Of issue 7 (planning alone): on the shelf (c) ≥ 10× faster than (a) at the median and
+≥ 30× at the 95th percentile with a success rate at least as high; on the open table
+≥ 2× (median); (c) faster than (b) on every scene (median). Exit status 1 when one is
+missed. ``--quick``: 90 training episodes a scene, 20 problems; ``--problems N``: N
+problems a scene; ``--training DIR`` keeps the training there and reuses it on the next
+run; ``--problem-seed S``: other workcells and problems (the settings were tuned on
+2026).
 """
 
 from __future__ import annotations

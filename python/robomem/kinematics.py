@@ -366,6 +366,13 @@ class SerialChain:
         self._joints = joints
         self._base_link = base_link
         self._tip_link = tip_link
+        # The triangle inequality over the chain's rigid offsets (rotations keep lengths):
+        # no configuration puts the tool farther from the base's origin than this.
+        prismatic = sum(
+            float(max(abs(j.lower), abs(j.upper))) for j in joints if j.kind == "prismatic"
+        )
+        offsets = sum(float(np.linalg.norm(j.xyz)) for j in joints)
+        self._reach = offsets + prismatic + float(np.linalg.norm(_tool_offset(tool_offset)[:3]))
         self._lower = self._core.lower
         self._upper = self._core.upper
         self._lower.setflags(write=False)
@@ -471,6 +478,13 @@ class SerialChain:
     def upper(self) -> FloatArray:
         """Upper joint limits, shape ``(dof,)``; ``inf`` for continuous joints."""
         return self._upper
+
+    @property
+    def reach(self) -> float:
+        """An upper bound (m) on the tool's distance from the base frame's origin: the
+        lengths of the joints' origin offsets, the prismatic joints' longest travel and
+        the tool offset, summed. A goal farther than this is out of reach."""
+        return self._reach
 
     @property
     def base_link(self) -> str:

@@ -183,6 +183,21 @@ def test_bad_input_is_a_clear_error(kb: Path, empty_scene: Path) -> None:
     missing = run("plan", *common, "--scene", empty_scene.with_name("nope.json"), "--start-joints",
                   HOME, "--goal", *goal)  # fmt: skip
     assert missing.exit_code == 1 and "nope.json" in said(missing.stderr)
+    far = ["3", "0", "0.3", "1", "0", "0", "0"]
+    out = run("plan", *common, "--scene", empty_scene, "--start-joints", HOME, "--goal", *far)
+    assert out.exit_code == 1 and "out of the reach of the chain" in said(out.stderr)
+    # A box where the arm is at home: the start is in collision.
+    boxed = empty_scene.with_name("boxed.json")
+    pose = {"position": [0.3, 0.0, 0.55], "orientation": [0, 0, 0, 1]}
+    box = {"name": "crate", "shape": "box", "size": [0.3, 0.3, 0.3], "pose": pose}
+    boxed.write_text(json.dumps({"frame": "panda_link0", "obstacles": [box]}))
+    inside = run("plan", *common, "--scene", boxed, "--start-joints", HOME, "--goal", *goal)
+    assert inside.exit_code == 1, inside.output
+    assert "start_joints" in said(inside.stderr) and "in collision" in said(inside.stderr)
+    upside = [a if a != "panda_link0" else "panda_hand" for a in common]
+    upside[upside.index("panda_hand", upside.index("--tip-link"))] = "panda_link0"
+    wrong = run("plan", *upside, "--scene", empty_scene, "--start-joints", HOME, "--goal", *goal)
+    assert wrong.exit_code == 1 and "is not below 'panda_hand'" in said(wrong.stderr)
 
 
 def test_a_yaml_scene_file(kb: Path, tmp_path: Path) -> None:

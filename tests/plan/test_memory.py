@@ -207,6 +207,18 @@ def test_bad_starts_and_goals_are_clear_errors(sim: dict[str, Any]) -> None:
         planner.plan(HOME, goal_p, [0.0, 0.0, 0.0, 2.0], **key)
     with pytest.raises(UsageError, match="goal position must be 3 finite"):
         planner.plan(HOME, [0.5, math.nan, 0.3], goal_q, **key)
+    # Out of reach: the Panda's joint offsets (examples/robots/panda.urdf) sum to
+    # 0.333 + 0.316 + 0.0825 + |(-0.0825, 0.384)| + 0.088 + 0.107 = 1.3193 m.
+    chain = sim["chain"]
+    assert chain.reach == pytest.approx(1.3193, abs=1e-4)
+    rng = np.random.default_rng(0)
+    farthest = max(
+        float(np.linalg.norm(chain.fk(rng.uniform(chain.lower, chain.upper))[0]))
+        for _ in range(500)
+    )
+    assert 0.8 < farthest <= chain.reach  # a bound, and not a loose one
+    with pytest.raises(UsageError, match=r"3\.015 m from panda_link0's origin, out of the reach"):
+        planner.plan(HOME, [3.0, 0.0, 0.3], goal_q, **key)
     # A start in collision: the arm folded down into the table.
     down = np.array(HOME)
     down[1], down[3] = 1.6, -0.2

@@ -686,8 +686,9 @@ class MemoryPlanner:
         ------
         UsageError
             A start of the wrong width, not finite, outside the joint limits or in
-            collision; a goal pose that is not finite or whose quaternion's norm is not
-            within 1e-3 of 1 (it is normalised).
+            collision; a goal pose that is not finite, whose quaternion's norm is not
+            within 1e-3 of 1 (it is normalised), or whose position is beyond the chain's
+            :attr:`~robomem.kinematics.SerialChain.reach`.
         """
         from robomem.recall import adapt
 
@@ -707,6 +708,13 @@ class MemoryPlanner:
                 f"{goal_q.tolist()} of norm {norm:.6g}"
             )
         goal_q = goal_q / norm
+        distance = float(np.linalg.norm(goal_p))
+        if distance > self.chain.reach:
+            raise UsageError(
+                f"goal position {goal_p.tolist()} is {distance:.3f} m from "
+                f"{self.chain.base_link}'s origin, out of the reach of the chain to "
+                f"{self.chain.tip_link} ({self.chain.reach:.3f} m at most)"
+            )
         if np.any(start < self.chain.lower - 1e-9) or np.any(start > self.chain.upper + 1e-9):
             raise UsageError(f"start_joints {start.tolist()} are outside the joint limits")
         if self.checker.in_collision(start):
