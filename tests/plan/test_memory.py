@@ -343,3 +343,32 @@ def test_the_path_memory_answers_near_goals_and_is_kept_per_workcell(
         assert other.plan(HOME, near, goal_q, **key).how != "remembered"
         with pytest.raises(UsageError, match="at least 2 waypoints of 7 joints"):
             planner.remember_path(short[:, :6], task="GRASP")
+
+
+def test_nothing_recalled_costs_no_goal_postures(sim: dict[str, Any], tmp_path: Path) -> None:
+    from robomem.kb import MotionKB
+    from robomem.sim.episode import HOME
+
+    class Counting:
+        """The chain, its IK calls counted."""
+
+        def __init__(self, chain: Any) -> None:
+            self.chain, self.solves = chain, 0
+
+        def __getattr__(self, name: str) -> Any:
+            return getattr(self.chain, name)
+
+        def solve(self, *args: Any, **kwargs: Any) -> Any:
+            self.solves += 1
+            return self.chain.solve(*args, **kwargs)
+
+    st = sim["kb"].get(sim["kb"].list()[0].id).stereotype
+    goal_p, goal_q = st.positions[-1], st.orientations[-1] / np.linalg.norm(st.orientations[-1])
+    counting = Counting(sim["chain"])
+    with MotionKB(tmp_path / "empty.sqlite") as empty:
+        planner = MemoryPlanner(empty, counting, sim["checker"])  # type: ignore[arg-type]
+        found = planner.plan(HOME, goal_p, goal_q, task="GRASP", frame="panda_hand")
+    assert found.path is None and "no fallback planner" in found.how
+    # One IK call: the goal configuration handed to the fallback. No goal postures (two
+    # and then five more, 20 restarts each) for candidates that do not exist.
+    assert counting.solves == 1

@@ -830,12 +830,14 @@ class MemoryPlanner:
 
         t0 = time.perf_counter()
         path = first_free(candidates[:1], []) if candidates else None
-        postures = self.goal_postures(goal_p, goal_q, cfg.postures) if path is None else []
-        for at in range(0, len(candidates), cfg.batch) if path is None else ():
+        # Goal postures serve the candidates' backward options only: none without one.
+        more_needed = path is None and bool(candidates)
+        postures = self.goal_postures(goal_p, goal_q, cfg.postures) if more_needed else []
+        for at in range(0, len(candidates), cfg.batch) if more_needed else ():
             path = first_free(candidates[at : at + cfg.batch], postures)
             if path is not None:
                 break
-        if path is None and cfg.extra_postures:
+        if path is None and candidates and cfg.extra_postures:
             more = self.goal_postures(goal_p, goal_q, cfg.postures + cfg.extra_postures)
             sep = cfg.posture_separation
             extra = [q for q in more if all(np.linalg.norm(q - f) >= sep for f in postures)]
