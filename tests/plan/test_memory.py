@@ -191,6 +191,15 @@ def test_without_memory_the_fallback_plans_and_without_one_it_says_so(
         assert found.path is not None and checker.path_free(found.path)
         p, _ = in_base(world, found.path[-1])
         assert np.linalg.norm(p - goal_p) < 1e-3
+        # With a budget of checks in place of seconds: the same answer every time, and
+        # none when the budget is too small for any search.
+        budget = rrt_connect_fallback(world, checker, max_checks=50_000)
+        q_end = found.path[-1]
+        a, b = budget(found.path[0], q_end, seed=5), budget(found.path[0], q_end, seed=5)
+        assert a is not None and b is not None and np.array_equal(a, b)
+        assert (
+            rrt_connect_fallback(world, checker, max_checks=1)(found.path[0], q_end, seed=5) is None
+        )
 
 
 def test_bad_starts_and_goals_are_clear_errors(sim: dict[str, Any]) -> None:
