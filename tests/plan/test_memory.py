@@ -153,7 +153,7 @@ def test_a_goal_memory_covers_is_planned_from_memory(sim: dict[str, Any]) -> Non
         if found.path is None:
             assert found.how and found.source == "none"
             continue
-        assert found.source == "memory" and found.how in ("whole", "joined")
+        assert found.source == "memory" and found.how in ("direct", "whole", "joined")
         assert np.array_equal(found.path[0], np.asarray(HOME))
         p, q = in_base(world, found.path[-1])
         assert np.linalg.norm(p - goal_p) < 1e-3
@@ -381,3 +381,33 @@ def test_nothing_recalled_costs_no_goal_postures(sim: dict[str, Any], tmp_path: 
     # One IK call: the goal configuration handed to the fallback. No goal postures (two
     # and then five more, 20 restarts each) for candidates that do not exist.
     assert counting.solves == 1
+
+
+def test_a_free_straight_motion_to_the_first_candidates_end_is_taken(sim: dict[str, Any]) -> None:
+    from robomem.sim.episode import HOME
+
+    kb, checker, chain = sim["kb"], sim["checker"], sim["chain"]
+    key = {"task": "GRASP", "frame": "panda_hand"}
+    straight = MemoryPlanner(kb, chain, checker)
+    followed = MemoryPlanner(kb, chain, checker, settings=PlannerSettings(direct=False))
+    directs = 0
+    for summary in kb.list():
+        st = kb.get(summary.id).stereotype
+        goal_p, goal_q = st.positions[-1], st.orientations[-1] / np.linalg.norm(st.orientations[-1])
+        found = straight.plan(HOME, goal_p, goal_q, **key)
+        other = followed.plan(HOME, goal_p, goal_q, **key)
+        assert other.how != "direct"
+        if found.how != "direct":
+            continue
+        directs += 1
+        assert found.path is not None and len(found.path) == 2
+        assert checker.path_free(found.path)  # the simulator's dense check
+        p, _ = in_base(sim["world"], found.path[-1])
+        assert np.linalg.norm(p - goal_p) < 1e-3
+        if other.path is not None and np.allclose(other.path[-1], found.path[-1]):
+            # The same ends: the straight motion is never longer than the one followed.
+            assert (
+                np.linalg.norm(found.path[1] - found.path[0])
+                <= float(np.sum(np.linalg.norm(np.diff(other.path, axis=0), axis=1))) + 1e-9
+            )
+    assert directs >= 1  # on the open table some goals are a straight motion away

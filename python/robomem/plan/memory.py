@@ -28,7 +28,9 @@ What it does, in order (the method measured as (c) in ``benches/bench_planning.p
    motion from the start or switched onto from the forward solution where that makes the
    whole shortest. The first candidate forward alone is tried first (most open-table and
    cluttered problems end there); then, ``batch`` candidates at a time, every option
-   shortest first; then the same with ``extra_postures`` more postures.
+   shortest first; then the same with ``extra_postures`` more postures. Before all of
+   them (``direct``), the straight joint motion from the start to where the first
+   candidate's forward solution ends: free, it is the answer (no corner to slow down at).
 3. **Checks, cheap first.** A joint path is checked at the configurations of its last
    quarter first, from the goal back (where an approach meets the shelf or the clutter),
    then thinned (Douglas–Peucker in joint space, ``thin_tolerance`` rad) and its motions
@@ -149,6 +151,9 @@ class PlannerSettings:
         Metres: a remembered path whose tip ends farther from the goal is not tried.
     offline_attempts : int
         Shortcut attempts on a path when it is remembered (offline, not timed).
+    direct : bool
+        Try the straight joint motion from the start to where the first candidate's
+        forward IK ends before following any candidate (step 2).
     """
 
     eps_delta: float = 0.15
@@ -164,6 +169,7 @@ class PlannerSettings:
     paths: int = 3
     path_radius: float = 0.15
     offline_attempts: int = 200
+    direct: bool = True
 
 
 @dataclass
@@ -180,8 +186,9 @@ class PlanResult:
         and end joined), a remembered motion repaired by the fallback, the fallback
         alone (no candidate had a free start), or nothing.
     how : str
-        ``"remembered"`` (a remembered joint path, step 0), ``"whole"``, ``"joined"``,
-        ``"planned"`` or why nothing was found.
+        ``"remembered"`` (a remembered joint path, step 0), ``"direct"`` (the straight
+        motion to the first candidate's end), ``"whole"``, ``"joined"``, ``"planned"`` or
+        why nothing was found.
     tried : list of str
         Each candidate tried and what became of it, in order.
     seconds : float
@@ -205,7 +212,7 @@ class PlanResult:
     @property
     def fallback(self) -> bool:
         """Whether memory alone found no path (the fallback planned, or nothing did)."""
-        return self.how not in ("remembered", "whole", "joined")
+        return self.how not in ("remembered", "direct", "whole", "joined")
 
 
 # --- paths ------------------------------------------------------------------------------
@@ -829,6 +836,16 @@ class MemoryPlanner:
             return None
 
         t0 = time.perf_counter()
+        if candidates and cfg.direct:
+            # The straight joint motion to where the first candidate ends, when it is free,
+            # is shorter and has no corner to slow down at.
+            fwd = points_of(candidates[0][1])[2]
+            if fwd is not None and not self.checker.in_collision(fwd[-1]):
+                direct = np.vstack([start, fwd[-1]])
+                if coarse_to_fine(self.checker, direct[::-1], cfg.coarse):
+                    tried.append(f"{candidates[0][0].id}: direct to its end")
+                    stages["whole paths"] = time.perf_counter() - t0
+                    return done(direct, "memory", "direct")
         path = first_free(candidates[:1], []) if candidates else None
         # Goal postures serve the candidates' backward options only: none without one.
         more_needed = path is None and bool(candidates)
