@@ -862,8 +862,8 @@ def issue18_targets(
         length = c["joint_length_median"] / a["joint_length_median"] - 1.0
         check(
             f"{r.scene}, joint path length",
-            abs(length) <= 0.10,
-            f"{100 * length:+.0f} % (within 10 %)",
+            length <= 0.10,
+            f"{100 * length:+.1f} % (within 10 %: at most 10 % longer; shorter is better)",
         )
         if r.scene in ready_goal:
             ready = a["ready_median"] / c["ready_median"]
