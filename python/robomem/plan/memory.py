@@ -29,8 +29,9 @@ What it does, in order (the method measured as (c) in ``benches/bench_planning.p
    whole shortest. The first candidate forward alone is tried first (most open-table and
    cluttered problems end there); then, ``batch`` candidates at a time, every option
    shortest first; then the same with ``extra_postures`` more postures. Before all of
-   them (``direct``), the straight joint motion from the start to where the first
-   candidate's forward solution ends: free, it is the answer (no corner to slow down at).
+   them (``direct``), a straight joint motion from the start to the goal (to where the
+   first candidate's forward solution ends, or to the IK solution found from the start,
+   the quicker first): free, it is the answer (no corner to slow down at).
 3. **Checks, cheap first.** A joint path is checked at the configurations of its last
    quarter first, from the goal back (where an approach meets the shelf or the clutter),
    then thinned (Douglas–Peucker in joint space, ``thin_tolerance`` rad) and its motions
@@ -152,8 +153,9 @@ class PlannerSettings:
     offline_attempts : int
         Shortcut attempts on a path when it is remembered (offline, not timed).
     direct : bool
-        Try the straight joint motion from the start to where the first candidate's
-        forward IK ends before following any candidate (step 2).
+        Try a straight joint motion from the start to the goal before following any
+        candidate (step 2): to where the first candidate's forward IK ends, or to the
+        goal configuration IK finds from the start, the quicker first.
     """
 
     eps_delta: float = 0.15
@@ -837,13 +839,23 @@ class MemoryPlanner:
 
         t0 = time.perf_counter()
         if candidates and cfg.direct:
-            # The straight joint motion to where the first candidate ends, when it is free,
-            # is shorter and has no corner to slow down at.
+            # A straight joint motion to the goal, when it is free, is shorter and has no
+            # corner to slow down at: to where the first candidate ends, or to the goal
+            # configuration IK finds from the start itself, the quicker first (the
+            # slowest joint's travel over its speed limit decides a straight motion).
             fwd = points_of(candidates[0][1])[2]
-            if fwd is not None and not self.checker.in_collision(fwd[-1]):
-                direct = np.vstack([start, fwd[-1]])
-                if coarse_to_fine(self.checker, direct[::-1], cfg.coarse):
-                    tried.append(f"{candidates[0][0].id}: direct to its end")
+            ends = [
+                q for q in (self.chain.solve(goal_p, goal_q, start, restarts=0),) if q is not None
+            ]
+            ends += [fwd[-1]] if fwd is not None else []
+            speed = self.limits.velocity if self.limits is not None else np.ones(self.n_joints)
+            ends.sort(key=lambda q: float(np.max(np.abs(q - start) / speed)))
+            for q in ends:
+                direct = np.vstack([start, q])
+                if not self.checker.in_collision(q) and coarse_to_fine(
+                    self.checker, direct[::-1], cfg.coarse
+                ):
+                    tried.append(f"{candidates[0][0].id}: direct")
                     stages["whole paths"] = time.perf_counter() - t0
                     return done(direct, "memory", "direct")
         path = first_free(candidates[:1], []) if candidates else None
