@@ -130,6 +130,7 @@ __all__ = [
     "MotionSummary",
     "StoredMotion",
     "UnknownKeyError",
+    "export_record",
     "learn",
     "task_kind",
 ]
@@ -1318,17 +1319,7 @@ class MotionKB:
                 out.write(header[:-1] + ',"motions":[')
                 cursor = conn.execute(f"SELECT {_FULL_COLUMNS} FROM motions ORDER BY id")  # noqa: S608
                 for row in cursor:
-                    m = self._decode(row)
-                    record = {
-                        "id": m.id,
-                        "task": m.task,
-                        "frame": m.frame,
-                        "reference": m.reference,
-                        "robot": m.robot,
-                        "created": _iso(m.created),
-                        "sources": list(m.sources),
-                        "stereotype": m.stereotype.to_dict(),
-                    }
+                    record = export_record(self._decode(row))
                     out.write(("\n" if count == 0 else ",\n") + _dumps(record))
                     count += 1
                 out.write("\n]}\n")
@@ -1340,6 +1331,14 @@ class MotionKB:
         finally:
             temp.unlink(missing_ok=True)
         return count
+
+    def export_records(self) -> Iterator[dict[str, Any]]:
+        """Every motion as :meth:`export_json` writes it (:func:`export_record`), in id
+        order, from one read transaction (a consistent snapshot)."""
+        with self._reading(snapshot=True) as conn:
+            cursor = conn.execute(f"SELECT {_FULL_COLUMNS} FROM motions ORDER BY id")  # noqa: S608
+            for row in cursor:
+                yield export_record(self._decode(row))
 
     def import_json(self, path: str | os.PathLike[str]) -> builtins.list[int]:
         """Add every motion of a JSON file that :meth:`export_json` wrote (one
@@ -1361,6 +1360,21 @@ class MotionKB:
         source = str(path)
         rows = _parse_export(Path(path), source)
         return self._insert(rows)
+
+
+def export_record(motion: StoredMotion) -> dict[str, Any]:
+    """One motion as :meth:`MotionKB.export_json` writes it: its key, creation time,
+    sources and ``stereotype`` (:meth:`~robomem.average.Stereotype.to_dict`)."""
+    return {
+        "id": motion.id,
+        "task": motion.task,
+        "frame": motion.frame,
+        "reference": motion.reference,
+        "robot": motion.robot,
+        "created": _iso(motion.created),
+        "sources": list(motion.sources),
+        "stereotype": motion.stereotype.to_dict(),
+    }
 
 
 def check_point(value: npt.ArrayLike, name: str) -> FloatArray:
