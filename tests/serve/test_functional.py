@@ -16,6 +16,7 @@ from serving import EXPERIMENTS, FRAME, PANDA, REFERENCE, SHELF, Server, start_s
 
 from robomem.client import Client, ServiceError
 
+CLI = [sys.executable, "-c", "from robomem.cli import main; main()"]
 GOALS = [
     ([0.31, 0.0, 0.49], [0.6, 0.25, 0.3]),
     ([0.31, 0.0, 0.59], [0.45, -0.15, 0.2]),
@@ -50,9 +51,21 @@ def test_recall_over_http_is_recall_in_process(server: Server) -> None:
     # The same as `robomem recall --json` prints.
     start, goal = GOALS[0]
     printed = subprocess.run(
-        [sys.executable, "-c", "from robomem.cli import main; main()", "recall"]
-        + ["--kb", str(server.kb), "--task", "GRASP", "--frame", FRAME, "--json"]
-        + ["--start", *map(str, start), "--goal", *map(str, goal)],
+        [
+            *CLI,
+            "recall",
+            "--kb",
+            str(server.kb),
+            "--task",
+            "GRASP",
+            "--frame",
+            FRAME,
+            "--json",
+            "--start",
+            *map(str, start),
+            "--goal",
+            *map(str, goal),
+        ],
         capture_output=True,
         text=True,
         check=True,
@@ -73,7 +86,8 @@ def test_the_kb_over_http(server: Server) -> None:
         summaries = kb.list()
         first = kb.get(summaries[0].id)
     assert {
-        (k["task"], k["frame"], k["reference"], k["robot"]): k["motions"] for k in memory.keys()
+        (k["task"], k["frame"], k["reference"], k["robot"]): k["motions"]
+        for k in memory.keys()  # noqa: SIM118
     } == keys
     assert [m["id"] for m in memory.motions()] == [s.id for s in summaries]
     assert memory.motions(task="NONE") == []
@@ -114,8 +128,19 @@ def test_an_upload_stores_what_ingest_stores(empty: Server, tmp_path: Path) -> N
     experiment = EXPERIMENTS[1]
     ingested = tmp_path / "ingested"
     subprocess.run(
-        [sys.executable, "-c", "from robomem.cli import main; main()", "ingest", str(experiment)]
-        + ["--frame", FRAME, "--reference", REFERENCE, "--task", "GRASP", "-o", str(ingested)],
+        [
+            *CLI,
+            "ingest",
+            str(experiment),
+            "--frame",
+            FRAME,
+            "--reference",
+            REFERENCE,
+            "--task",
+            "GRASP",
+            "-o",
+            str(ingested),
+        ],
         capture_output=True,
         check=True,
     )
@@ -219,10 +244,27 @@ def test_plan_answers_with_a_robot_and_409_without(server: Server) -> None:
     try:
         answer = client(planning, "read").plan(start, goal, fallback="none")
         printed = subprocess.run(
-            [sys.executable, "-c", "from robomem.cli import main; main()", "plan"]
-            + ["--kb", str(server.kb), "--urdf", str(PANDA), "--base-link", "panda_link0"]
-            + ["--tip-link", "panda_hand", "--scene", str(SHELF), "--fallback", "none"]
-            + ["--start-joints", " ".join(map(str, start)), "--goal", *map(str, goal), "--json"],
+            [
+                *CLI,
+                "plan",
+                "--kb",
+                str(server.kb),
+                "--urdf",
+                str(PANDA),
+                "--base-link",
+                "panda_link0",
+                "--tip-link",
+                "panda_hand",
+                "--scene",
+                str(SHELF),
+                "--fallback",
+                "none",
+                "--start-joints",
+                " ".join(map(str, start)),
+                "--goal",
+                *map(str, goal),
+                "--json",
+            ],
             capture_output=True,
             text=True,
         )
