@@ -167,12 +167,15 @@ def test_version() -> None:
     assert result.stdout == f"robomem {version('robomem')}\n"
 
 
-HEAVY = ("numpy", "scipy", "pyarrow", "lxml", "sklearn", "matplotlib", "plotly")
+HEAVY = (
+    "numpy", "scipy", "pyarrow", "lxml", "sklearn", "matplotlib", "plotly",
+    "fastapi", "starlette", "uvicorn", "pydantic",
+)  # fmt: skip
 
 
 def test_the_command_and_the_package_import_only_what_is_used() -> None:
     code = "import sys, {0}; print(' '.join(m for m in {1!r} if m in sys.modules))"
-    for module in ("robomem", "robomem.cli"):
+    for module in ("robomem", "robomem.cli", "robomem.client", "robomem.serve.auth"):
         out = subprocess.run(
             [sys.executable, "-c", code.format(module, HEAVY)],
             capture_output=True,
