@@ -342,6 +342,9 @@ def test_a_version_2_file_gains_the_path_memory(
         assert [w.tobytes() for w in kept] == [second.tobytes(), first.tobytes()]
         assert len(kb.joint_paths(robot="panda", workcell="shelf", task="T", limit=1)) == 1
         assert kb.joint_paths(robot="panda", workcell="shelf", task="other") == []
+        for bad in (0, True, 1.5):
+            with pytest.raises(UsageError, match="limit must be an integer >= 1"):
+                kb.joint_paths(robot="panda", workcell="shelf", task="T", limit=bad)  # type: ignore[arg-type]
         with pytest.raises(StoreError, match="read-only"):
             kb.add_joint_path(first)
     with MotionKB(path) as kb:

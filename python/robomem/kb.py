@@ -929,18 +929,12 @@ class MotionKB:
         workcell = _key_text(workcell, "workcell", empty=True)
         if self.schema_version < 2:  # a read-only KB from before the posture memory
             return []
-        sql = (
+        rows = self._latest(
             "SELECT n_joints, joints FROM postures WHERE robot = ? AND workcell = ? "
-            "ORDER BY id DESC"
+            "ORDER BY id DESC",
+            (robot, workcell),
+            limit,
         )
-        args: tuple[Any, ...] = (robot, workcell)
-        if limit is not None:
-            if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
-                raise UsageError(f"limit must be an integer >= 1, not {limit!r}")
-            sql += " LIMIT ?"
-            args += (limit,)
-        with self._reading() as conn:
-            rows = conn.execute(sql, args).fetchall()
         out = []
         for n, blob in rows:
             q = np.frombuffer(blob, dtype="<f8")
@@ -948,6 +942,16 @@ class MotionKB:
                 raise self._fail(f"holds a posture of {q.size} values where {n} were written")
             out.append(q.astype(np.float64))
         return out
+
+    def _latest(self, sql: str, args: tuple[Any, ...], limit: int | None) -> builtins.list[Any]:
+        """The rows of ``sql`` (latest first), at most ``limit`` (an integer ≥ 1) of them."""
+        if limit is not None:
+            if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+                raise UsageError(f"limit must be an integer >= 1, not {limit!r}")
+            sql += " LIMIT ?"
+            args += (limit,)
+        with self._reading() as conn:
+            return conn.execute(sql, args).fetchall()
 
     def add_joint_path(
         self, waypoints: npt.ArrayLike, *, robot: str = "", workcell: str = "", task: str = ""
@@ -993,18 +997,12 @@ class MotionKB:
         task = _key_text(task, "task", empty=True)
         if self.schema_version < 3:  # a read-only KB from before the path memory
             return []
-        sql = (
+        rows = self._latest(
             "SELECT n_joints, n_waypoints, waypoints FROM joint_paths WHERE robot = ? AND "
-            "workcell = ? AND task = ? ORDER BY id DESC"
+            "workcell = ? AND task = ? ORDER BY id DESC",
+            (robot, workcell, task),
+            limit,
         )
-        args: tuple[Any, ...] = (robot, workcell, task)
-        if limit is not None:
-            if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
-                raise UsageError(f"limit must be an integer >= 1, not {limit!r}")
-            sql += " LIMIT ?"
-            args += (limit,)
-        with self._reading() as conn:
-            rows = conn.execute(sql, args).fetchall()
         out = []
         for n, m, blob in rows:
             w = np.frombuffer(blob, dtype="<f8")
