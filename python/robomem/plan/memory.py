@@ -188,9 +188,10 @@ class PlanResult:
         and end joined), a remembered motion repaired by the fallback, the fallback
         alone (no candidate had a free start), or nothing.
     how : str
-        ``"remembered"`` (a remembered joint path, step 0), ``"direct"`` (the straight
-        motion to the first candidate's end), ``"whole"``, ``"joined"``, ``"planned"`` or
-        why nothing was found.
+        ``"remembered"`` (a remembered joint path, step 0), ``"direct"`` (a straight
+        joint motion to the goal, tried once memory recalled a motion for it: to the
+        first candidate's end or to the IK solution from the start), ``"whole"``,
+        ``"joined"``, ``"planned"`` or why nothing was found.
     tried : list of str
         Each candidate tried and what became of it, in order.
     seconds : float
