@@ -174,18 +174,12 @@ def request_bodies(seeds: list[Any], count: int, limit: int) -> list[dict[str, A
 # --- in process ------------------------------------------------------------------------
 
 
-def recall_record(rank: int, item: Any) -> dict[str, Any]:
-    """One candidate as ``robomem recall --json`` prints it (the CLI's own function)."""
-    from robomem.cli import _recalled_record
-
-    return _recalled_record(rank, item)
-
-
 def in_process(
     kb_path: Path, bodies: list[dict[str, Any]], limit: int, *, encode: bool
 ) -> tuple[np.ndarray, list[list[int]], list[int]]:
     """Seconds of each in-process recall (and its JSON answer, ``encode``); the ids; the
     answers' sizes in bytes (``encode``)."""
+    from robomem.cli import _recall_json
     from robomem.kb import MotionKB
     from robomem.recall import recall
 
@@ -200,16 +194,11 @@ def in_process(
             found = recall(
                 kb, s, g, task=body["task"], frame=body["frame"], eps_delta=EPS, limit=limit
             )
-            if encode:
-                text = json.dumps(
-                    {
-                        **body,
-                        "candidates": [recall_record(r, item) for r, item in enumerate(found, 1)],
-                        "discarded": [],
-                    },
-                    allow_nan=False,
+            if encode:  # the answer as the server makes it (the CLI's own function)
+                answer = _recall_json(
+                    found, body["task"], body["frame"], None, None, s, g, EPS, False
                 )
-                sizes.append(len(text))
+                sizes.append(len(json.dumps(answer, allow_nan=False)))
             seconds[k] = time.perf_counter() - begin
             ids.append([item.candidate.id for item in found])
     return seconds, ids, sizes

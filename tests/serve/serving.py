@@ -122,6 +122,56 @@ class Server:
         return int(self.process.returncode)
 
 
+def robomem_command(*args: str) -> list[str]:
+    """The ``robomem`` command line run by this interpreter."""
+    return [sys.executable, "-c", "from robomem.cli import main; main()", *args]
+
+
+def launch(
+    kb: Path,
+    store: Path,
+    tokens_file: Path,
+    token: str,
+    log: Path,
+    *,
+    extra: Sequence[str] = (),
+    timeout: float = 90.0,
+) -> tuple[subprocess.Popen[bytes], str]:
+    """Start ``robomem serve`` on a free port of 127.0.0.1 (its output appended to
+    ``log``) and wait until ``/v1/health`` answers 200 to ``token``; the process and its
+    URL. It is killed, and a RuntimeError raised, when it exits or does not answer within
+    ``timeout`` seconds."""
+    port = free_port()
+    command = robomem_command(
+        "serve", "--kb", str(kb), "--store", str(store), "--tokens", str(tokens_file),
+        "--host", "127.0.0.1", "--port", str(port), *extra,
+    )  # fmt: skip
+    with log.open("ab") as out:
+        process = subprocess.Popen(
+            command, stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ)
+        )
+    url = f"http://127.0.0.1:{port}"
+    health = urllib.request.Request(
+        url + "/v1/health", headers={"Authorization": f"Bearer {token}"}
+    )
+    deadline = time.monotonic() + timeout
+    while True:
+        if process.poll() is not None:
+            raise RuntimeError(f"robomem serve exited with {process.returncode}: {log.read_text()}")
+        try:
+            with urllib.request.urlopen(health, timeout=5) as answer:
+                if answer.status == 200:
+                    return process, url
+        except OSError:  # not listening yet (urllib's HTTPError is an OSError too)
+            pass
+        if time.monotonic() > deadline:
+            process.kill()
+            process.wait(30)
+            said = log.read_text()
+            raise RuntimeError(f"robomem serve did not answer within {timeout:g} s: {said}")
+        time.sleep(0.2)
+
+
 def start_server(
     folder: Path,
     kb: Path,
@@ -133,43 +183,9 @@ def start_server(
     """Start ``robomem serve`` (the command) on a free port and wait until it answers."""
     from robomem.serve.auth import add_token
 
-    port = free_port()
-    tokens_file = folder / f"tokens-{port}.json"
+    tag = free_port()  # names this server's files apart from others in the folder
+    tokens_file = folder / f"tokens-{tag}.json"
     tokens = {scope: add_token(tokens_file, f"test-{scope}", [scope]) for scope in scopes}
-    log = folder / f"server-{port}.log"
-    command = [
-        sys.executable,
-        "-c",
-        "from robomem.cli import main; main()",
-        "serve",
-        "--kb",
-        str(kb),
-        "--store",
-        str(store),
-        "--tokens",
-        str(tokens_file),
-        "--port",
-        str(port),
-        *extra,
-    ]
-    with log.open("wb") as out:
-        process = subprocess.Popen(
-            command, stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ)
-        )
-    server = Server(
-        f"http://127.0.0.1:{port}", process, folder, kb, store, tokens_file, tokens, log
-    )
-    deadline = time.monotonic() + 90
-    while True:
-        if process.poll() is not None:
-            raise RuntimeError(f"robomem serve exited: {log.read_text()}")
-        try:
-            status, _, _ = server.request("GET", "/v1/health", token=tokens[scopes[0]], timeout=5)
-            if status == 200:
-                return server
-        except OSError:
-            pass
-        if time.monotonic() > deadline:
-            server.stop()
-            raise RuntimeError(f"robomem serve did not answer within 90 s: {log.read_text()}")
-        time.sleep(0.2)
+    log = folder / f"server-{tag}.log"
+    process, url = launch(kb, store, tokens_file, tokens[scopes[0]], log, extra=extra)
+    return Server(url, process, folder, kb, store, tokens_file, tokens, log)

@@ -26,9 +26,7 @@ import json
 import os
 import random
 import signal
-import socket
 import subprocess
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -37,12 +35,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from serving import SIM, launch, robomem_command
 
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("fastapi")
 
-ROOT = Path(__file__).resolve().parents[2]
-SIM = ROOT / "examples" / "data" / "sim"
 RUNS = int(os.environ.get("ROBOMEM_FAULT_RUNS", "10"))
 SEED = int(os.environ.get("ROBOMEM_FAULT_SEED", "19"))
 PER_UPLOAD = 4
@@ -51,16 +48,6 @@ START_TIMEOUT_S = 60.0
 TERM_EXIT_S = 10.0
 
 pytestmark = pytest.mark.slow
-
-
-def robomem(*args: str) -> list[str]:
-    return [sys.executable, "-c", "from robomem.cli import main; main()", *args]
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 @pytest.fixture(scope="module")
@@ -95,42 +82,9 @@ class Served:
     log: Path
 
     def start(self) -> tuple[subprocess.Popen[bytes], str]:
-        port = free_port()
-        with self.log.open("ab") as sink:
-            proc = subprocess.Popen(
-                robomem(
-                    "serve",
-                    "--kb",
-                    str(self.kb),
-                    "--store",
-                    str(self.store),
-                    "--tokens",
-                    str(self.tokens),
-                    "--host",
-                    "127.0.0.1",
-                    "--port",
-                    str(port),
-                ),
-                stdout=sink,
-                stderr=subprocess.STDOUT,
-            )
-        url = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while time.monotonic() < deadline:
-            if proc.poll() is not None:
-                raise AssertionError(
-                    f"the server exited with {proc.returncode}: {self.log.read_text()[-3000:]}"
-                )
-            try:
-                answer = httpx.get(f"{url}/v1/health", headers=self.headers, timeout=2.0)
-                if answer.status_code == 200:
-                    return proc, url
-            except httpx.TransportError:
-                pass
-            time.sleep(0.1)
-        proc.kill()
-        proc.wait(timeout=30)
-        raise AssertionError(f"no answer within {START_TIMEOUT_S:g} s: {self.log.read_text()}")
+        return launch(
+            self.kb, self.store, self.tokens, self.token, self.log, timeout=START_TIMEOUT_S
+        )
 
     @property
     def headers(self) -> dict[str, str]:
@@ -149,7 +103,9 @@ def served(tmp_path: Path, episodes: list[Any]) -> Served:
         learn(store, motions, task="GRASP")
         assert len(motions) > 0
     out = subprocess.run(
-        robomem("serve", "token", "add", "faults", "--scope", "write", "--tokens", str(tokens)),
+        robomem_command(
+            "serve", "token", "add", "faults", "--scope", "write", "--tokens", str(tokens)
+        ),
         capture_output=True,
         text=True,
         timeout=60,
