@@ -217,8 +217,7 @@ def breakdown(
     from robomem.recall import recall
 
     try:
-        from robomem.cli import _recall_json
-        from robomem.serve.app import RecallRequest, _json
+        from robomem.serve.app import RecallRequest, _encode, _recall_answer
         from robomem.serve.auth import TokenChecker
         from robomem.serve.limits import parse_json
     except ImportError as exc:
@@ -230,8 +229,8 @@ def breakdown(
         "token (HMAC-SHA256, compare_digest)": [],
         "body: parse under the limits + pydantic": [],
         "recall (KB query + adapt)": [],
-        "answer: records (tolist)": [],
-        "answer: json.dumps + encode": [],
+        "answer: records": [],
+        "answer: JSON (orjson)": [],
     }
     names = list(steps)
     with MotionKB(kb_path, readonly=True) as kb:
@@ -254,19 +253,9 @@ def breakdown(
                 rotate=req.rotate,
             )
             t3 = time.perf_counter()
-            answer = _recall_json(
-                found,
-                req.task,
-                req.frame,
-                req.reference,
-                req.robot,
-                req.start,
-                req.goal,
-                req.eps_delta,
-                req.rotate,
-            )
+            answer = _recall_answer(found, req)
             t4 = time.perf_counter()
-            _json(answer)
+            _encode(answer)
             t5 = time.perf_counter()
             marks = (t0, t1, t2, t3, t4, t5)
             for k, name in enumerate(names):

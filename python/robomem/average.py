@@ -80,7 +80,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 from types import MappingProxyType
 from typing import Any, Literal, TypeAlias, overload
 
@@ -201,6 +201,31 @@ class Stereotype:
         if n > 1 and not np.all(np.diff(self.times) > 0):
             raise UsageError("a stereotype's times must be strictly increasing")
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+
+    @classmethod
+    def _trusted(cls, **values: Any) -> Stereotype:
+        """A stereotype of values the library made itself, without copies or checks.
+
+        For hot paths only (a KB's decode, :func:`robomem.recall.adapt`): every array
+        must already be a read-only float64 array that nothing else writes (a view of
+        ``bytes``, or a fresh array made read-only), of consistent lengths, ``times``
+        strictly increasing; ``params`` a read-only mapping. Missing fields take their
+        defaults.
+        """
+        obj = object.__new__(cls)
+        for f in fields(cls):
+            if f.name in values:
+                value = values.pop(f.name)
+            elif f.default is not MISSING:
+                value = f.default
+            else:
+                value = f.default_factory()  # type: ignore[misc]
+            object.__setattr__(obj, f.name, value)
+        if values:
+            raise TypeError(f"Stereotype has no field {sorted(values)[0]!r}")
+        if not isinstance(obj.params, MappingProxyType):
+            object.__setattr__(obj, "params", MappingProxyType(dict(obj.params)))
+        return obj
 
     def __len__(self) -> int:
         return int(self.times.shape[0])

@@ -1031,8 +1031,11 @@ def learn_command(
     _run(body)
 
 
-def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
+def _recalled_record(rank: int, item: Any, *, arrays: bool = False) -> dict[str, Any]:
     import numpy as np
+
+    def out(a: Any) -> Any:  # numpy arrays as they are (for orjson), or lists (for json)
+        return a if arrays else a.tolist()
 
     c, m, st = item.candidate, item.candidate.motion, item.motion
     record: dict[str, Any] = {
@@ -1053,9 +1056,9 @@ def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
         "sources": list(m.sources),
         "created": m.created.isoformat(),
         "path": {
-            "times": st.times.tolist(),
-            "positions": st.positions.tolist(),
-            "orientations": None if st.orientations is None else st.orientations.tolist(),
+            "times": out(st.times),
+            "positions": out(st.positions),
+            "orientations": None if st.orientations is None else out(st.orientations),
         },
     }
     if item.check is not None:
@@ -1067,7 +1070,7 @@ def _recalled_record(rank: int, item: Any) -> dict[str, Any]:
             "reachable": [bool(v) for v in item.check.reachable],
             "joints": None
             if not np.all(np.isfinite(item.check.joints))
-            else item.check.joints.tolist(),
+            else out(item.check.joints),
         }
     return record
 
@@ -1082,8 +1085,11 @@ def _recall_json(
     goal: Any,
     eps_delta: float,
     rotate: bool,
+    *,
+    arrays: bool = False,
 ) -> dict[str, Any]:
-    """What ``robomem recall --json`` prints (and ``POST /v1/recall`` answers)."""
+    """What ``robomem recall --json`` prints (and ``POST /v1/recall`` answers); with
+    ``arrays``, the paths stay numpy arrays (for an encoder that writes them, orjson)."""
     import numpy as np
 
     s, g = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
@@ -1097,8 +1103,8 @@ def _recall_json(
         "delta": float(np.linalg.norm(g - s)),
         "eps_delta": eps_delta,
         "rotate": rotate,
-        "candidates": [_recalled_record(k, r) for k, r in enumerate(found, 1)],
-        "discarded": [_recalled_record(0, r) for r in found.discarded],
+        "candidates": [_recalled_record(k, r, arrays=arrays) for k, r in enumerate(found, 1)],
+        "discarded": [_recalled_record(0, r, arrays=arrays) for r in found.discarded],
     }
 
 

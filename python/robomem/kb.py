@@ -102,6 +102,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, Literal, NotRequired, Required, TypedDict
 
 import numpy as np
@@ -1079,6 +1080,7 @@ class MotionKB:
                 )
             # Read-only views of the row's bytes (a copy only on big-endian machines).
             out = np.frombuffer(blob, dtype="<f8").astype(np.float64, copy=False)
+            out.flags.writeable = False
             return out.reshape(n, width) if width else out
 
         try:
@@ -1090,9 +1092,14 @@ class MotionKB:
         if not isinstance(meta, dict) or not isinstance(source_list, list):
             raise self._fail(f"{where}: its info must be a JSON object, sources an array")
         times, positions, quats, std, radius = blobs
+        t = array(times, "times", None)
+        if n > 1 and not np.all(t[1:] > t[:-1]):
+            raise self._fail(f"{where}: its times are not strictly increasing")
         try:
-            st = Stereotype(
-                times=array(times, "times", None),
+            # The arrays are read-only views of the row's bytes, of the lengths checked
+            # above: a stereotype of them needs no copy and no second check.
+            st = Stereotype._trusted(
+                times=t,
                 positions=array(positions, "positions", 3),
                 orientations=None if quats is None else array(quats, "orientations", 4),
                 std=array(std, "std", 3),
@@ -1100,7 +1107,7 @@ class MotionKB:
                 coverage=float(meta["coverage"]),
                 member_ids=tuple(str(m) for m in meta["member_ids"]),
                 method=str(meta["method"]),
-                params=dict(meta["params"]),
+                params=MappingProxyType(dict(meta["params"])),
                 success_rate=meta["success_rate"],
                 frame=str(meta["frame"]),
                 reference=str(meta["reference"]),

@@ -43,7 +43,7 @@ from the held-out episode's). So ``rotate=False`` is the default.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
@@ -200,12 +200,16 @@ def adapt(
         "max_shift": float(np.max(np.linalg.norm(adapted - motion.positions, axis=1))),
     }
     if isinstance(motion, Stereotype):
-        return replace(
-            motion,
-            positions=adapted,
-            orientations=quats,
-            processing=(*motion.processing, report),
+        # New arrays of the motion's own lengths, made read-only here: the stereotype
+        # needs no copy and no second check (its times are the motion's own).
+        adapted.flags.writeable = False
+        if quats is not None:
+            quats.flags.writeable = False
+        values = {f.name: getattr(motion, f.name) for f in fields(motion)}
+        values.update(
+            positions=adapted, orientations=quats, processing=(*motion.processing, report)
         )
+        return Stereotype._trusted(**values)
     meta: dict[str, Any] = dict(motion.meta)
     meta["processing"] = [*meta.get("processing", []), report]
     return Trajectory(

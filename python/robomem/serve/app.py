@@ -68,6 +68,8 @@ class ServeConfig:
         Seconds the fallback planner (RRTConnect) may take in a plan.
     cors_origins : tuple of str
         Origins a browser may call from (CORS); none by default.
+    recall_threads : int
+        Threads answering recalls, each with a read-only KB of its own.
     """
 
     kb: Path
@@ -82,6 +84,7 @@ class ServeConfig:
     scene: Path | None = None
     plan_time_limit: float = 5.0
     cors_origins: tuple[str, ...] = ()
+    recall_threads: int = 2
 
     @property
     def plans(self) -> bool:
@@ -334,6 +337,35 @@ def _json(value: Any, status: int = 200) -> Response:
     return Response(body.encode("utf-8"), status_code=status, media_type="application/json")
 
 
+def _recall_answer(found: Any, request: RecallRequest) -> dict[str, Any]:
+    """The answer to a recall: ``robomem recall --json``'s, its paths numpy arrays."""
+    from robomem.cli import _recall_json
+
+    return _recall_json(
+        found,
+        request.task,
+        request.frame,
+        request.reference,
+        request.robot,
+        request.start,
+        request.goal,
+        request.eps_delta,
+        request.rotate,
+        arrays=True,
+    )
+
+
+def _encode(answer: dict[str, Any]) -> bytes:
+    """``answer`` as JSON, numpy arrays written as they are (orjson).
+
+    Only for answers whose every number is finite (a recall's: the KB stores no other,
+    the request's are checked): orjson would write NaN as null.
+    """
+    import orjson
+
+    return orjson.dumps(answer, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
 def _validation_text(errors: Sequence[Any]) -> str:
     parts = []
     for e in list(errors)[:5]:
@@ -368,6 +400,12 @@ class _Service:
                 shutil.rmtree(left, ignore_errors=True)
         self.store_lock = threading.Lock()
         self._local = threading.local()
+        # Recalls run on a pool of their own, of few threads: each holds a read-only KB
+        # with its cached index, reloaded when a learn commits (the GIL lets no more
+        # than one of them compute at a time; a second overlaps SQLite's reads).
+        self.recalling = ThreadPoolExecutor(
+            config.recall_threads, thread_name_prefix="robomem-recall"
+        )
         self.jobs = JobRunner(config.kb, config.store)
         self.planning: ThreadPoolExecutor | None = None
         self._plan_tools: dict[str, Any] = {}
@@ -383,6 +421,24 @@ class _Service:
         if kb is None:
             kb = self._local.kb = MotionKB(self.config.kb, readonly=True)
         return kb
+
+    def recall(self, request: RecallRequest) -> bytes:
+        """A recall's JSON answer; runs on one of the :attr:`recalling` threads."""
+        from robomem.recall import recall as recall_motions
+
+        found = recall_motions(
+            self.reader(),
+            request.start,
+            request.goal,
+            task=request.task,
+            frame=request.frame,
+            reference=request.reference,
+            robot=request.robot,
+            eps_delta=request.eps_delta,
+            limit=request.limit,
+            rotate=request.rotate,
+        )
+        return _encode(_recall_answer(found, request))
 
     def scrub(self, text: str) -> str:
         """A message without the server's own paths."""
@@ -451,6 +507,7 @@ class _Service:
 
     def close(self) -> None:
         self.jobs.stop(timeout=0)
+        self.recalling.shutdown(wait=False, cancel_futures=True)
         if self.planning is not None:
             self.planning.shutdown(wait=False, cancel_futures=True)
 
@@ -648,37 +705,13 @@ def delete_motion(request: Request, motion_id: MotionId) -> Response:
     responses=_responses(404),
     openapi_extra=_scope("read"),
 )
-def recall(request: Request, body: RecallRequest) -> Response:
+async def recall(request: Request, body: RecallRequest) -> Response:
     """The stored motions that fit a move from start to goal, adapted to them (as
     ``robomem recall --json`` prints them); 404 when nothing is stored under the key."""
-    from robomem.cli import _recall_json
-    from robomem.recall import recall as recall_motions
-
-    found = recall_motions(
-        _service(request).reader(),
-        body.start,
-        body.goal,
-        task=body.task,
-        frame=body.frame,
-        reference=body.reference,
-        robot=body.robot,
-        eps_delta=body.eps_delta,
-        limit=body.limit,
-        rotate=body.rotate,
-    )
-    return _json(
-        _recall_json(
-            found,
-            body.task,
-            body.frame,
-            body.reference,
-            body.robot,
-            body.start,
-            body.goal,
-            body.eps_delta,
-            body.rotate,
-        )
-    )
+    service = _service(request)
+    loop = asyncio.get_running_loop()
+    body_bytes = await loop.run_in_executor(service.recalling, service.recall, body)
+    return Response(body_bytes, media_type="application/json")
 
 
 @router.post(

@@ -1,17 +1,24 @@
-"""Learn jobs of ``robomem serve``: one writer thread, their states and results.
+"""Learn jobs of ``robomem serve``: one writer at a time, their states and results.
 
-A job is queued, then run by the one writer thread (so two learns never write the KB at
+A job is queued, then run by the one job thread (so two learns never write the KB at
 once), then ``done`` with what :func:`robomem.kb.learn` reports, or ``failed`` with the
-error's message. Each stored motion is committed on its own (as ``robomem learn``
-does), so a server killed during a learn keeps every motion it stored; recall goes on
-meanwhile from its own read connections (the KB is in WAL mode). Jobs live in memory:
-a restarted server knows none of the jobs before it; the newest
-:attr:`JobRunner.KEEP` finished jobs are kept.
+error's message. The learn itself runs in a child process at a lower priority
+(:mod:`robomem.serve.learner`): its clustering and averaging then never hold the
+server's GIL, and recalls are answered meanwhile from the server's own read
+connections (the KB is in WAL mode). Each stored motion is committed on its own (as
+``robomem learn`` does), so a server killed during a learn keeps every motion it
+stored, and the child ends with the server. Jobs live in memory: a restarted server
+knows none of the jobs before it; the newest :attr:`JobRunner.KEEP` finished jobs are
+kept.
 """
 
 from __future__ import annotations
 
+import json
 import queue
+import subprocess
+import sys
+import tempfile
 import threading
 import uuid
 from collections import OrderedDict
@@ -19,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from robomem.errors import RobomemError
+from robomem.errors import RobomemError, UsageError
 
 __all__ = ["Job", "JobRunner", "learn_result"]
 
@@ -88,6 +95,7 @@ class JobRunner:
         self._jobs: OrderedDict[str, Job] = OrderedDict()
         self._lock = threading.Lock()
         self._queue: queue.Queue[Job | None] = queue.Queue()
+        self._child: subprocess.Popen[str] | None = None
         self._thread = threading.Thread(target=self._work, name="robomem-learn", daemon=True)
         self._thread.start()
 
@@ -108,9 +116,14 @@ class JobRunner:
             return self._jobs.get(job_id)
 
     def stop(self, timeout: float | None = None) -> None:
-        """Run no more jobs; wait up to ``timeout`` seconds for the running one."""
+        """Run no more jobs; wait up to ``timeout`` seconds for the running one, then
+        end its process (what it stored so far stays stored)."""
         self._queue.put(None)
         self._thread.join(timeout)
+        with self._lock:
+            child = self._child
+        if child is not None and child.poll() is None:
+            child.terminate()
 
     def _work(self) -> None:
         while (job := self._queue.get()) is not None:
@@ -124,18 +137,55 @@ class JobRunner:
                 job.error, job.state = f"internal error: {type(exc).__name__}: {exc}", "failed"
 
     def _learn(self, job: Job) -> dict[str, Any]:
-        from robomem.errors import UsageError
-        from robomem.kb import MotionKB, learn
+        request = {"kb": str(self.kb), "store": str(self.store), "params": job.params}
+        with tempfile.TemporaryFile("w+") as errors_file:  # not a pipe: never fills up
+            child = subprocess.Popen(  # an argument list: nothing reaches a shell
+                [sys.executable, "-m", "robomem.serve.learner"],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=errors_file,
+                text=True,
+            )
+            with self._lock:
+                self._child = child
+            try:
+                result, error = self._follow(child, job, request)
+            finally:  # on an error too: no child or pipe is left behind
+                if child.poll() is None:
+                    child.kill()
+                child.wait()
+                if child.stdout is not None:
+                    child.stdout.close()
+                with self._lock:
+                    self._child = None
+            errors_file.seek(0)
+            errors = errors_file.read()
+        if error is not None:
+            raise UsageError(error)
+        if result is None:
+            last = errors.strip().splitlines()[-1:] or ["(nothing on its stderr)"]
+            raise RobomemError(
+                f"the learn process ended with exit status {child.returncode} before its "
+                f"result: {last[0]}"
+            )
+        return result
 
-        with MotionKB(self.kb) as kb:
-            report = learn(
-                self.store, kb, on_stored=lambda m, *_: job.stored.append(m.id), **job.params
-            )
-            total = len(kb)
-        if not report.groups:
-            left = ", ".join(f"{n} {why}" for why, n in sorted(report.ignored.items()))
-            raise UsageError(
-                "the episode store has no episode to learn from"
-                + (f" (left out: {left})" if left else "")
-            )
-        return learn_result(report, total)
+    @staticmethod
+    def _follow(
+        child: subprocess.Popen[str], job: Job, request: dict[str, Any]
+    ) -> tuple[dict[str, Any] | None, str | None]:
+        """Send the request; read the child's lines to its end: (result, error)."""
+        assert child.stdin is not None and child.stdout is not None
+        child.stdin.write(json.dumps(request))
+        child.stdin.close()
+        result: dict[str, Any] | None = None
+        error: str | None = None
+        for line in child.stdout:
+            said = json.loads(line)
+            if "stored" in said:
+                job.stored.append(int(said["stored"]))
+            elif "result" in said:
+                result = said["result"]
+            elif "error" in said:
+                error = str(said["error"])
+        return result, error
