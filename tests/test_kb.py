@@ -983,3 +983,39 @@ def test_stereotype_dict_round_trip(rng: np.random.Generator) -> None:
     bad = dataclasses.replace(bad, tube_radius=radius)
     with pytest.raises(UsageError, match="tube_radius holds NaN or infinity"):
         bad.to_dict()
+
+
+def test_a_second_open_keeps_this_process_readers_locks(
+    path: Path, rng: np.random.Generator
+) -> None:
+    # POSIX locks belong to the process: had the second open's header check closed a
+    # descriptor of the file, this process's reader would lose its lock, the writer in
+    # the other process would take itself for the last connection and delete the WAL,
+    # and the reader would go on reading its old snapshot (and, later, torn pages).
+    with MotionKB(path) as kb:
+        kb.add(make_stereotype(rng), task="GRASP", frame="hand", reference="base")
+    reader = MotionKB(path, readonly=True)
+    assert len(reader) == 1
+    second = MotionKB(path, readonly=True)  # opened while the reader holds the file
+    writer = textwrap.dedent(
+        """
+        import sys
+        from robomem.kb import MotionKB
+        with MotionKB(sys.argv[1]) as kb:
+            st = kb.get(1).stereotype
+            for _ in range(3):
+                kb.add(st, task="GRASP", frame="hand", reference="base")
+        """
+    )
+    try:
+        for round_ in range(1, 4):
+            subprocess.run([sys.executable, "-c", writer, str(path)], check=True, timeout=120)
+            # The writer saw this process's reader: it left the WAL (the last
+            # connection to close deletes it), and the reader sees every row.
+            assert path.with_name(path.name + "-wal").exists()
+            assert len(reader) == 1 + 3 * round_
+            assert len(second) == 1 + 3 * round_
+    finally:
+        second.close()
+        reader.close()
+    assert not kb_module._OPEN_FILES

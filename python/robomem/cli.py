@@ -1995,7 +1995,16 @@ class ScopeChoice(StrEnum):
     admin = "admin"
 
 
-_LOOPBACK = ("127.0.0.1", "::1", "localhost")
+def _is_loopback(host: str) -> bool:
+    """Whether ``host`` is a loopback address (127.0.0.0/8, ::1) or ``localhost``."""
+    import ipaddress
+
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:  # a host name: it may resolve to anything
+        return False
 
 
 @serve_app.callback()
@@ -2078,7 +2087,7 @@ def serve_command(
             cors_origins=tuple(cors_origin or ()),
         )
         service = create_app(config)
-        if host not in _LOOPBACK:
+        if not _is_loopback(host):
             _err.print(
                 f"warning: listening on {host}, not loopback: tokens and data cross the network "
                 "in the clear unless TLS is in front (a reverse proxy; README, Serving a fleet)",

@@ -95,6 +95,7 @@ import json
 import math
 import os
 import sqlite3
+import threading
 import uuid
 from collections import defaultdict
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -149,6 +150,10 @@ FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 
 _SQLITE_HEADER = b"SQLite format 3\x00"
+
+_OPEN_FILES: dict[tuple[int, int], int] = {}
+"""This process's open MotionKB connections, per file (device, inode): see ``_open``."""
+_OPEN_FILES_LOCK = threading.Lock()
 
 
 class UnknownKeyError(UsageError):
@@ -586,6 +591,7 @@ class MotionKB:
         self.path = Path(path)
         self.readonly = bool(readonly)
         self._conn: sqlite3.Connection | None = None
+        self._held: tuple[int, int] | None = None  # the file's id in _OPEN_FILES
         self._version: int | None = None
         self._indices: dict[tuple[str, str], dict[tuple[str, str], _KeyIndex]] = {}
         self._keys: dict[tuple[str, str, str, str], int] | None = None
@@ -622,21 +628,43 @@ class MotionKB:
         return True
 
     def _open(self, timeout: float) -> sqlite3.Connection:
-        self._check_file()
-        try:
-            if self.readonly:
-                uri = self.path.absolute().as_uri() + "?mode=ro"
-                conn = sqlite3.connect(uri, uri=True, timeout=timeout, isolation_level=None)
-            else:
-                conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
-        except sqlite3.Error as exc:
-            raise self._fail("cannot be opened as SQLite", exc) from exc
-        try:
-            self._prepare(conn)
-        except BaseException:
-            conn.close()
-            raise
+        # SQLite's locks are POSIX advisory locks, which belong to the process: closing
+        # *any* descriptor of the file drops every lock the process holds on it (SQLite's
+        # "How To Corrupt An SQLite Database File", 2.2.1). The header check below opens
+        # and closes the file, so it runs only while this process has no connection to
+        # it; otherwise another process's writer, seeing no reader, would checkpoint and
+        # delete the WAL under this process's readers (stale reads, then "malformed").
+        with _OPEN_FILES_LOCK:
+            held = self._file_id()
+            if held is None or _OPEN_FILES.get(held, 0) == 0:
+                self._check_file()
+            elif not self.path.is_file():  # pragma: no cover - replaced meanwhile
+                raise self._fail("is not a file; a motion KB is a SQLite file")
+            try:
+                if self.readonly:
+                    uri = self.path.absolute().as_uri() + "?mode=ro"
+                    conn = sqlite3.connect(uri, uri=True, timeout=timeout, isolation_level=None)
+                else:
+                    conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
+            except sqlite3.Error as exc:
+                raise self._fail("cannot be opened as SQLite", exc) from exc
+            try:
+                self._prepare(conn)
+                self._held = self._file_id()
+            except BaseException:
+                conn.close()
+                raise
+            if self._held is not None:
+                _OPEN_FILES[self._held] = _OPEN_FILES.get(self._held, 0) + 1
         return conn
+
+    def _file_id(self) -> tuple[int, int] | None:
+        """The file's (device, inode), or None when there is none."""
+        try:
+            st = os.stat(self.path)  # noqa: PTH116 - a stat opens no descriptor
+        except OSError:
+            return None
+        return (st.st_dev, st.st_ino)
 
     def _prepare(self, conn: sqlite3.Connection) -> None:
         try:
@@ -714,8 +742,14 @@ class MotionKB:
     def close(self) -> None:
         """Close the connection (idempotent)."""
         if self._conn is not None:
-            self._conn.close()
-            self._conn = None
+            with _OPEN_FILES_LOCK:
+                self._conn.close()
+                self._conn = None
+                held, self._held = self._held, None
+                if held is not None:
+                    _OPEN_FILES[held] -= 1
+                    if not _OPEN_FILES[held]:
+                        del _OPEN_FILES[held]
 
     def __enter__(self) -> MotionKB:
         return self

@@ -279,3 +279,37 @@ def test_plan_answers_with_a_robot_and_409_without(server: Server) -> None:
         assert err.value.status == 422 and "7 joints" in err.value.detail
     finally:
         planning.stop()
+
+
+def test_the_readme_client_example_runs_as_shown(tmp_path: Path) -> None:
+    # The README's client block, its URL and token the only things replaced, run from the
+    # repository's root against a server on an empty KB and store.
+    import re
+
+    from serving import ROOT
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    (block,) = re.findall(r"```py\n(.*?)```", text, flags=re.S)
+    assert 'Client("http://127.0.0.1:8765", token="rm_...")' in block
+    running = start_server(tmp_path, tmp_path / "motions.sqlite", tmp_path / "episodes")
+    try:
+        code = block.replace("http://127.0.0.1:8765", running.url).replace(
+            "rm_...", running.tokens["write"]
+        )
+        code += "\nprint(json.dumps([c['id'] for c in found['candidates']]))\n"
+        done = subprocess.run(
+            [sys.executable, "-c", "import json\n" + code],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr
+        ids = json.loads(done.stdout.splitlines()[-1])
+    finally:
+        running.stop()
+    from robomem.kb import MotionKB
+
+    with MotionKB(tmp_path / "motions.sqlite", readonly=True) as kb:
+        stored = {m.id for m in kb.list(task="GRASP")}
+    assert ids and set(ids) <= stored

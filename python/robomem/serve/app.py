@@ -3,10 +3,12 @@
 Every route names the scope it needs (``x-robomem-scope`` in the schema); the route
 class checks the bearer token first, then reads and checks a JSON body
 (:func:`robomem.serve.limits.parse_json`), then hands over to FastAPI. Reads open one
-read-only :class:`~robomem.kb.MotionKB` per worker thread; learn jobs run on the one
-writer thread of :class:`~robomem.serve.jobs.JobRunner`; uploads are written into the
-episode store one at a time; plans run on a thread of their own (the collision checker
-is not shared between threads).
+read-only :class:`~robomem.kb.MotionKB` per worker thread; recalls run on a pool of
+their own (:attr:`ServeConfig.recall_threads`), their answers written by orjson from the
+paths' numpy arrays; learn jobs run one at a time, each in a child process of
+:class:`~robomem.serve.jobs.JobRunner`; uploads are written into the episode store one
+at a time; plans run on a thread of their own (the collision checker is not shared
+between threads).
 """
 
 from __future__ import annotations

@@ -79,7 +79,7 @@ def learn_result(report: Any, total: int) -> dict[str, Any]:
 
 
 class JobRunner:
-    """Runs learn jobs one at a time on a thread of its own.
+    """Runs learn jobs one at a time, each in a child process (robomem.serve.learner).
 
     Parameters
     ----------
