@@ -2099,6 +2099,7 @@ def serve_command(
             host=host,
             port=port,
             log_level="warning",
+            access_log=False,  # not logged at "warning" anyway: nor formatted
             timeout_graceful_shutdown=max(1, math.ceil(timeout)),
         )
 

@@ -143,7 +143,7 @@ def test_cors_allows_only_the_origins_named(folder: tuple[Path, str]) -> None:
         ("127.0.0.2", False),
         ("::1", False),
         ("localhost", False),
-        ("0.0.0.0", True),  # noqa: S104 - never bound: uvicorn.run is replaced below
+        ("0.0.0.0", True),  # never bound: uvicorn.run is replaced below
         ("::", True),
         ("192.168.1.20", True),
     ],
