@@ -16,12 +16,13 @@ start and end, shifted the same way), ``eps_delta = 0.05``, ``limit = 5``, as
 ``POST /v1/recall`` bodies. Each answer is what ``robomem recall --json`` prints: every
 candidate with its adapted path (times, positions, orientations), about 175 kB of JSON.
 
-**The server.** ``robomem serve`` (uvicorn, one process) on 127.0.0.1 at a free port,
-started as a subprocess with a token of scope ``write`` made by
+**The server.** ``robomem serve`` (uvicorn, one process, recalls on two threads) on
+127.0.0.1 at a free port, started as a subprocess with a token of scope ``write`` made by
 ``robomem serve token add``; the KB above, the episode store above. At the start of the
 load a learn job is started (``POST /v1/learn``, the task GOAL-PERFORM-ON-PROCESS-MODULE:
-its 87 succeeded episodes, about 3 s of clustering and averaging into the same KB file), and
-started again each time it is done, until the load ends: a learn runs all along.
+its 87 succeeded episodes, about 3 s of clustering and averaging into the same KB file,
+in the server's learn process at nice +10), and started again each time it is done,
+until the load ends: a learn runs all along.
 
 **The load.** A bounded asyncio client (``httpx.AsyncClient``, HTTP/1.1 keep-alive, at
 most 32 connections) in this process: 32 workers take the next request from a shared
@@ -43,7 +44,14 @@ of all the requests (throughput, p50, p99); the same recall plus the JSON answer
 ``robomem recall --json`` would print for it (its records, ``json.dumps``) on the first
 1,000; and where a request's time goes in the server's own code (its token check after
 one scrypt, its body parser under the limits and its pydantic model, the recall, its
-answer's records and its JSON encoding), each step timed on its own.
+answer's records and their JSON encoding by orjson), each step timed on its own.
+
+**The floor.** With ``--wrk``, last, wrk sends ``GET /v1/health`` for 10 s from 32
+connections with no learn job: the token check, the middleware and HTTP without any
+KB work, the most answers a second this server gives at all. With the breakdown's JSON
+encoding it bounds the recall rate, and Little's law bounds the p99: 32 clients that
+each wait for their answer see a mean latency of 32 / rate, so p99 ≤ 20 ms needs at
+least 1,600 answers a second.
 
 Targets (issue 19) on this 2-core machine: ≥ 1,000 recalls/s and p99 ≤ 20 ms from the
 asyncio client, with zero errors. The exit status is 1 when one is missed, when an
@@ -543,6 +551,33 @@ def wrk_load(
     }
 
 
+def wrk_floor(wrk: str, url: str, token: str, seconds: int = 10) -> dict[str, float]:
+    """wrk on ``GET /v1/health`` (the token check, the middleware, HTTP; no KB, no
+    learn): the most requests a second this server answers at all, a bound on recall."""
+    out = subprocess.run(
+        [wrk, "-t", "2", "-c", str(CONCURRENCY), "-d", f"{seconds}s", "--latency",
+         "-H", f"Authorization: Bearer {token}", f"{url}/v1/health"],
+        capture_output=True, text=True, timeout=seconds + 60, check=False,
+    )  # fmt: skip
+    found: dict[str, float] = {}
+    units = {"us": 1e-6, "ms": 1e-3, "s": 1.0}
+    for line in out.stdout.splitlines():
+        words = line.split()
+        if line.startswith("Requests/sec:"):
+            found["rps"] = float(words[1])
+        elif len(words) == 2 and words[0] in ("50%", "99%"):
+            number = words[1].rstrip("usm")
+            unit = words[1][len(number) :]
+            found["p" + words[0][:2]] = float(number) * units[unit]
+        elif "requests in" in line:
+            found["done"] = float(words[0])
+        elif line.strip().startswith("Non-2xx"):
+            found["bad"] = float(words[-1])
+    if "rps" not in found:
+        raise RuntimeError(f"wrk printed no rate (exit {out.returncode}): {out.stderr}")
+    return found
+
+
 async def learn_alongside(url: str, token: str, stop: asyncio.Event) -> Learner:
     import httpx
 
@@ -620,6 +655,7 @@ def main(argv: list[str] | None = None) -> int:
         print("--wrk: no wrk on the PATH (apt-get install wrk): the asyncio client only")
     failures: list[str] = []
     wrk_result = wrk_learner = None
+    floor: dict[str, float] | None = None
     steps = None
     with tempfile.TemporaryDirectory(prefix="robomem-bench-serve-") as name:
         tmp = Path(name)
@@ -659,6 +695,7 @@ def main(argv: list[str] | None = None) -> int:
                 wrk_result, wrk_learner = asyncio.run(
                     wrk_with_learn(wrk, url, token, raw, tmp, args.time_limit)
                 )
+                floor = wrk_floor(wrk, url, token)
         finally:
             stop_server(proc)
         server_log = log.read_text(errors="replace")
@@ -724,6 +761,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrk errors: {w['bad_status']} non-200, {w['socket_errors']} socket errors")
         if wrk_errors:
             failures.append(f"wrk: {wrk_errors} errors")
+    if floor is not None:
+        print(
+            row(
+                f"server, wrk, GET /v1/health ({CONCURRENCY} connections, no learn): the floor",
+                int(floor.get("done", 0)),
+                floor.get("done", 0) / floor["rps"],
+                floor.get("p50", float("nan")),
+                floor.get("p99", float("nan")),
+                "",
+            )
+        )
+        if floor.get("bad"):
+            failures.append(f"wrk /v1/health: {floor['bad']:.0f} non-200")
     if steps is not None:
         total = sum(float(np.mean(v)) for _, v in steps)
         print(
@@ -743,6 +793,26 @@ def main(argv: list[str] | None = None) -> int:
             f"{1e3 * np.percentile(per_request, 99):.3f} | |\n"
             f"the server's p50 with 1 client less the sum's p50 (HTTP, ASGI, its thread "
             f"pool, the client): {1e3 * rest:.2f} ms"
+        )
+
+    # Bounds. Little's law: 32 clients that each wait for their answer have a mean
+    # latency of 32 / rate, so a p99 of 20 ms needs at least 32 / 0.020 answers a second.
+    print(
+        f"\nbounds: with {CONCURRENCY} clients waiting for their answers, p99 ≤ "
+        f"{1e3 * TARGET_P99_S:g} ms needs ≥ {CONCURRENCY / TARGET_P99_S:,.0f} answers/s "
+        f"(Little's law: mean latency = {CONCURRENCY} / rate)"
+    )
+    if floor is not None and steps is not None:
+        encode = float(np.mean(steps[-1][1]))
+        work = sum(float(np.mean(v)) for _, v in steps)
+        stack = 1.0 / floor["rps"]
+        print(
+            f"the stack alone (/v1/health) answers {floor['rps']:,.0f}/s: "
+            f"{1e3 * stack:.2f} ms a request; with the JSON encoding of an answer "
+            f"({1e3 * encode:.2f} ms) at most {1 / (stack + encode):,.0f}/s on one core, "
+            f"{2 / (stack + encode):,.0f}/s on two with nothing else running; with the "
+            f"whole of the server's own work ({1e3 * work:.2f} ms) at most "
+            f"{2 / (stack + work):,.0f}/s on two"
         )
 
     errors = load["errors"]

@@ -544,3 +544,123 @@ def test_tf_example_frame_chain(path: Path) -> None:
     for time in query_times(lo, hi, 61):
         got = buffer.lookup("base_link", "odom", seconds(time))
         assert_pose(got, ref.pose("base_link", "odom", time))
+
+
+# --- compressed chunks unpacked with a cap (a bag as a decompression bomb) -------------
+
+
+def _ros1_record(fields: dict[str, bytes], data: bytes) -> bytes:
+    header = b"".join(
+        len(k.encode() + b"=" + v).to_bytes(4, "little") + k.encode() + b"=" + v
+        for k, v in fields.items()
+    )
+    return len(header).to_bytes(4, "little") + header + len(data).to_bytes(4, "little") + data
+
+
+def _ros1_bomb(packed: bytes, compression: bytes, claimed: int) -> bytes:
+    """A ROS 1 bag of one chunk, built by hand from the format's record layout."""
+    bag_header = _ros1_record({"op": b"\x03", "index_pos": b"\0" * 8}, b" " * 64)
+    size = claimed.to_bytes(4, "little")
+    chunk = _ros1_record({"op": b"\x05", "compression": compression, "size": size}, packed)
+    return b"#ROSBAG V2.0\n" + bag_header + chunk
+
+
+def _mcap_bomb(packed: bytes, compression: bytes, claimed: int) -> bytes:
+    """An MCAP file of a header, one chunk and a footer, built by hand (MCAP spec)."""
+
+    def record(opcode: int, content: bytes) -> bytes:
+        return bytes([opcode]) + len(content).to_bytes(8, "little") + content
+
+    def text(value: bytes) -> bytes:
+        return len(value).to_bytes(4, "little") + value
+
+    chunk = (
+        (0).to_bytes(8, "little") * 2
+        + claimed.to_bytes(8, "little")
+        + (0).to_bytes(4, "little")
+        + text(compression)
+        + len(packed).to_bytes(8, "little")
+        + packed
+    )
+    magic = b"\x89MCAP0\r\n"
+    footer = record(0x02, b"\0" * 20)
+    return (
+        magic + record(0x01, text(b"ros2") + text(b"test")) + record(0x06, chunk) + footer + magic
+    )
+
+
+def _packers() -> dict[str, Any]:
+    import bz2
+
+    import lz4.frame
+
+    try:
+        from compression import zstd  # type: ignore[import-not-found]
+    except ImportError:
+        from backports import zstd  # type: ignore[import-not-found,no-redef]
+    return {"bz2": bz2.compress, "lz4": lz4.frame.compress, "zstd": zstd.compress}
+
+
+@pytest.mark.parametrize(
+    ("container", "compression"),
+    [("rosbag1", "bz2"), ("rosbag1", "lz4"), ("mcap", "lz4"), ("mcap", "zstd")],
+)
+def test_a_bomb_of_a_bag_is_refused_whatever_its_chunks_claim(
+    tmp_path: Path, container: str, compression: str
+) -> None:
+    from robomem.io.bags import UnpackLimitError, check_unpacked_size
+
+    zeros = 64 * 2**20
+    packed = _packers()[compression](b"\0" * zeros)
+    assert len(packed) < 2**20  # a small file
+    build = _ros1_bomb if container == "rosbag1" else _mcap_bomb
+    for claimed in (zeros, 100):  # honest, and lying about its size
+        path = tmp_path / f"bomb-{claimed}"
+        path.write_bytes(build(packed, compression.encode(), claimed))
+        with pytest.raises(UnpackLimitError, match="more than the limit of 16777216"):
+            check_unpacked_size(path, 16 * 2**20)
+        assert check_unpacked_size(path, zeros) == zeros  # counted exactly when allowed
+
+
+def test_real_bags_unpack_within_a_limit_to_what_they_hold(tmp_path: Path) -> None:
+    from rosbags.rosbag1 import Writer
+
+    from robomem.io.bags import UnpackLimitError, check_unpacked_size
+
+    store = ros1_store()
+    sizes = {}
+    for compression in (None, Writer.CompressionFormat.BZ2, Writer.CompressionFormat.LZ4):
+        path = tmp_path / f"{compression}.bag"
+        bag = Writer(path)
+        if compression is not None:
+            bag.set_compression(compression)
+        with bag as writer:
+            tf = writer.add_connection("/tf", TF, typestore=store)
+            for i in range(2000):
+                msg = tf_message(store, [good(i * 10**7, "odom", "base_link")], ros1=True)
+                writer.write(tf, i * 10**7, store.serialize_ros1(msg, TF))
+        sizes[compression] = check_unpacked_size(path, 64 * 2**20)
+        assert len(read_bag_tf(path)) == 2000
+        with pytest.raises(UnpackLimitError):
+            check_unpacked_size(path, sizes[compression] - 1)
+    # The same messages, packed or not: the same bytes once unpacked.
+    assert len(set(sizes.values())) == 1 and sizes[None] > 2000 * 50
+    for sample in (ROS1_BAG, MCAP):
+        if sample.is_file():
+            assert check_unpacked_size(sample, 2**30) > 0
+    sqlite = tmp_path / "x.db3"
+    sqlite3.connect(sqlite).execute("CREATE TABLE t (x)").connection.commit()
+    assert check_unpacked_size(sqlite, 1) == 0
+
+
+def test_a_chunk_that_is_not_its_compression_is_a_format_error(tmp_path: Path) -> None:
+    from robomem.io.bags import check_unpacked_size
+
+    for build, compression in ((_ros1_bomb, b"bz2"), (_mcap_bomb, b"zstd"), (_ros1_bomb, b"xz")):
+        path = tmp_path / "bad"
+        path.write_bytes(build(b"not packed at all" * 10, compression, 100))
+        with pytest.raises(FormatError, match="record at byte"):
+            check_unpacked_size(path, 2**20)
+    path.write_bytes(_ros1_bomb(b"x" * 100, b"none", 100)[:-10])  # truncated
+    with pytest.raises(FormatError, match="truncated"):
+        check_unpacked_size(path, 2**20)

@@ -3,6 +3,7 @@ store's own files (its file list is the same before and after)."""
 
 from __future__ import annotations
 
+import bz2
 import gzip
 import http.client
 import json
@@ -100,6 +101,23 @@ def raw(
         conn.close()
 
 
+def bag_bomb(packed: bytes, *, claimed: int) -> bytes:
+    """A ROS 1 bag (format 2.0) of one bz2 chunk, from the format's record layout."""
+
+    def record(fields: dict[str, bytes], data: bytes) -> bytes:
+        header = b"".join(
+            len(f"{k}=".encode() + v).to_bytes(4, "little") + f"{k}=".encode() + v
+            for k, v in fields.items()
+        )
+        n = len(header).to_bytes(4, "little")
+        return n + header + len(data).to_bytes(4, "little") + data
+
+    size = claimed.to_bytes(4, "little")
+    head = record({"op": b"\x03", "index_pos": b"\0" * 8}, b" " * 64)
+    chunk = record({"op": b"\x05", "compression": b"bz2", "size": size}, packed)
+    return b"#ROSBAG V2.0\n" + head + chunk
+
+
 def test_hostile_requests_get_a_clear_4xx_and_write_nothing(small: Server) -> None:
     server = small
     before = files(server.store)
@@ -136,6 +154,12 @@ def test_hostile_requests_get_a_clear_4xx_and_write_nothing(small: Server) -> No
     assert len(bomb) < limit
     status, detail = upload(server, ("task_log.owl", log), ("tf.json.gz", bomb), task="GRASP")
     assert status == 413 and "tf.json.gz" in detail and "unpacks" in detail, detail
+    # A ROS 1 bag whose one bz2 chunk unpacks to 20 MiB of zeros (and says it is 100
+    # bytes): the chunks are unpacked and counted under the cap before any reader.
+    bag = bag_bomb(bz2.compress(b"\0" * (20 * 2**20)), claimed=100)
+    assert len(bag) < limit
+    status, detail = upload(server, ("task_log.owl", log), ("run.bag", bag), task="GRASP")
+    assert status == 413 and "run.bag" in detail and "unpack" in detail, detail
     # Binary garbage as the task log; a truncated gzip motion log.
     status, detail = upload(server, ("task_log.owl", os.urandom(4096)), ("tf.json.gz", motion))
     assert status == 422 and "task_log.owl" in detail, detail

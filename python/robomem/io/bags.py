@@ -47,7 +47,15 @@ from robomem.errors import FormatError, InputError, RecordError, RobomemError, S
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
-__all__ = ["TF_MESSAGE_TYPES", "BagFormat", "bag_topics", "detect_bag_format", "read_bag_tf"]
+__all__ = [
+    "TF_MESSAGE_TYPES",
+    "BagFormat",
+    "UnpackLimitError",
+    "bag_topics",
+    "check_unpacked_size",
+    "detect_bag_format",
+    "read_bag_tf",
+]
 
 BagFormat = Literal["rosbag1", "rosbag2", "mcap", "sqlite3"]
 """The containers :func:`read_bag_tf` reads: a ROS 1 bag, a ROS 2 bag folder, or one
@@ -148,6 +156,139 @@ def detect_bag_format(path: str | PathLike[str]) -> tuple[BagFormat, Path]:
             source=str(source),
         )
     return kind, source
+
+
+class UnpackLimitError(InputError):
+    """A bag's compressed chunks unpack to more than the limit given."""
+
+
+def _unpacked(decompressor: Any, data: bytes, room: int) -> int:
+    """Bytes ``data`` unpacks to, counted 1 MiB at a time, stopping past ``room``."""
+    total = len(decompressor.decompress(data, 1 << 20))
+    while total <= room and not decompressor.eof and not decompressor.needs_input:
+        total += len(decompressor.decompress(b"", 1 << 20))
+    return total
+
+
+def _decompressor(compression: str, source: str, where: str) -> Any:
+    if compression == "bz2":
+        import bz2
+
+        return bz2.BZ2Decompressor()
+    if compression == "lz4":
+        import lz4.frame  # type: ignore[import-untyped]
+
+        return lz4.frame.LZ4FrameDecompressor()
+    if compression == "zstd":
+        try:
+            from compression import zstd  # type: ignore[import-not-found]
+        except ImportError:
+            from backports import zstd  # type: ignore[import-not-found,no-redef]
+        return zstd.ZstdDecompressor()
+    raise FormatError(f"{where}: unknown compression {compression!r}", source=source)
+
+
+def _rosbag1_chunks(data: memoryview, source: str) -> Iterator[tuple[str, str, memoryview]]:
+    """(where, compression, bytes) of each chunk record of a ROS 1 bag (format 2.0)."""
+    at = len(b"#ROSBAG V2.0\n")
+    while at < len(data):
+        where = f"record at byte {at}"
+        if at + 4 > len(data):
+            raise FormatError(f"{where}: truncated header length", source=source)
+        header_len = int.from_bytes(data[at : at + 4], "little")
+        header = data[at + 4 : at + 4 + header_len]
+        body_at = at + 4 + header_len
+        if len(header) < header_len or body_at + 4 > len(data):
+            raise FormatError(f"{where}: truncated header", source=source)
+        body_len = int.from_bytes(data[body_at : body_at + 4], "little")
+        body = data[body_at + 4 : body_at + 4 + body_len]
+        if len(body) < body_len:
+            raise FormatError(f"{where}: truncated data ({body_len} bytes declared)", source=source)
+        fields: dict[bytes, bytes] = {}
+        k = 0
+        while k + 4 <= len(header):
+            n = int.from_bytes(header[k : k + 4], "little")
+            name, _, value = bytes(header[k + 4 : k + 4 + n]).partition(b"=")
+            fields[name] = value
+            k += 4 + n
+        if fields.get(b"op") == b"\x05":
+            compression = fields.get(b"compression", b"none").decode("ascii", "replace")
+            yield where, compression, body
+        at = body_at + 4 + body_len
+
+
+def _mcap_chunks(data: memoryview, source: str) -> Iterator[tuple[str, str, memoryview]]:
+    """(where, compression, bytes) of each chunk record of an MCAP file."""
+    at = 8  # the magic
+    end = len(data) - 8  # the closing magic
+    while at < end:
+        where = f"record at byte {at}"
+        if at + 9 > len(data):
+            raise FormatError(f"{where}: truncated record header", source=source)
+        opcode = data[at]
+        length = int.from_bytes(data[at + 1 : at + 9], "little")
+        content = data[at + 9 : at + 9 + length]
+        if len(content) < length:
+            raise FormatError(f"{where}: truncated ({length} bytes declared)", source=source)
+        if opcode == 0x02:  # the footer: nothing after it but the magic
+            return
+        if opcode == 0x06:  # a chunk: times, sizes, crc, compression, records
+            if length < 32:
+                raise FormatError(f"{where}: a chunk of {length} bytes", source=source)
+            n = int.from_bytes(content[28:32], "little")
+            compression = bytes(content[32 : 32 + n]).decode("ascii", "replace")
+            size_at = 32 + n
+            size = int.from_bytes(content[size_at : size_at + 8], "little")
+            records = content[size_at + 8 : size_at + 8 + size]
+            if len(records) < size:
+                raise FormatError(f"{where}: a truncated chunk", source=source)
+            yield where, compression or "none", records
+        at += 9 + length
+
+
+def check_unpacked_size(path: str | PathLike[str], limit: int) -> int:
+    """How many bytes a ROS 1 bag's or an MCAP file's chunks unpack to, at most ``limit``.
+
+    Every compressed chunk (bz2 or lz4 in a ROS 1 bag; lz4 or zstd in MCAP) is unpacked
+    here a MiB at a time and counted, its output thrown away, so that a bag built as a
+    decompression bomb is refused before a reader unpacks it whole into memory (the
+    sizes the chunks declare are not trusted). Other files (sqlite3, which rosbags reads
+    uncompressed, or anything else) are 0.
+
+    Raises
+    ------
+    UnpackLimitError
+        The chunks unpack to more than ``limit`` bytes (named: which record).
+    FormatError
+        The records' lengths run past the file's end, a chunk's compression is unknown,
+        or its data is not valid in its compression.
+    """
+    source = Path(path)
+    kind = _sniff(source) if source.is_file() else None
+    if kind not in ("rosbag1", "mcap"):
+        return 0
+    data = memoryview(source.read_bytes())
+    chunks = (
+        _rosbag1_chunks(data, str(source)) if kind == "rosbag1" else _mcap_chunks(data, str(source))
+    )
+    total = 0
+    for where, compression, body in chunks:
+        if compression == "none":
+            total += len(body)
+        else:
+            decompressor = _decompressor(compression, str(source), where)
+            try:
+                total += _unpacked(decompressor, bytes(body), limit - total)
+            except Exception as exc:  # each codec has its own error (OSError, ZstdError, ...)
+                raise FormatError(
+                    f"{where}: not valid {compression} data ({exc})", source=str(source)
+                ) from None
+        if total > limit:
+            raise UnpackLimitError(
+                f"{where}: the chunks unpack to more than the limit of {limit} bytes",
+                source=str(source),
+            )
+    return total
 
 
 def _check_sqlite_size(path: Path) -> None:

@@ -935,6 +935,21 @@ _MAGIC = (
 )
 
 
+def _check_chunks(path: Path, cap: int, name: str) -> None:
+    """413 when a bag's compressed chunks unpack to more than ``cap``, 422 when they are
+    not what they say (``name``: the file as the request named it)."""
+    from robomem.errors import FormatError
+    from robomem.io.bags import UnpackLimitError, check_unpacked_size
+
+    try:
+        check_unpacked_size(path, cap)
+    except UnpackLimitError as exc:
+        detail = str(exc).replace(str(path), name)
+        raise HTTPException(413, f"{detail} ({cap / 2**20:g} MiB)") from None
+    except FormatError as exc:
+        raise HTTPException(422, str(exc).replace(str(path), name)) from None
+
+
 def _ingest_upload(service: _Service, folder: Path, upload: _Upload) -> dict[str, Any]:
     """Cut the uploaded logs into episodes and store them (in a worker thread)."""
     from robomem.cli import _resolve_context
@@ -972,6 +987,7 @@ def _ingest_upload(service: _Service, folder: Path, upload: _Upload) -> dict[str
             where.unlink()
         else:
             where.rename(target)
+            _check_chunks(target, config.max_unpacked_bytes, sent)
         names[str(target)] = sent
         paths.append(target)
         sources.append(f"upload:sha256:{digest}")
