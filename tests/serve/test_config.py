@@ -179,3 +179,43 @@ def test_the_settings_reach_the_app(folder: tuple[Path, str]) -> None:
             headers={"Authorization": f"Bearer {token}", "Content-Type": "application/json"},
         )
         assert big.status_code == 413
+
+
+def test_recall_answers_by_orjson_are_the_cli_json(tmp_path: Path) -> None:
+    import numpy as np
+
+    from robomem.average import stereotype
+    from robomem.cli import _recall_json
+    from robomem.kb import MotionKB
+    from robomem.recall import recall
+    from robomem.serve.app import RecallRequest, _encode, _recall_answer
+
+    rng = np.random.default_rng(3)
+    base = np.cumsum(rng.normal(scale=0.01, size=(40, 3)), axis=0)
+    with MotionKB(tmp_path / "m.sqlite") as kb:
+        for k in range(3):
+            members = [
+                base * (1 + 0.1 * k) + rng.normal(scale=1e-3, size=base.shape) for _ in range(3)
+            ]
+            kb.add(
+                stereotype(members, "warp", n_jobs=1), task="GRASP", frame="hand", reference="base"
+            )
+    request = RecallRequest(
+        start=[0.1, 0.2, 0.3], goal=[0.4, 0.1, 0.2], task="GRASP", frame="hand",
+        eps_delta=10.0, rotate=True,
+    )  # fmt: skip
+    with MotionKB(tmp_path / "m.sqlite", readonly=True) as kb:
+        found = recall(
+            kb, request.start, request.goal, task="GRASP", frame="hand", eps_delta=10.0, rotate=True
+        )
+    assert len(found) == 3
+    cli = json.dumps(
+        _recall_json(found, "GRASP", "hand", None, None, request.start, request.goal, 10.0, True)
+    )
+    assert json.loads(_encode(_recall_answer(found, request))) == json.loads(cli)
+    # strided arrays and numpy scalars, which orjson leaves to its default
+    grid = np.arange(12.0).reshape(3, 4)
+    assert json.loads(_encode({"a": grid[:, ::2], "b": np.float32(1.5)})) == {
+        "a": grid[:, ::2].tolist(),
+        "b": 1.5,
+    }

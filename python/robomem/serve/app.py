@@ -365,7 +365,16 @@ def _encode(answer: dict[str, Any]) -> bytes:
     """
     import orjson
 
-    return orjson.dumps(answer, option=orjson.OPT_SERIALIZE_NUMPY)
+    return orjson.dumps(answer, default=_plain, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
+def _plain(value: Any) -> Any:
+    """What orjson does not write itself: a strided array, a numpy scalar."""
+    import numpy as np
+
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON")
 
 
 def _validation_text(errors: Sequence[Any]) -> str:
