@@ -545,3 +545,27 @@ def test_bad_members() -> None:
         stereotype([Trajectory([0.0], [[0, 0, 0]])], "union", times=[[0.0]])
     with pytest.raises(UsageError, match="a Trajectory is 3-D"):
         stereotype([np.zeros((2, 2))], "union").as_trajectory()
+
+
+def test_a_trusted_stereotype_holds_what_it_was_given() -> None:
+    import dataclasses
+
+    from robomem.average import Stereotype, stereotype
+
+    rng = np.random.default_rng(5)
+    made = stereotype([rng.normal(size=(15, 3)) + k * 0.01 for k in range(3)], "warp", n_jobs=1)
+    values = {f.name: getattr(made, f.name) for f in dataclasses.fields(made)}
+    trusted = Stereotype._trusted(**values)
+    for name, value in values.items():
+        got = getattr(trusted, name)
+        if isinstance(value, np.ndarray):
+            assert got is value  # no copy
+        else:
+            assert got == value
+    defaults = Stereotype._trusted(**{k: values[k] for k in list(values)[:8]})
+    assert (defaults.success_rate, defaults.frame, defaults.processing) == (None, "", ())
+    assert dict(defaults.params) == {}
+    with pytest.raises(TypeError, match="needs the field 'orientations'"):
+        Stereotype._trusted(times=made.times, positions=made.positions)
+    with pytest.raises(TypeError, match="no field 'bogus'"):
+        Stereotype._trusted(**values, bogus=1)

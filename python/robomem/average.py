@@ -218,8 +218,10 @@ class Stereotype:
                 value = values.pop(f.name)
             elif f.default is not MISSING:
                 value = f.default
+            elif f.default_factory is not MISSING:
+                value = f.default_factory()
             else:
-                value = f.default_factory()  # type: ignore[misc]
+                raise TypeError(f"Stereotype needs the field {f.name!r}")
             object.__setattr__(obj, f.name, value)
         if values:
             raise TypeError(f"Stereotype has no field {sorted(values)[0]!r}")

@@ -183,7 +183,7 @@ def _decompressor(compression: str, source: str, where: str) -> Any:
         try:
             from compression import zstd  # type: ignore[import-not-found]
         except ImportError:
-            from backports import zstd  # type: ignore[import-not-found,no-redef]
+            from backports import zstd
         return zstd.ZstdDecompressor()
     raise FormatError(f"{where}: unknown compression {compression!r}", source=source)
 
