@@ -12,7 +12,8 @@ SHARED := ../shared/data
 # uv uses the machine's Python (PYTHON) and never downloads one.
 export UV_PYTHON_DOWNLOADS := never
 
-.PHONY: demo test lint lint-rust lint-python test-rust test-python test-setup sync lock \
+.PHONY: demo test lint lint-rust lint-python test-rust test-python test-setup test-setup-ros \
+	sync lock \
 	test-latest bench bench-planning build clean
 
 # uv, installed from its locked hashes by the machine's pip, beside the project's venv
@@ -49,7 +50,7 @@ test-rust:
 # The Python lint and test recipes run in VENV after SYNC: test-latest runs them in its
 # own venv, which nothing syncs.
 SYNC ?= sync
-test-python: $(SYNC) test-setup
+test-python: $(SYNC) test-setup test-setup-ros
 	$(PY) -m pytest -q
 
 # tests/test_report.py opens the report in headless Chromium: Debian's package, installed
@@ -119,4 +120,32 @@ bench-planning: sync
 	$(PY) benches/bench_planning.py
 
 clean:
-	rm -rf $(VENV) $(UV_DIR) target demo-output
+	rm -rf $(VENV) $(ROS_VENV) $(UV_DIR) target demo-output
+
+# tests/ros/ run a real roscore and rospy: Debian's ROS 1 packages, which install for
+# Debian's own /usr/bin/python3 (installed here when missing, as root, quietly, the log in
+# .venv/apt-ros.log; elsewhere tests/ros/ skip and say why). ROS_VENV is made from that
+# Python with its site packages (rospy and the messages) and holds the lock's own
+# dependencies, hashes checked; robomem itself comes from python/, whose abi3 core the
+# sync built. Measured here: the packages in 37 s (75 of them), the venv in 2 s.
+ROS_PY    := /usr/bin/python3
+ROS_VENV  := .venv-ros
+ROS_DEBS  := ros-core python3-rospy python3-rosbag python3-std-msgs python3-geometry-msgs \
+             python3-tf2-msgs python3-nav-msgs python3-trajectory-msgs
+ROS_PROBE := import rospy, rosgraph, nav_msgs.srv, tf2_msgs.msg, trajectory_msgs.msg
+test-setup-ros: $(UV)
+	@if command -v roscore >/dev/null 2>&1 && $(ROS_PY) -c "$(ROS_PROBE)" 2>/dev/null; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing ROS 1 (Debian's packages) for tests/ros/"; \
+	  mkdir -p $(VENV); \
+	  { apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get install -y -qq --no-install-recommends $(ROS_DEBS); } >$(VENV)/apt-ros.log 2>&1 \
+	  || { tail -n 20 $(VENV)/apt-ros.log; echo "could not install ROS 1"; exit 1; }; \
+	else \
+	  echo "ROS 1 is missing (apt-get install $(ROS_DEBS)): tests/ros/ will skip"; \
+	fi
+	@if [ -x $(ROS_PY) ] && $(ROS_PY) -c "$(ROS_PROBE)" 2>/dev/null; then \
+	  [ -x $(ROS_VENV)/bin/python ] || $(ROS_PY) -m venv --system-site-packages $(ROS_VENV); \
+	  $(UV) export --locked --no-dev --no-emit-project --format requirements-txt --quiet \
+	    | $(UV) pip install --quiet --require-hashes --python $(ROS_VENV)/bin/python -r -; \
+	fi
