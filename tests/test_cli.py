@@ -495,3 +495,15 @@ def test_a_failed_simulation_leaves_nothing_it_wrote(tmp_path, monkeypatch):
     result = run("simulate", "-o", kept, "--episodes", "2")
     assert result.exit_code == 1
     assert sorted(p.name for p in kept.iterdir()) == ["notes.txt"]
+
+
+def test_ros_serve_without_rospy_says_how_to_get_it(tmp_path: Path) -> None:
+    import importlib.util
+
+    if importlib.util.find_spec("rospy") is not None:
+        pytest.skip("rospy is importable here: tests/ros/ run the node")
+    args = ["ros", "serve", "--kb", str(tmp_path / "m.sqlite"), "--task", "GRASP"]
+    result = runner.invoke(app, [*args, "--frame", "hand", "--reference", "base"])
+    assert result.exit_code == 1
+    said = " ".join((result.stderr or result.output).split())
+    assert "robomem ros needs rospy" in said and "--system-site-packages" in said

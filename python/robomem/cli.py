@@ -2161,6 +2161,54 @@ def token_remove(
     _run(body)
 
 
+# --- ros ----------------------------------------------------------------------------------
+
+ros_app = typer.Typer(
+    help="robomem on a ROS 1 robot: nodes that need rospy (docs/development.md says how).",
+    no_args_is_help=True,
+)
+app.add_typer(ros_app, name="ros")
+
+
+@ros_app.command("serve")
+def ros_serve(
+    kb: Annotated[Path, typer.Option(help="The motion KB (read-only; re-read as it changes).")],
+    task: Annotated[str, typer.Option(help="The task kind recalled, e.g. GRASP.")],
+    frame: Annotated[str, typer.Option(help="The moving frame, e.g. panda_hand.")],
+    reference: Annotated[str, typer.Option(help="The frame of the poses and the path.")],
+    robot: Annotated[str | None, typer.Option(help="Also match the robot.")] = None,
+    eps_delta: Annotated[
+        float, typer.Option(help="The tolerance on the start-to-goal distance, metres.")
+    ] = 0.05,
+    rotate: Annotated[bool, typer.Option(help="Turn the motion to the new direction.")] = False,
+    name: Annotated[str, typer.Option(help="The node's name; the service is NAME/recall.")] = (
+        "robomem"
+    ),
+) -> None:
+    """Offer recall as the ROS service NAME/recall (nav_msgs/GetPlan) until stopped."""
+
+    def body() -> int:
+        try:
+            import rospy  # noqa: F401
+        except ImportError:
+            raise UsageError(
+                "robomem ros needs rospy and the ROS messages: run it with a Python that "
+                "has ROS 1 (on Debian, a venv of /usr/bin/python3 with "
+                "--system-site-packages; docs/development.md)"
+            ) from None
+        from robomem.ros.recall_service import main as node
+
+        params = {"kb": kb.absolute(), "task": task, "frame": frame, "reference": reference}
+        params |= {"eps_delta": eps_delta, "rotate": str(rotate).lower()}
+        if robot is not None:
+            params["robot"] = robot
+        return node(["robomem", f"__name:={name}", *(f"_{k}:={v}" for k, v in params.items())])
+
+    code = _run(body)
+    if code:
+        raise typer.Exit(code)
+
+
 def main() -> None:
     """Entry point of the ``robomem`` script."""
     app()

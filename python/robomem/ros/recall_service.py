@@ -1,0 +1,197 @@
+"""robomem's recall as a ROS 1 service of the standard type ``nav_msgs/GetPlan``.
+
+Run as a node::
+
+    python -m robomem.ros.recall_service _kb:=motions.sqlite _task:=GRASP \\
+        _frame:=panda_hand _reference:=panda_link0 [_eps_delta:=0.05] [_rotate:=false]
+
+It offers ``~recall`` (``/robomem/recall`` for the default node name ``robomem``). A
+request's ``start`` and ``goal`` are poses of ``frame`` in ``reference`` (their
+``header.frame_id`` must be ``reference``, or empty); the answer's ``plan`` is the best
+recalled stereotype adapted to them (as ``robomem recall`` adapts it): one
+``PoseStamped`` per point, stamped from the time of the answer on by the stereotype's own
+times, positions exactly the adapted ones (its first the start's, its last the goal's)
+and orientations the adapted ones, or, for a stereotype stored without orientations, the
+start's and at the last point the goal's. Where nothing fits (no motion of the task is
+stored for the frame, none covers about the same distance, or the request is malformed)
+the plan is empty and the node logs why (``rospy.logerr``). The request's ``tolerance``
+is not used: the match is ``eps_delta`` (metres, on the start-to-goal distance).
+
+The knowledge base is opened read-only and is re-read when it changes: new motions
+stored by a learn are seen at the next request, and a file replaced on disk (another
+inode) is opened again.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["RecallService", "main"]
+
+
+class RecallService:
+    """The ``GetPlan`` handler: a read-only KB per rospy thread, re-opened when replaced.
+
+    Parameters
+    ----------
+    kb : path
+        The motion KB.
+    task, frame, reference : str
+        The key recalled under.
+    robot : str, optional
+        Also match the robot.
+    eps_delta : float
+        The tolerance on the start-to-goal distance (metres).
+    rotate : bool
+        Turn the motion to the new direction first (``robomem recall --rotate``).
+    """
+
+    def __init__(
+        self,
+        kb: str | os.PathLike[str],
+        *,
+        task: str,
+        frame: str,
+        reference: str,
+        robot: str | None = None,
+        eps_delta: float = 0.05,
+        rotate: bool = False,
+    ) -> None:
+        from robomem.kb import MotionKB
+
+        self.kb = Path(kb)
+        self.task, self.frame, self.reference, self.robot = task, frame, reference, robot
+        self.eps_delta, self.rotate = float(eps_delta), bool(rotate)
+        self._local = threading.local()
+        with MotionKB(self.kb, readonly=True):  # a clear error now, not at the first call
+            pass
+
+    def _reader(self) -> Any:
+        from robomem.kb import MotionKB
+
+        st = self.kb.stat()
+        held = getattr(self._local, "held", None)
+        if held is None or held[0] != (st.st_dev, st.st_ino):
+            if held is not None:
+                held[1].close()
+            self._local.held = ((st.st_dev, st.st_ino), MotionKB(self.kb, readonly=True))
+        return self._local.held[1]
+
+    def recall(self, start: Sequence[float], goal: Sequence[float]) -> Any:
+        """The best recalled motion from ``start`` to ``goal`` (x, y, z), or None."""
+        from robomem.recall import recall
+
+        found = recall(
+            self._reader(),
+            start,
+            goal,
+            task=self.task,
+            frame=self.frame,
+            reference=self.reference,
+            robot=self.robot,
+            eps_delta=self.eps_delta,
+            limit=1,
+            rotate=self.rotate,
+        )
+        return found[0] if found else None
+
+    def handle(self, request: Any) -> Any:
+        """A ``GetPlanRequest`` → ``GetPlanResponse`` (rospy calls it)."""
+        import rospy
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Path as PathMsg
+        from nav_msgs.srv import GetPlanResponse
+
+        from robomem.errors import RobomemError
+
+        now = rospy.Time.now()
+        plan = PathMsg()
+        plan.header.frame_id, plan.header.stamp = self.reference, now
+        for name, pose in (("start", request.start), ("goal", request.goal)):
+            given = pose.header.frame_id.lstrip("/")
+            if given not in ("", self.reference):
+                rospy.logerr(f"recall: the {name} is in {given!r}, not {self.reference!r}")
+                return GetPlanResponse(plan=plan)
+        s, g = (_xyz(request.start), _xyz(request.goal))
+        try:
+            best = self.recall(s, g)
+        except RobomemError as exc:
+            rospy.logerr(f"recall: {exc}")
+            return GetPlanResponse(plan=plan)
+        if best is None:
+            rospy.logerr(
+                f"recall: no stored {self.task} motion of {self.frame} covers about "
+                f"{_distance(s, g):.3f} m (eps_delta {self.eps_delta:g} m)"
+            )
+            return GetPlanResponse(plan=plan)
+        motion = best.motion
+        quats = motion.orientations
+        q_start, q_goal = _quat(request.start), _quat(request.goal)
+        t0 = float(motion.times[0])
+        last = len(motion.times) - 1
+        for k, (t, p) in enumerate(zip(motion.times, motion.positions, strict=True)):
+            pose = PoseStamped()
+            pose.header.frame_id = self.reference
+            pose.header.stamp = now + rospy.Duration.from_sec(float(t) - t0)
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, p)
+            q = quats[k] if quats is not None else (q_goal if k == last else q_start)
+            o = pose.pose.orientation
+            o.x, o.y, o.z, o.w = map(float, q)
+            plan.poses.append(pose)
+        return GetPlanResponse(plan=plan)
+
+
+def _xyz(pose: Any) -> list[float]:
+    p = pose.pose.position
+    return [float(p.x), float(p.y), float(p.z)]
+
+
+def _quat(pose: Any) -> tuple[float, float, float, float]:
+    o = pose.pose.orientation
+    return (float(o.x), float(o.y), float(o.z), float(o.w))
+
+
+def _distance(a: Sequence[float], b: Sequence[float]) -> float:
+    return float(sum((x - y) ** 2 for x, y in zip(a, b, strict=True)) ** 0.5)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the node: read its private parameters, offer ``~recall``, spin."""
+    import rospy
+    from nav_msgs.srv import GetPlan
+
+    from robomem.errors import RobomemError
+
+    rospy.init_node("robomem", argv=list(sys.argv if argv is None else argv))
+    missing = [n for n in ("kb", "task", "frame", "reference") if not rospy.has_param(f"~{n}")]
+    if missing:
+        rospy.logfatal(f"robomem recall: set the private parameters {', '.join(missing)}")
+        return 2
+    try:
+        service = RecallService(
+            rospy.get_param("~kb"),
+            task=str(rospy.get_param("~task")),
+            frame=str(rospy.get_param("~frame")),
+            reference=str(rospy.get_param("~reference")),
+            robot=rospy.get_param("~robot", None),
+            eps_delta=float(rospy.get_param("~eps_delta", 0.05)),
+            rotate=bool(rospy.get_param("~rotate", False)),
+        )
+    except RobomemError as exc:
+        rospy.logfatal(f"robomem recall: {exc}")
+        return 2
+    rospy.Service("~recall", GetPlan, service.handle)
+    rospy.loginfo(
+        f"robomem recall: {service.task} motions of {service.frame} in {service.reference}"
+    )
+    rospy.spin()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

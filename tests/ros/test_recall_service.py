@@ -1,0 +1,160 @@
+"""Recall as the standard nav_msgs/GetPlan service, called with rospy against a real
+master: the paths are robomem.recall's, start and end at the given poses, and an answer
+where nothing fits is an empty path."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from rosing import ROOT, ROS_PYTHON, ros_env, why_not
+
+pytestmark = pytest.mark.skipif(why_not() is not None, reason=str(why_not()))
+
+EXPERIMENT = ROOT / "examples" / "data" / "sim" / "experiment-open"
+KEY = {"task": "GRASP", "frame": "panda_hand", "reference": "panda_link0"}
+GOALS = [
+    ([0.31, 0.0, 0.49], [0.6, 0.25, 0.3]),
+    ([0.31, 0.0, 0.59], [0.45, -0.15, 0.2]),
+    ([0.3, 0.05, 0.5], [0.55, 0.1, 0.25]),
+]
+
+CALLER = """
+import json, sys
+import rospy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.srv import GetPlan
+
+asked = json.loads(sys.argv[1])
+rospy.init_node("robomem_caller", disable_signals=True)
+rospy.wait_for_service("/robomem/recall", timeout=60)
+call = rospy.ServiceProxy("/robomem/recall", GetPlan)
+
+def pose(xyz, q, frame):
+    p = PoseStamped()
+    p.header.frame_id = frame
+    p.pose.position.x, p.pose.position.y, p.pose.position.z = xyz
+    p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z, p.pose.orientation.w = q
+    return p
+
+out = []
+for a in asked:
+    start, goal = pose(a["start"], a["q"], a["frame"]), pose(a["goal"], a["q"], a["frame"])
+    plan = call(start, goal, 0.0).plan
+    out.append({
+        "frame": plan.header.frame_id,
+        "positions": [[q.pose.position.x, q.pose.position.y, q.pose.position.z]
+                      for q in plan.poses],
+        "orientations": [[p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
+                          p.pose.orientation.w] for p in plan.poses],
+        "stamps": [p.header.stamp.to_nsec() for p in plan.poses],
+    })
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def kb(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """GRASP stereotypes learned from the bundled open-table experiment."""
+    from robomem.extract import extract_trajectories
+    from robomem.io.knowrob import read_tasks
+    from robomem.io.motion import load_buffer
+    from robomem.kb import MotionKB, learn
+
+    truth = json.loads((EXPERIMENT / "truth.json").read_text())
+    buffer, _ = load_buffer(sorted(EXPERIMENT.glob("tf.json*")))
+    tasks = read_tasks(EXPERIMENT / "task_log.owl")
+    found = extract_trajectories(
+        tasks.select(), buffer, frame=truth["gripper_frame"], reference=truth["reference_frame"]
+    )
+    path = tmp_path_factory.mktemp("kb") / "motions.sqlite"
+    with MotionKB(path) as motions:
+        learn(found.trajectories, motions, task="GRASP")
+        assert len(motions) >= 1
+    return path
+
+
+@pytest.fixture(scope="module")
+def node(master: tuple[str, Path], kb: Path) -> Iterator[subprocess.Popen[bytes]]:
+    uri, folder = master
+    # robomem ros serve, the command, run by the ROS venv's Python
+    options = [f"--{k}={v}" for k, v in KEY.items()]
+    command = ["-c", "from robomem.cli import main; main()", "ros", "serve", f"--kb={kb}"]
+    with (folder / "node.log").open("wb") as log:
+        process = subprocess.Popen(
+            [str(ROS_PYTHON), *command, *options, "--eps-delta=0.2"],
+            env=ros_env(folder, uri),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
+    yield process
+    process.terminate()
+    process.wait(timeout=30)
+
+
+def call(master: tuple[str, Path], asked: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    uri, folder = master
+    done = subprocess.run(
+        [str(ROS_PYTHON), "-c", CALLER, json.dumps(asked)],
+        env=ros_env(folder, uri),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return list(json.loads(done.stdout.strip().splitlines()[-1]))
+
+
+def test_getplan_answers_robomem_recall(
+    master: tuple[str, Path], kb: Path, node: subprocess.Popen[bytes]
+) -> None:
+    from robomem.kb import MotionKB
+    from robomem.recall import recall
+
+    q = [0.0, 0.0, 0.0, 1.0]
+    asked = [{"start": s, "goal": g, "q": q, "frame": KEY["reference"]} for s, g in GOALS]
+    plans = call(master, asked)
+    with MotionKB(kb, readonly=True) as motions:
+        for (start, goal), plan in zip(GOALS, plans, strict=True):
+            (best,) = recall(motions, start, goal, eps_delta=0.2, limit=1, **KEY)
+            here = best.motion
+            assert plan["frame"] == KEY["reference"]
+            positions = np.array(plan["positions"])
+            assert positions.shape == here.positions.shape
+            np.testing.assert_array_equal(positions, here.positions)  # float64 both ways
+            np.testing.assert_array_equal(positions[0], start)
+            np.testing.assert_array_equal(positions[-1], goal)
+            if here.orientations is not None:
+                np.testing.assert_array_equal(np.array(plan["orientations"]), here.orientations)
+            # stamped by the stereotype's own times, to the nanosecond of ROS time
+            stamps = np.array(plan["stamps"], dtype=np.int64)
+            offsets = np.rint((here.times - here.times[0]) * 1e9).astype(np.int64)
+            assert np.max(np.abs((stamps - stamps[0]) - offsets)) <= 1
+
+
+def test_nothing_fits_is_an_empty_path_and_a_logged_error(
+    master: tuple[str, Path], node: subprocess.Popen[bytes]
+) -> None:
+    _, folder = master
+    q = [0.0, 0.0, 0.0, 1.0]
+    far = {"start": [0.0, 0.0, 0.0], "goal": [5.0, 5.0, 5.0], "q": q, "frame": KEY["reference"]}
+    elsewhere = {**far, "goal": [0.5, 0.1, 0.3], "frame": "map"}
+    plans = call(master, [far, elsewhere])
+    assert [len(p["positions"]) for p in plans] == [0, 0]
+    deadline = time.monotonic() + 10
+    logged = ""
+    while time.monotonic() < deadline:
+        logs = list((folder / "log").rglob("robomem*.log"))
+        logged = "".join(p.read_text(errors="replace") for p in logs)
+        if "covers about" in logged and "'map'" in logged:
+            break
+        time.sleep(0.2)
+    assert "no stored GRASP motion of panda_hand covers about 8.660 m" in logged
+    assert "the start is in 'map', not 'panda_link0'" in logged
+    assert node.poll() is None  # it answers on
