@@ -2187,7 +2187,40 @@ def ros_serve(
 ) -> None:
     """Offer recall as the ROS service NAME/recall (nav_msgs/GetPlan) until stopped."""
 
+    params: dict[str, Any] = {"kb": kb.absolute(), "task": task, "frame": frame}
+    params |= {"reference": reference, "eps_delta": eps_delta, "rotate": str(rotate).lower()}
+    if robot is not None:
+        params["robot"] = robot
+    _ros_node("robomem.ros.recall_service", name, params)
+
+
+@ros_app.command("record")
+def ros_record(
+    store: Annotated[Path, typer.Option(help="The episode store written (created if missing).")],
+    frame: Annotated[str, typer.Option(help="The moving frame, e.g. panda_hand.")],
+    reference: Annotated[str, typer.Option(help="The frame it is expressed in.")],
+    context: Annotated[
+        list[str] | None, typer.Option(help="Record only tasks of this kind (repeatable).")
+    ] = None,
+    events: Annotated[
+        str, typer.Option(help="The task events' topic (std_msgs/String, JSON).")
+    ] = "/robomem/task_events",
+    name: Annotated[str, typer.Option(help="The node's name.")] = "robomem_record",
+) -> None:
+    """Record each finished task's trajectory from /tf into the store, as it happens."""
+    params: dict[str, Any] = {"store": store.absolute(), "frame": frame}
+    params |= {"reference": reference, "events": events}
+    if context:
+        params["contexts"] = ",".join(context)
+    _ros_node("robomem.ros.record", name, params)
+
+
+def _ros_node(module: str, name: str, params: dict[str, Any]) -> None:
+    """Run a ROS node of robomem.ros with private parameters; exit with its status."""
+
     def body() -> int:
+        import importlib
+
         try:
             import rospy  # noqa: F401
         except ImportError:
@@ -2196,13 +2229,9 @@ def ros_serve(
                 "has ROS 1 (on Debian, a venv of /usr/bin/python3 with "
                 "--system-site-packages; docs/development.md)"
             ) from None
-        from robomem.ros.recall_service import main as node
-
-        params = {"kb": kb.absolute(), "task": task, "frame": frame, "reference": reference}
-        params |= {"eps_delta": eps_delta, "rotate": str(rotate).lower()}
-        if robot is not None:
-            params["robot"] = robot
-        return node(["robomem", f"__name:={name}", *(f"_{k}:={v}" for k, v in params.items())])
+        node = importlib.import_module(module)
+        args = [f"_{k}:={v}" for k, v in params.items()]
+        return int(node.main(["robomem", f"__name:={name}", *args]))
 
     code = _run(body)
     if code:

@@ -5,5 +5,7 @@ standard messages, which a ROS installation provides (for Debian, its own
 ``/usr/bin/python3``).
 
 - :mod:`robomem.ros.recall_service`: recall as the standard ``nav_msgs/GetPlan``
-  service (``python -m robomem.ros.recall_service _kb:=motions.sqlite ...``).
+  service (``robomem ros serve``);
+- :mod:`robomem.ros.record`: episodes recorded live from ``/tf`` and task events
+  (``robomem ros record``), by :mod:`robomem.ros.recorder` (which needs no ROS).
 """

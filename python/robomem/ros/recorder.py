@@ -1,0 +1,290 @@
+"""Episodes recorded live: transforms and task events in, one episode a finished task out.
+
+:class:`LiveRecorder` is the part without ROS (the node, :mod:`robomem.ros.record`,
+feeds it from ``/tf``, ``/tf_static`` and a task-event topic). Transforms arrive in
+batches, by header stamps (never by the time they were received); a task event is one
+JSON object:
+
+``{"event": "start", "id": "…", "type": "…", "context": "GRASP", "time": 12.5}``
+    a task began (``time``: seconds, in the clock of the transforms' header stamps;
+    ``objects`` and ``parent`` optional);
+``{"event": "end", "id": "…", "time": 14.0, "outcome": "succeeded"}``
+    it ended; ``outcome`` ``"succeeded"``, ``"failed"`` (``failures``: the classes) or
+    absent (unknown). ``type`` and ``context`` may be given here instead.
+
+When a task has ended and the transforms have come in up to ``tail`` seconds past its
+end (or ``wait`` seconds of the caller's clock have gone by), its trajectory of
+``frame`` in ``reference`` is cut out exactly as :func:`robomem.extract_trajectories`
+cuts it from a whole log, from a buffer of the transforms since ``lookback`` before its
+start, and written into the episode store at once (one part file an episode, as
+``write_episodes`` writes it: a killed recorder loses at most the tasks not yet ended).
+Tasks of kinds other than ``contexts`` are not recorded; events that are not what the
+format says, and tasks whose window the transforms do not cover, are counted in
+:attr:`LiveRecorder.skipped` with why, never dropped silently. Only the transforms a
+task still needs are kept: memory stays bounded on a long run.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from robomem._skips import SkipCounter
+from robomem.errors import RobomemError
+from robomem.model import Outcome, Task, Trajectory
+
+__all__ = ["LiveRecorder", "Recorded"]
+
+_NS = 1_000_000_000
+
+
+@dataclass
+class _Batch:
+    stamps: npt.NDArray[np.int64]
+    parents: list[str]
+    children: list[str]
+    translations: npt.NDArray[np.float64]
+    rotations: npt.NDArray[np.float64]
+
+
+@dataclass
+class _Ended:
+    task: Task
+    since: float  # the caller's clock when the end arrived
+
+
+@dataclass
+class Recorded:
+    """What one :meth:`LiveRecorder.poll` did: the episodes written, the tasks skipped."""
+
+    written: list[Trajectory] = field(default_factory=list)
+    skipped: list[tuple[str, str]] = field(default_factory=list)  # (task id, why)
+
+
+class LiveRecorder:
+    """Cuts each finished task's trajectory out of live transforms into an episode store.
+
+    Parameters
+    ----------
+    store : path
+        The episode store (created when missing).
+    frame, reference : str
+        The moving frame and the frame it is expressed in.
+    contexts : collection of str, optional
+        Record only tasks of these kinds (``context``); all when None.
+    lookback : float
+        As in :func:`robomem.extract_trajectories`.
+    tail : float
+        Seconds of transforms past a task's end to wait for before cutting it: every
+        edge of the chain then has a stamp after the end to interpolate to, as in the
+        whole log (CRAM logs the whole state once a second; the default is 1.5 s).
+    wait : float
+        Seconds (of ``clock``) after a task's end to cut it even without them.
+    source : str
+        Named in every episode's ``meta["sources"]``.
+    clock : callable
+        The caller's clock for ``wait`` (``time.monotonic``).
+    """
+
+    def __init__(
+        self,
+        store: str | os.PathLike[str],
+        *,
+        frame: str,
+        reference: str,
+        contexts: Sequence[str] | None = None,
+        lookback: float = 1.0,
+        tail: float = 1.5,
+        wait: float = 2.0,
+        source: str = "ros:/tf",
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        from robomem.io.store import write_episodes
+
+        self.store = Path(store)
+        self.frame, self.reference = frame.lstrip("/"), reference.lstrip("/")
+        self.contexts = None if contexts is None else frozenset(contexts)
+        self.lookback, self.tail, self.wait = float(lookback), float(tail), float(wait)
+        self.source = source
+        self.clock = clock
+        self.skipped = SkipCounter()
+        self._static: list[_Batch] = []
+        self._dynamic: list[_Batch] = []
+        self._latest: int | None = None  # the newest dynamic stamp, ns
+        self._open: dict[str, dict[str, Any]] = {}
+        self._ended: list[_Ended] = []
+        write_episodes(self.store, [])  # the store exists before the first episode
+
+    # -- input
+
+    def add_transforms(
+        self,
+        stamps: npt.ArrayLike,
+        parents: Sequence[str],
+        children: Sequence[str],
+        translations: npt.ArrayLike,
+        rotations: npt.ArrayLike,
+        *,
+        static: bool = False,
+    ) -> None:
+        """A batch of transforms (stamps in integer nanoseconds, header stamps)."""
+        batch = _Batch(
+            np.asarray(stamps, dtype=np.int64).reshape(-1),
+            [p.lstrip("/") for p in parents],
+            [c.lstrip("/") for c in children],
+            np.asarray(translations, dtype=np.float64).reshape(-1, 3),
+            np.asarray(rotations, dtype=np.float64).reshape(-1, 4),
+        )
+        if not len(batch.stamps):
+            return
+        if static:
+            self._static.append(batch)
+            return
+        self._dynamic.append(batch)
+        newest = int(batch.stamps.max())
+        self._latest = newest if self._latest is None else max(self._latest, newest)
+
+    def event(self, text: str) -> None:
+        """One task event (the JSON the module docstring describes)."""
+        try:
+            said = json.loads(text)
+            if not isinstance(said, dict):
+                raise ValueError("not a JSON object")
+            kind, ident, when = said["event"], str(said["id"]), float(said["time"])
+            if kind not in ("start", "end") or not ident or not math.isfinite(when):
+                raise ValueError("event must be start or end, with an id and a finite time")
+        except (ValueError, KeyError, TypeError) as exc:
+            self.skipped.add(f"task event not understood ({exc})", text[:80])
+            return
+        if kind == "start":
+            self._open[ident] = {**said, "start": when}
+            return
+        begun = self._open.pop(ident, None)
+        if begun is None:
+            self.skipped.add("task ended that was not seen to start", ident)
+            return
+        fields = {**begun, **{k: v for k, v in said.items() if v is not None}}
+        context = fields.get("context")
+        if self.contexts is not None and context not in self.contexts:
+            return
+        try:
+            task = Task(
+                id=ident,
+                type=str(fields.get("type") or "Task"),
+                context=None if context is None else str(context),
+                start=float(begun["start"]),
+                end=when,
+                outcome=_outcome(fields.get("outcome"), fields.get("failures") or ()),
+                source=self.source,
+                parent=fields.get("parent"),
+                objects=tuple(str(o) for o in fields.get("objects") or ()),
+            )
+        except (RobomemError, TypeError, ValueError) as exc:
+            self.skipped.add(f"task event not understood ({exc})", ident)
+            return
+        self._ended.append(_Ended(task, self.clock()))
+
+    # -- output
+
+    def poll(self) -> Recorded:
+        """Cut and store every ended task that is ready; drop what no task needs."""
+        done = Recorded()
+        ready = [e for e in self._ended if self._is_ready(e)]
+        for ended in ready:
+            self._ended.remove(ended)
+            why = self._record(ended.task, done)
+            if why is not None:
+                self.skipped.add(why, ended.task.id)
+                done.skipped.append((ended.task.id, why))
+        self._trim()
+        return done
+
+    def flush(self) -> Recorded:
+        """Cut and store every ended task now (at shutdown)."""
+        for ended in self._ended:
+            ended.since = -math.inf
+        return self.poll()
+
+    @property
+    def pending(self) -> int:
+        """Tasks begun and not ended, or ended and not yet cut."""
+        return len(self._open) + len(self._ended)
+
+    def _is_ready(self, ended: _Ended) -> bool:
+        past = self._latest is not None and self._latest >= (ended.task.end + self.tail) * _NS
+        return past or self.clock() - ended.since >= self.wait
+
+    def _record(self, task: Task, done: Recorded) -> str | None:
+        from robomem._core import TransformBuffer, TransformRecords
+        from robomem.extract import extract_trajectories
+        from robomem.io.store import write_episodes
+
+        lo = int((task.start - self.lookback - 1.0) * _NS)
+        batches = [(b, True) for b in self._static]
+        batches += [(b, False) for b in self._dynamic if int(b.stamps.max()) >= lo]
+        if not any(not s for _, s in batches):
+            return "no transforms over its window"
+        buffer = TransformBuffer()
+        for batch, static in batches:
+            n = len(batch.stamps)
+            records = TransformRecords(
+                self.source,
+                batch.stamps,
+                batch.parents,
+                batch.children,
+                batch.translations,
+                batch.rotations,
+                np.full(n, static),
+                [f"{'/tf_static' if static else '/tf'} transform {k}" for k in range(n)],
+                on_error="skip",
+            )
+            for why, (count, _) in records.skipped.items():
+                self.skipped.add(why, task.id, count=count)
+            for why, (count, _) in buffer.extend(records, on_error="skip").items():
+                self.skipped.add(why, task.id, count=count)
+        try:
+            found = extract_trajectories(
+                [task],
+                buffer,
+                frame=self.frame,
+                reference=self.reference,
+                lookback=self.lookback,
+                sources=[self.source],
+                on_error="skip",
+            )
+        except RobomemError as exc:
+            return str(exc)
+        if not found.trajectories:
+            return "window not covered by the transforms"
+        write_episodes(self.store, found.trajectories)
+        done.written.extend(found.trajectories)
+        return None
+
+    def _trim(self) -> None:
+        starts = [float(t["start"]) for t in self._open.values()]
+        starts += [e.task.start for e in self._ended]
+        if self._latest is None:
+            return
+        oldest = min(starts) if starts else self._latest / _NS
+        keep_from = int((oldest - self.lookback - 1.0) * _NS)
+        self._dynamic = [b for b in self._dynamic if int(b.stamps.max()) >= keep_from]
+
+
+def _outcome(label: Any, failures: Sequence[Any]) -> Outcome:
+    names = tuple(str(f) for f in failures)
+    if label == "succeeded":
+        return Outcome(True, names)
+    if label == "failed":
+        return Outcome(False, names, names)
+    if label is None:
+        return Outcome(None, names)
+    raise ValueError(f"outcome must be succeeded, failed or absent, not {label!r}")

@@ -1,0 +1,169 @@
+"""robomem ros record against a real master: the transforms and task events of a bundled
+experiment published by a rospy node at the rate they were logged (its first 26 s), the
+episodes stored live equal those extracted from the whole log (positions to 1e-9 m), and
+a node killed with SIGKILL leaves a store that opens, holding the tasks it had stored."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosing import ROOT, ROS_PYTHON, ros_env, why_not
+
+pytestmark = pytest.mark.skipif(why_not() is not None, reason=str(why_not()))
+
+EXPERIMENT = ROOT / "examples" / "data" / "sim" / "experiment-open"
+FRAME, REFERENCE = "panda_hand", "panda_link0"
+SECONDS = 26.0  # of the log, published at its own pace
+
+PUBLISHER = """
+import json, sys, time
+import numpy as np
+import rospy
+from geometry_msgs.msg import TransformStamped
+from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
+from robomem.io.knowrob import read_tasks
+from robomem.io.motion import read_motion
+
+motion, log, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
+records = read_motion(motion)
+tasks = read_tasks(log).tasks
+rospy.init_node("robomem_test_player", disable_signals=True)
+tf = rospy.Publisher("/tf", TFMessage, queue_size=100000)
+static = rospy.Publisher("/tf_static", TFMessage, queue_size=10, latch=True)
+events = rospy.Publisher("/robomem/task_events", String, queue_size=100000)
+deadline = time.monotonic() + 30
+while time.monotonic() < deadline and tf.get_num_connections() < 1:
+    time.sleep(0.1)
+time.sleep(0.5)
+
+def message(rows):
+    out = TFMessage()
+    for k in rows:
+        t = TransformStamped()
+        s = int(records.stamps[k])
+        t.header.stamp = rospy.Time(s // 10**9, s % 10**9)
+        t.header.frame_id, t.child_frame_id = records.parents[k], records.children[k]
+        tr, q = records.translations[k], records.rotations[k]
+        v = t.transform.translation
+        v.x, v.y, v.z = map(float, tr)
+        (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
+         t.transform.rotation.w) = map(float, q)
+        out.transforms.append(t)
+    return out
+
+is_static = records.is_static
+static.publish(message(np.flatnonzero(is_static)))
+dynamic = np.flatnonzero(~is_static)
+t0 = records.stamps[dynamic].min() / 1e9
+queue = []
+for t in tasks:
+    label = {True: "succeeded", False: "failed", None: None}[t.outcome.succeeded]
+    queue.append((t.start, 0, {"event": "start", "id": t.id, "type": t.type,
+                               "context": t.context, "time": t.start}))
+    queue.append((t.end, 1, {"event": "end", "id": t.id, "time": t.end, "outcome": label,
+                             "failures": list(t.outcome.failures)}))
+queue.sort(key=lambda e: (e[0], e[1]))
+k_event = 0
+began = time.monotonic()
+sent = 0
+groups = {}
+for k in dynamic:
+    groups.setdefault(int(records.stamps[k]), []).append(k)
+for stamp in sorted(groups):
+    at = stamp / 1e9 - t0
+    if at > seconds:
+        break
+    lag = began + at - time.monotonic()
+    if lag > 0:
+        time.sleep(lag)
+    tf.publish(message(groups[stamp]))
+    sent += len(groups[stamp])
+    while k_event < len(queue) and queue[k_event][0] <= stamp / 1e9:
+        events.publish(String(data=json.dumps(queue[k_event][2])))
+        k_event += 1
+time.sleep(1.0)
+print(json.dumps({"sent": sent, "last": stamp / 1e9, "t0": t0}))
+"""
+
+
+def _whole_log() -> dict[str, object]:
+    from robomem.extract import extract_trajectories
+    from robomem.io.knowrob import read_tasks
+    from robomem.io.motion import load_buffer
+
+    (motion,) = sorted(EXPERIMENT.glob("tf.json*"))
+    buffer, _ = load_buffer([motion])
+    grasps = read_tasks(EXPERIMENT / "task_log.owl").select(context="GRASP")
+    cut = extract_trajectories(grasps, buffer, frame=FRAME, reference=REFERENCE)
+    return {t.meta["task_id"]: t for t in cut.trajectories}
+
+
+def _record(master: tuple[str, Path], store: Path, *, kill: bool) -> tuple[dict, str]:
+    uri, folder = master
+    env = ros_env(folder, uri)
+    cli = ["-c", "from robomem.cli import main; main()", "ros", "record"]
+    options = [f"--store={store}", f"--frame={FRAME}", f"--reference={REFERENCE}"]
+    with (folder / "record.log").open("ab") as log:
+        node = subprocess.Popen(
+            [str(ROS_PYTHON), *cli, *options, "--context=GRASP"],
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
+    try:
+        (motion,) = sorted(EXPERIMENT.glob("tf.json*"))
+        played = subprocess.run(
+            [str(ROS_PYTHON), "-c", PUBLISHER, str(motion), str(EXPERIMENT / "task_log.owl"),
+             str(SECONDS)],
+            env=env, capture_output=True, text=True, timeout=180,
+        )  # fmt: skip
+        assert played.returncode == 0, played.stderr[-3000:]
+        time.sleep(1.0)  # a poll (10 Hz) after the last message
+    finally:
+        if kill:
+            node.kill()
+        else:
+            node.send_signal(signal.SIGINT)
+        node.wait(timeout=60)
+    return json.loads(played.stdout.strip().splitlines()[-1]), (folder / "record.log").read_text()
+
+
+def test_episodes_recorded_live_are_those_of_the_whole_log(
+    master: tuple[str, Path], tmp_path: Path
+) -> None:
+    from robomem.io.store import read_episodes
+
+    whole = _whole_log()
+    played, log = _record(master, tmp_path / "live", kill=False)
+    assert played["sent"] > 4000  # about 228 transforms a second
+    live = {t.meta["task_id"]: t for t in read_episodes(tmp_path / "live")}
+    # every GRASP that ended within what was played (its transforms past its end came in)
+    expected = {i for i, t in whole.items() if t.times[-1] + 1.5 <= played["last"]}
+    assert len(expected) >= 3
+    assert expected <= set(live), log[-3000:]
+    for task_id, got in live.items():
+        t = whole[task_id]
+        np.testing.assert_array_equal(got.times, t.times)
+        np.testing.assert_allclose(got.positions, t.positions, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(got.orientations, t.orientations, rtol=0, atol=1e-9)
+
+
+def test_a_killed_record_node_leaves_a_store_that_opens(
+    master: tuple[str, Path], tmp_path: Path
+) -> None:
+    from robomem.io.store import read_episodes
+
+    whole = _whole_log()
+    played, _ = _record(master, tmp_path / "live", kill=True)
+    live = {t.meta["task_id"]: t for t in read_episodes(tmp_path / "live")}
+    expected = {i for i, t in whole.items() if t.times[-1] + 1.5 <= played["last"] - 0.5}
+    assert expected and expected <= set(live)  # stored as they ended, before the kill
+    for task_id, got in live.items():
+        np.testing.assert_allclose(got.positions, whole[task_id].positions, rtol=0, atol=1e-9)
