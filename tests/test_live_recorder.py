@@ -165,3 +165,26 @@ def test_bad_events_are_counted_with_why(tmp_path: Path) -> None:
     assert any("outcome must be succeeded" in why for why in said)
     with pytest.raises(AssertionError):
         assert recorder.pending
+
+
+def test_only_the_transforms_a_recorded_task_needs_are_kept(tmp_path: Path) -> None:
+    recorder = LiveRecorder(
+        tmp_path / "live", frame="hand", reference="base", contexts=["GRASP"], clock=lambda: 0.0
+    )
+    # a task of the whole run, of a kind not recorded: it must not hold every transform
+    recorder.event(json.dumps({"event": "start", "id": "run", "context": "RUN", "time": 0.0}))
+    for second in range(100):
+        stamps = (second * 10**9 + np.arange(10) * 10**8).astype(np.int64)
+        recorder.add_transforms(
+            stamps,
+            ["base"] * 10,
+            ["hand"] * 10,
+            np.zeros((10, 3)),
+            np.tile([0, 0, 0, 1.0], (10, 1)),
+        )
+        recorder.poll()
+    kept = sum(len(b.stamps) for b in recorder._dynamic)
+    assert kept <= 40  # about the last 2 s (lookback and a second), not 1,000 transforms
+    recorder.event(json.dumps({"event": "end", "id": "run", "time": 100.0}))
+    assert not recorder.skipped  # its end is known, not "never seen to start"
+    assert recorder.pending == 0

@@ -121,6 +121,7 @@ class LiveRecorder:
         self._dynamic: list[_Batch] = []
         self._latest: int | None = None  # the newest dynamic stamp, ns
         self._open: dict[str, dict[str, Any]] = {}
+        self._ignored: set[str] = set()  # begun, of a kind not recorded
         self._ended: list[_Ended] = []
         write_episodes(self.store, [])  # the store exists before the first episode
 
@@ -166,11 +167,19 @@ class LiveRecorder:
             self.skipped.add(f"task event not understood ({exc})", text[:80])
             return
         if kind == "start":
+            context = said.get("context")
+            if self.contexts is not None and context is not None and context not in self.contexts:
+                # not recorded: nor does it hold transforms (a task of the whole run would)
+                self._ignored.add(ident)
+                return
             self._open[ident] = {**said, "start": when}
             return
         begun = self._open.pop(ident, None)
         if begun is None:
-            self.skipped.add("task ended that was not seen to start", ident)
+            if ident in self._ignored:
+                self._ignored.discard(ident)
+            else:
+                self.skipped.add("task ended that was not seen to start", ident)
             return
         fields = {**begun, **{k: v for k, v in said.items() if v is not None}}
         context = fields.get("context")
