@@ -17,9 +17,8 @@ stored for the frame, none covers about the same distance, or the request is mal
 the plan is empty and the node logs why (``rospy.logerr``). The request's ``tolerance``
 is not used: the match is ``eps_delta`` (metres, on the start-to-goal distance).
 
-The knowledge base is opened read-only and is re-read when it changes: new motions
-stored by a learn are seen at the next request, and a file replaced on disk (another
-inode) is opened again.
+The knowledge base is opened read-only (a connection per rospy thread) and is re-read
+when it changes: motions stored by a learn meanwhile are seen at the next request.
 """
 
 from __future__ import annotations
@@ -35,7 +34,7 @@ __all__ = ["RecallService", "main"]
 
 
 class RecallService:
-    """The ``GetPlan`` handler: a read-only KB per rospy thread, re-opened when replaced.
+    """The ``GetPlan`` handler: a read-only KB per rospy thread.
 
     Parameters
     ----------
@@ -74,13 +73,10 @@ class RecallService:
     def _reader(self) -> Any:
         from robomem.kb import MotionKB
 
-        st = self.kb.stat()
-        held = getattr(self._local, "held", None)
-        if held is None or held[0] != (st.st_dev, st.st_ino):
-            if held is not None:
-                held[1].close()
-            self._local.held = ((st.st_dev, st.st_ino), MotionKB(self.kb, readonly=True))
-        return self._local.held[1]
+        kb = getattr(self._local, "kb", None)
+        if kb is None:
+            kb = self._local.kb = MotionKB(self.kb, readonly=True)
+        return kb
 
     def recall(self, start: Sequence[float], goal: Sequence[float]) -> Any:
         """The best recalled motion from ``start`` to ``goal`` (x, y, z), or None."""
