@@ -222,10 +222,9 @@ def breakdown(
     server's modules do not have these functions (its internals changed).
     """
     from robomem.kb import MotionKB
-    from robomem.recall import recall
 
     try:
-        from robomem.serve.app import RecallRequest, _encode, _recall_answer
+        from robomem.serve.app import RecallRequest, _encode, _recall_answer, _recalled
         from robomem.serve.auth import TokenChecker
         from robomem.serve.limits import parse_json
     except ImportError as exc:
@@ -248,18 +247,7 @@ def breakdown(
             t1 = time.perf_counter()
             req = RecallRequest.model_validate(parse_json(body))
             t2 = time.perf_counter()
-            found = recall(
-                kb,
-                req.start,
-                req.goal,
-                task=req.task,
-                frame=req.frame,
-                reference=req.reference,
-                robot=req.robot,
-                eps_delta=req.eps_delta,
-                limit=req.limit,
-                rotate=req.rotate,
-            )
+            found = _recalled(kb, req)
             t3 = time.perf_counter()
             answer = _recall_answer(found, req)
             t4 = time.perf_counter()
@@ -625,6 +613,12 @@ def row(name: str, n: int, wall: float, p50: float, p99: float, ratio: str) -> s
     return f"| {name} | {n:,} | {n / wall:,.0f} | {1e3 * p50:.2f} | {1e3 * p99:.2f} | {ratio} |"
 
 
+def timed_row(name: str, seconds: np.ndarray, ratio: str = "") -> str:
+    """A row of requests sent one after another: their seconds each."""
+    p50, p99 = (float(np.percentile(seconds, q)) for q in (50, 99))
+    return row(name, len(seconds), float(seconds.sum()), p50, p99, ratio)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2,000 stereotypes, 4,000 requests")
@@ -711,25 +705,12 @@ def main(argv: list[str] | None = None) -> int:
         "\n| | requests | recalls/s | p50 ms | p99 ms | server / in process |\n"
         "|---|---:|---:|---:|---:|---:|"
     )
-    p99_local = float(np.percentile(local_s, 99))
-    print(row("in process: robomem.recall", len(local_s), local_wall, local_p50, p99_local, ""))
+    print(timed_row("in process: robomem.recall", local_s))
+    print(timed_row("in process: recall + JSON answer", encoded_s))
     print(
-        row(
-            "in process: recall + JSON answer",
-            len(encoded_s),
-            float(encoded_s.sum()),
-            float(np.percentile(encoded_s, 50)),
-            float(np.percentile(encoded_s, 99)),
-            "",
-        )
-    )
-    print(
-        row(
+        timed_row(
             "server, 1 client, one after another, no learn",
-            len(alone),
-            float(alone.sum()),
-            float(np.percentile(alone, 50)),
-            float(np.percentile(alone, 99)),
+            alone,
             f"{np.percentile(alone, 50) / local_p50:.0f}× p50",
         )
     )

@@ -9,55 +9,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 
 from robomem.extract import extract_trajectories
 from robomem.io.knowrob import read_tasks
 from robomem.io.motion import load_buffer, read_motion
 from robomem.io.store import read_episodes
-from robomem.ros.recorder import LiveRecorder
+from robomem.ros.recorder import LiveRecorder, task_events
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENT = ROOT / "examples" / "data" / "sim" / "experiment-open"
 FRAME, REFERENCE = "panda_hand", "panda_link0"
-
-
-def events_of(tasks: list[Any]) -> list[tuple[float, str]]:
-    """(time, JSON) of every start and end, in time order (starts first at equal times)."""
-    out = []
-    for t in tasks:
-        label = {True: "succeeded", False: "failed", None: None}[t.outcome.succeeded]
-        out.append(
-            (
-                t.start,
-                0,
-                json.dumps(
-                    {
-                        "event": "start",
-                        "id": t.id,
-                        "type": t.type,
-                        "context": t.context,
-                        "time": t.start,
-                    }
-                ),
-            )
-        )
-        out.append(
-            (
-                t.end,
-                1,
-                json.dumps(
-                    {
-                        "event": "end",
-                        "id": t.id,
-                        "time": t.end,
-                        "outcome": label,
-                        "failures": list(t.outcome.failures),
-                    }
-                ),
-            )
-        )
-    return [(when, text) for when, _, text in sorted(out)]
 
 
 def feed(
@@ -114,7 +75,7 @@ def test_live_episodes_are_the_episodes_cut_from_the_whole_log(tmp_path: Path) -
     recorder = LiveRecorder(
         tmp_path / "live", frame=FRAME, reference=REFERENCE, contexts=["GRASP"], clock=lambda: 0.0
     )
-    feed(recorder, records, events_of(list(tasks.tasks)))
+    feed(recorder, records, task_events(list(tasks.tasks)))
     assert recorder.pending == 0
     live = {t.meta["task_id"]: t for t in read_episodes(tmp_path / "live")}
     assert sorted(live) == sorted(t.meta["task_id"] for t in whole.trajectories)
@@ -135,7 +96,7 @@ def test_a_recorder_cut_short_keeps_every_task_that_had_ended(tmp_path: Path) ->
     recorder = LiveRecorder(
         tmp_path / "live", frame=FRAME, reference=REFERENCE, contexts=["GRASP"], clock=lambda: 0.0
     )
-    chunks = feed(recorder, records, events_of(tasks), stop_after=len(records.stamps) // 1000)
+    chunks = feed(recorder, records, task_events(tasks), stop_after=len(records.stamps) // 1000)
     fed = slice(0, chunks * 500)
     newest = float(records.stamps[fed][~records.is_static[fed]].max()) / 1e9
     del recorder  # "killed": nothing flushed, nothing closed
@@ -163,8 +124,7 @@ def test_bad_events_are_counted_with_why(tmp_path: Path) -> None:
     assert sum(c for c, _ in said.values()) == 6
     assert said["task ended that was not seen to start"] == (1, "never-started")
     assert any("outcome must be succeeded" in why for why in said)
-    with pytest.raises(AssertionError):
-        assert recorder.pending
+    assert recorder.pending == 0
 
 
 def test_only_the_transforms_a_recorded_task_needs_are_kept(tmp_path: Path) -> None:
@@ -183,7 +143,7 @@ def test_only_the_transforms_a_recorded_task_needs_are_kept(tmp_path: Path) -> N
             np.tile([0, 0, 0, 1.0], (10, 1)),
         )
         recorder.poll()
-    kept = sum(len(b.stamps) for b in recorder._dynamic)
+    kept = sum(len(records) for records, _ in recorder._dynamic)
     assert kept <= 40  # about the last 2 s (lookback and a second), not 1,000 transforms
     recorder.event(json.dumps({"event": "end", "id": "run", "time": 100.0}))
     assert not recorder.skipped  # its end is known, not "never seen to start"

@@ -30,6 +30,7 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from robomem.io.knowrob import read_tasks
 from robomem.io.motion import read_motion
+from robomem.ros.recorder import task_events
 
 motion, log, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
 records = read_motion(motion)
@@ -62,14 +63,7 @@ is_static = records.is_static
 static.publish(message(np.flatnonzero(is_static)))
 dynamic = np.flatnonzero(~is_static)
 t0 = records.stamps[dynamic].min() / 1e9
-queue = []
-for t in tasks:
-    label = {True: "succeeded", False: "failed", None: None}[t.outcome.succeeded]
-    queue.append((t.start, 0, {"event": "start", "id": t.id, "type": t.type,
-                               "context": t.context, "time": t.start}))
-    queue.append((t.end, 1, {"event": "end", "id": t.id, "time": t.end, "outcome": label,
-                             "failures": list(t.outcome.failures)}))
-queue.sort(key=lambda e: (e[0], e[1]))
+queue = task_events(tasks)
 k_event = 0
 began = time.monotonic()
 sent = 0
@@ -86,7 +80,7 @@ for stamp in sorted(groups):
     tf.publish(message(groups[stamp]))
     sent += len(groups[stamp])
     while k_event < len(queue) and queue[k_event][0] <= stamp / 1e9:
-        events.publish(String(data=json.dumps(queue[k_event][2])))
+        events.publish(String(data=queue[k_event][1]))
         k_event += 1
 time.sleep(1.0)
 print(json.dumps({"sent": sent, "last": stamp / 1e9, "t0": t0}))

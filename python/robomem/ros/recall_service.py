@@ -23,6 +23,7 @@ when it changes: motions stored by a learn meanwhile are seen at the next reques
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import threading
@@ -122,7 +123,7 @@ class RecallService:
         if best is None:
             rospy.logerr(
                 f"recall: no stored {self.task} motion of {self.frame} covers about "
-                f"{_distance(s, g):.3f} m (eps_delta {self.eps_delta:g} m)"
+                f"{math.dist(s, g):.3f} m (eps_delta {self.eps_delta:g} m)"
             )
             return GetPlanResponse(plan=plan)
         motion = best.motion
@@ -150,10 +151,6 @@ def _xyz(pose: Any) -> list[float]:
 def _quat(pose: Any) -> tuple[float, float, float, float]:
     o = pose.pose.orientation
     return (float(o.x), float(o.y), float(o.z), float(o.w))
-
-
-def _distance(a: Sequence[float], b: Sequence[float]) -> float:
-    return float(sum((x - y) ** 2 for x, y in zip(a, b, strict=True)) ** 0.5)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -38,22 +38,14 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from robomem._core import TransformRecords
 from robomem._skips import SkipCounter
 from robomem.errors import RobomemError
 from robomem.model import Outcome, Task, Trajectory
 
-__all__ = ["LiveRecorder", "Recorded"]
+__all__ = ["LiveRecorder", "Recorded", "task_events"]
 
 _NS = 1_000_000_000
-
-
-@dataclass
-class _Batch:
-    stamps: npt.NDArray[np.int64]
-    parents: list[str]
-    children: list[str]
-    translations: npt.NDArray[np.float64]
-    rotations: npt.NDArray[np.float64]
 
 
 @dataclass
@@ -117,8 +109,10 @@ class LiveRecorder:
         self.source = source
         self.clock = clock
         self.skipped = SkipCounter()
-        self._static: list[_Batch] = []
-        self._dynamic: list[_Batch] = []
+        # Batches as TransformRecords, checked (and their bad rows counted) once, on
+        # arrival; a dynamic one with its newest stamp.
+        self._static: list[TransformRecords] = []
+        self._dynamic: list[tuple[TransformRecords, int]] = []
         self._latest: int | None = None  # the newest dynamic stamp, ns
         self._open: dict[str, dict[str, Any]] = {}
         self._ignored: set[str] = set()  # begun, of a kind not recorded
@@ -137,21 +131,30 @@ class LiveRecorder:
         *,
         static: bool = False,
     ) -> None:
-        """A batch of transforms (stamps in integer nanoseconds, header stamps)."""
-        batch = _Batch(
-            np.asarray(stamps, dtype=np.int64).reshape(-1),
-            [p.lstrip("/") for p in parents],
-            [c.lstrip("/") for c in children],
+        """A batch of transforms (stamps in integer nanoseconds, header stamps); rows
+        that are not transforms (non-finite, not a unit quaternion …) are counted in
+        :attr:`skipped`."""
+        ns = np.asarray(stamps, dtype=np.int64).reshape(-1)
+        if not len(ns):
+            return
+        topic = "/tf_static" if static else "/tf"
+        records = TransformRecords(
+            self.source,
+            ns,
+            list(parents),
+            list(children),
             np.asarray(translations, dtype=np.float64).reshape(-1, 3),
             np.asarray(rotations, dtype=np.float64).reshape(-1, 4),
+            np.full(len(ns), static),
+            [f"{topic} transform {k} of a batch" for k in range(len(ns))],
+            on_error="skip",
         )
-        if not len(batch.stamps):
-            return
+        self.skipped.merge(records.skipped)
         if static:
-            self._static.append(batch)
+            self._static.append(records)
             return
-        self._dynamic.append(batch)
-        newest = int(batch.stamps.max())
+        newest = int(ns.max())
+        self._dynamic.append((records, newest))
         self._latest = newest if self._latest is None else max(self._latest, newest)
 
     def event(self, text: str) -> None:
@@ -233,31 +236,16 @@ class LiveRecorder:
         return past or self.clock() - ended.since >= self.wait
 
     def _record(self, task: Task, done: Recorded) -> str | None:
-        from robomem._core import TransformBuffer, TransformRecords
+        from robomem._core import TransformBuffer
         from robomem.extract import extract_trajectories
         from robomem.io.store import write_episodes
 
         lo = int((task.start - self.lookback - 1.0) * _NS)
-        batches = [(b, True) for b in self._static]
-        batches += [(b, False) for b in self._dynamic if int(b.stamps.max()) >= lo]
-        if not any(not s for _, s in batches):
+        window = [records for records, newest in self._dynamic if newest >= lo]
+        if not window:
             return "no transforms over its window"
         buffer = TransformBuffer()
-        for batch, static in batches:
-            n = len(batch.stamps)
-            records = TransformRecords(
-                self.source,
-                batch.stamps,
-                batch.parents,
-                batch.children,
-                batch.translations,
-                batch.rotations,
-                np.full(n, static),
-                [f"{'/tf_static' if static else '/tf'} transform {k}" for k in range(n)],
-                on_error="skip",
-            )
-            for why, (count, _) in records.skipped.items():
-                self.skipped.add(why, task.id, count=count)
+        for records in [*self._static, *window]:
             for why, (count, _) in buffer.extend(records, on_error="skip").items():
                 self.skipped.add(why, task.id, count=count)
         try:
@@ -285,7 +273,29 @@ class LiveRecorder:
             return
         oldest = min(starts) if starts else self._latest / _NS
         keep_from = int((oldest - self.lookback - 1.0) * _NS)
-        self._dynamic = [b for b in self._dynamic if int(b.stamps.max()) >= keep_from]
+        self._dynamic = [(r, newest) for r, newest in self._dynamic if newest >= keep_from]
+
+
+def task_events(tasks: Sequence[Task]) -> list[tuple[float, str]]:
+    """The events a robot would have sent for ``tasks`` (e.g. a task log's): ``(time,
+    JSON)`` of every start and end, in time order, a task's start before its end.
+
+    Examples
+    --------
+    >>> t = Task("t1", "Grasp", "GRASP", 1.0, 2.5, Outcome(True))
+    >>> [when for when, _ in task_events([t])]
+    [1.0, 2.5]
+    >>> json.loads(task_events([t])[1][1])["outcome"]
+    'succeeded'
+    """
+    out: list[tuple[float, int, str]] = []
+    for t in tasks:
+        label = {True: "succeeded", False: "failed", None: None}[t.outcome.succeeded]
+        start = {"event": "start", "id": t.id, "type": t.type, "context": t.context}
+        out.append((t.start, 0, json.dumps({**start, "time": t.start})))
+        end = {"event": "end", "id": t.id, "time": t.end, "outcome": label}
+        out.append((t.end, 1, json.dumps({**end, "failures": list(t.outcome.failures)})))
+    return [(when, text) for when, _, text in sorted(out)]
 
 
 def _outcome(label: Any, failures: Sequence[Any]) -> Outcome:

@@ -339,6 +339,24 @@ def _json(value: Any, status: int = 200) -> Response:
     return Response(body.encode("utf-8"), status_code=status, media_type="application/json")
 
 
+def _recalled(kb: Any, request: RecallRequest) -> Any:
+    """:func:`robomem.recall.recall` of what the request asks, from ``kb``."""
+    from robomem.recall import recall
+
+    return recall(
+        kb,
+        request.start,
+        request.goal,
+        task=request.task,
+        frame=request.frame,
+        reference=request.reference,
+        robot=request.robot,
+        eps_delta=request.eps_delta,
+        limit=request.limit,
+        rotate=request.rotate,
+    )
+
+
 def _recall_answer(found: Any, request: RecallRequest) -> dict[str, Any]:
     """The answer to a recall: ``robomem recall --json``'s, its paths numpy arrays."""
     from robomem.cli import _recall_json
@@ -435,21 +453,7 @@ class _Service:
 
     def recall(self, request: RecallRequest) -> bytes:
         """A recall's JSON answer; runs on one of the :attr:`recalling` threads."""
-        from robomem.recall import recall as recall_motions
-
-        found = recall_motions(
-            self.reader(),
-            request.start,
-            request.goal,
-            task=request.task,
-            frame=request.frame,
-            reference=request.reference,
-            robot=request.robot,
-            eps_delta=request.eps_delta,
-            limit=request.limit,
-            rotate=request.rotate,
-        )
-        return _encode(_recall_answer(found, request))
+        return _encode(_recall_answer(_recalled(self.reader(), request), request))
 
     def scrub(self, text: str) -> str:
         """A message without the server's own paths."""
