@@ -49,9 +49,13 @@ test-rust:
 
 # The Python lint and test recipes run in VENV after SYNC: test-latest runs them in its
 # own venv, which nothing syncs.
+# The test files run on TEST_JOBS processes (pytest-xdist, a file's tests on one of
+# them, its fixtures made once): on this 2-core machine kind, 13 minutes instead of 19,
+# as most slow tests wait on servers, ROS nodes and replays at the logged rate.
 SYNC ?= sync
+TEST_JOBS ?= 2
 test-python: $(SYNC) test-setup test-setup-ros
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
 # tests/test_report.py opens the report in headless Chromium: Debian's package, installed
 # here when it is missing (as root; quietly, its log kept in .venv/apt-chromium.log).

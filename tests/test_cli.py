@@ -195,9 +195,12 @@ def test_ingest_a_bag_with_a_task_log_reports_uncovered_tasks(tmp_path):
 
 
 def test_errors_are_one_line_and_exit_1(tmp_path):
-    result = run("tasks", tmp_path / "missing.owl")
+    missing = tmp_path / ("a-long-folder-name-" * 6) / "missing.owl"
+    result = run("tasks", missing)
     assert result.exit_code == 1
-    assert "error:" in result.output and "missing.owl" in result.output
+    # one line, the path whole however long (not folded at the console's width)
+    assert result.output.startswith("error: ") and result.output.count("\n") == 1
+    assert str(missing) in result.output
     assert "Traceback" not in result.output
     bad = tmp_path / "bad.json"
     bad.write_text("{oops\n")

@@ -47,7 +47,7 @@ app = typer.Typer(
     rich_markup_mode=None,
 )
 # Messages carry users' text and values (paths, arrays): never read them as markup.
-_err = Console(stderr=True, markup=False)
+_err = Console(stderr=True, markup=False, soft_wrap=True)  # messages whole: paths unbroken
 _out = Console(soft_wrap=True, highlight=False, markup=False)
 
 
