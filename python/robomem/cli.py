@@ -1359,19 +1359,9 @@ def _joint_values(text: str, option: str) -> list[float]:
 
 
 def _fixed_joints(items: Sequence[str]) -> dict[str, float]:
-    out: dict[str, float] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        try:
-            number = float(value)
-        except ValueError:
-            number = math.nan
-        if not sep or not name or not math.isfinite(number):
-            raise UsageError(
-                f"--fixed-joint {item!r}: expected NAME=VALUE, e.g. panda_finger_joint1=0.04"
-            )
-        out[name] = number
-    return out
+    from robomem.plan.robot import parse_fixed_joints
+
+    return parse_fixed_joints(items)
 
 
 def _plan_record(found: Any, joint_names: Sequence[str], kept: int | None) -> dict[str, Any]:
@@ -1483,39 +1473,16 @@ def plan_command(
         import numpy as np
 
         from robomem.kb import MotionKB
-        from robomem.kinematics import SerialChain
-        from robomem.plan.memory import MemoryPlanner, ompl_fallback
-        from robomem.plan.scene import SceneChecker
-        from robomem.plan.timing import JointLimits
+        from robomem.plan.robot import PlanningRobot
 
         q0 = _joint_values(start_joints, "--start-joints")
-        chain = SerialChain.from_urdf(urdf, base_link, tip_link)
-        if len(q0) != len(chain.lower):
-            raise UsageError(
-                f"--start-joints gives {len(q0)} values; the chain {base_link} → {tip_link} of "
-                f"{urdf} has {len(chain.lower)} joints"
-            )
-        checker = SceneChecker(
-            urdf, base_link, tip_link, scene, fixed_joints=_fixed_joints(fixed_joint or ()),
-            padding=padding,
-        )  # fmt: skip
-        plan_fallback = None
-        if fallback is FallbackChoice.rrtconnect:
-            try:
-                import ompl  # noqa: F401
-            except ImportError:
-                raise UsageError(
-                    "--fallback rrtconnect needs OMPL: pip install 'robomem[sim]', or give "
-                    "--fallback none"
-                ) from None
-            plan_fallback = ompl_fallback(chain.lower, chain.upper, checker, time_limit=time_limit)
-        limits = (
-            JointLimits.from_urdf(urdf, base_link, tip_link, acceleration=max_acceleration)
-            if timing
-            else None
-        )
         if store is not None and not remember:
             raise UsageError("--store is where --remember writes: give --remember too")
+        arm = PlanningRobot.from_urdf(
+            urdf, base_link, tip_link, scene, fixed_joints=_fixed_joints(fixed_joint or ()),
+            padding=padding, timing=timing, max_acceleration=max_acceleration,
+        )  # fmt: skip
+        arm.check_start(q0, "--start-joints")
         writes = workcell is not None or remember
         sidecars = [kb.with_name(kb.name + end) for end in ("-wal", "-shm", "-journal")]
         existed = kb.exists()
@@ -1523,9 +1490,9 @@ def plan_command(
             _undo_on_failure(*([kb, *sidecars] if writes else [])),
             MotionKB(kb, readonly=not writes) as motions,
         ):
-            planner = MemoryPlanner(
-                motions, chain, checker, fallback=plan_fallback, workcell=workcell,
-                robot=robot or "", limits=limits,
+            planner = arm.planner(
+                motions, fallback=fallback.value, time_limit=time_limit, workcell=workcell,
+                robot=robot or "",
             )  # fmt: skip
             found = planner.plan(
                 q0, goal[:3], goal[3:], task=task, frame=tip_link, reference=base_link,
@@ -1538,7 +1505,7 @@ def plan_command(
                     store=store,
                 )  # fmt: skip
         path = None if found.path is None else np.asarray(found.path)
-        record = _plan_record(found, checker.joint_names, kept)
+        record = _plan_record(found, arm.joint_names, kept)
         if as_json:
             _print_json(record)
         else:
@@ -1559,7 +1526,7 @@ def plan_command(
             if kept is not None:
                 _out.print(f"remembered as motion {kept} of {kb}")
             if path is not None:
-                _out.print(" ".join(checker.joint_names))
+                _out.print(" ".join(arm.joint_names))
                 for q in path:
                     _out.print(" ".join(f"{v:.6f}" for v in q))
         if path is None:

@@ -464,52 +464,32 @@ class _Service:
 
     def _prepare_planning(self) -> None:
         from robomem.kb import MotionKB
-        from robomem.kinematics import SerialChain
-        from robomem.plan.scene import SceneChecker
-        from robomem.plan.timing import JointLimits
+        from robomem.plan.robot import PlanningRobot
 
         c = self.config
         assert c.urdf and c.base_link and c.tip_link and c.scene
-        chain = SerialChain.from_urdf(c.urdf, c.base_link, c.tip_link)
-        checker = SceneChecker(c.urdf, c.base_link, c.tip_link, c.scene)
-        try:
-            limits = JointLimits.from_urdf(c.urdf, c.base_link, c.tip_link)
+        from robomem.plan.timing import JointLimits
+
+        timing = True
+        try:  # a robot without the limits that time a path still plans
+            JointLimits.from_urdf(c.urdf, c.base_link, c.tip_link)
         except RobomemError as exc:
             print(f"robomem serve: plans are not timed: {exc}", file=sys.stderr)
-            limits = None
-        self._plan_tools = {"chain": chain, "checker": checker, "limits": limits}
-        self._plan_tools["kb"] = MotionKB(c.kb, readonly=True)
+            timing = False
+        arm = PlanningRobot.from_urdf(c.urdf, c.base_link, c.tip_link, c.scene, timing=timing)
+        self._plan_tools = {"arm": arm, "kb": MotionKB(c.kb, readonly=True)}
 
     def plan(self, request: PlanRequest) -> dict[str, Any]:
         """Runs on the planning thread."""
         from robomem.cli import _plan_record
-        from robomem.plan.memory import MemoryPlanner, ompl_fallback
 
         c, tools = self.config, self._plan_tools
-        chain, checker = tools["chain"], tools["checker"]
+        arm = tools["arm"]
         assert c.tip_link is not None and c.base_link is not None
         if request.frame is not None and request.frame != c.tip_link:
             raise UsageError(f"frame {request.frame!r}: this server plans for {c.tip_link!r}")
-        if len(request.start_joints) != len(chain.lower):
-            raise UsageError(
-                f"start_joints gives {len(request.start_joints)} values; the chain "
-                f"{c.base_link} → {c.tip_link} has {len(chain.lower)} joints"
-            )
-        fallback = None
-        if request.fallback == "rrtconnect":
-            try:
-                import ompl  # noqa: F401
-            except ImportError:
-                raise UsageError(
-                    "fallback 'rrtconnect' needs OMPL on the server (robomem[sim]); "
-                    "give fallback 'none'"
-                ) from None
-            fallback = ompl_fallback(
-                chain.lower, chain.upper, checker, time_limit=c.plan_time_limit
-            )
-        planner = MemoryPlanner(
-            tools["kb"], chain, checker, fallback=fallback, limits=tools["limits"]
-        )
+        arm.check_start(request.start_joints)
+        planner = arm.planner(tools["kb"], fallback=request.fallback, time_limit=c.plan_time_limit)
         found = planner.plan(
             request.start_joints,
             request.goal[:3],
@@ -518,7 +498,7 @@ class _Service:
             frame=c.tip_link,
             reference=c.base_link,
         )
-        return _plan_record(found, checker.joint_names, None)
+        return _plan_record(found, arm.joint_names, None)
 
     def close(self) -> None:
         self.jobs.stop(timeout=0)
