@@ -130,13 +130,14 @@ clean:
 # Debian's own /usr/bin/python3 (installed here when missing, as root, quietly, the log in
 # .venv/apt-ros.log; elsewhere tests/ros/ skip and say why). ROS_VENV is made from that
 # Python with its site packages (rospy and the messages) and holds the lock's own
-# dependencies, hashes checked; robomem itself comes from python/, whose abi3 core the
+# dependencies and the sim extra (pybullet and OMPL, for the node's plans), hashes checked; robomem itself comes from python/, whose abi3 core the
 # sync built. Measured here: the packages in 37 s (75 of them), the venv in 2 s.
 ROS_PY    := /usr/bin/python3
 ROS_VENV  := .venv-ros
 ROS_DEBS  := ros-core python3-rospy python3-rosbag python3-std-msgs python3-geometry-msgs \
-             python3-tf2-msgs python3-nav-msgs python3-trajectory-msgs
-ROS_PROBE := import rospy, rosgraph, nav_msgs.srv, tf2_msgs.msg, trajectory_msgs.msg
+             python3-tf2-msgs python3-nav-msgs python3-trajectory-msgs python3-sensor-msgs
+ROS_PROBE := import rospy, rosgraph, nav_msgs.srv, tf2_msgs.msg, trajectory_msgs.msg, \
+             sensor_msgs.msg
 test-setup-ros: $(UV)
 	@if command -v roscore >/dev/null 2>&1 && $(ROS_PY) -c "$(ROS_PROBE)" 2>/dev/null; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
@@ -150,6 +151,7 @@ test-setup-ros: $(UV)
 	fi
 	@if [ -x $(ROS_PY) ] && $(ROS_PY) -c "$(ROS_PROBE)" 2>/dev/null; then \
 	  [ -x $(ROS_VENV)/bin/python ] || $(ROS_PY) -m venv --system-site-packages $(ROS_VENV); \
-	  $(UV) export --locked --no-dev --no-emit-project --format requirements-txt --quiet \
+	  $(UV) export --locked --no-dev --no-emit-project --extra sim \
+	    --format requirements-txt --quiet \
 	    | $(UV) pip install --quiet --require-hashes --python $(ROS_VENV)/bin/python -r -; \
 	fi

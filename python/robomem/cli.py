@@ -2151,13 +2151,60 @@ def ros_serve(
     name: Annotated[str, typer.Option(help="The node's name; the service is NAME/recall.")] = (
         "robomem"
     ),
+    urdf: Annotated[
+        Path | None,
+        typer.Option(
+            help="With --scene, also plan joint trajectories: the robot, REFERENCE its "
+            "chain's base link, FRAME its tip."
+        ),
+    ] = None,
+    scene: Annotated[
+        Path | None, typer.Option(help="The obstacles (JSON or YAML scene file) for plans.")
+    ] = None,
+    fallback: Annotated[
+        FallbackChoice, typer.Option(help="What plans where memory falls short (the sim extra).")
+    ] = FallbackChoice.rrtconnect,
+    time_limit: Annotated[
+        float, typer.Option(help="Seconds the fallback planner may take.", min=0)
+    ] = 5.0,
+    max_acceleration: Annotated[
+        float | None,
+        typer.Option(help="Joint acceleration limit (rad/s²) of the timing, as in plan.", min=0),
+    ] = None,
+    joint_states: Annotated[
+        str, typer.Option(help="The topic of the robot's sensor_msgs/JointState: the start.")
+    ] = "joint_states",
+    fixed_joint: Annotated[
+        list[str] | None,
+        typer.Option(help="A joint off the chain held at a value, NAME=VALUE (repeatable)."),
+    ] = None,
 ) -> None:
-    """Offer recall as the ROS service NAME/recall (nav_msgs/GetPlan) until stopped."""
+    """Offer recall as the ROS service NAME/recall (nav_msgs/GetPlan) until stopped.
+
+    With --urdf and --scene, also plan: a geometry_msgs/PoseStamped goal on
+    NAME/plan_goal is answered on NAME/joint_trajectory (trajectory_msgs/JointTrajectory)
+    from the latest joint state (robomem.ros.joint_planner says how).
+    """
 
     params: dict[str, Any] = {"kb": kb.absolute(), "task": task, "frame": frame}
     params |= {"reference": reference, "eps_delta": eps_delta, "rotate": str(rotate).lower()}
     if robot is not None:
         params["robot"] = robot
+
+    def check() -> None:  # clear errors before the node starts
+        if (urdf is None) != (scene is None):
+            raise UsageError("plans need both --urdf and --scene")
+        _fixed_joints(fixed_joint or ())
+
+    _run(check)
+    if urdf is not None and scene is not None:
+        params |= {"urdf": urdf.absolute(), "scene": scene.absolute()}
+        params |= {"fallback": fallback.value, "time_limit": time_limit}
+        params["joint_states"] = joint_states
+        if fixed_joint:
+            params["fixed_joints"] = ",".join(fixed_joint)
+        if max_acceleration is not None:
+            params["max_acceleration"] = max_acceleration
     _ros_node("robomem.ros.recall_service", name, params)
 
 

@@ -5,7 +5,9 @@ Run as a node::
     python -m robomem.ros.recall_service _kb:=motions.sqlite _task:=GRASP \\
         _frame:=panda_hand _reference:=panda_link0 [_eps_delta:=0.05] [_rotate:=false]
 
-It offers ``~recall`` (``/robomem/recall`` for the default node name ``robomem``). A
+It offers ``~recall`` (``/robomem/recall`` for the default node name ``robomem``), and,
+given a robot and a scene (``_urdf:=… _scene:=…``), the memory planner's joint
+trajectories (:mod:`robomem.ros.joint_planner`). A
 request's ``start`` and ``goal`` are poses of ``frame`` in ``reference`` (their
 ``header.frame_id`` must be ``reference``, or empty); the answer's ``plan`` is the best
 recalled stereotype adapted to them (as ``robomem recall`` adapts it): one
@@ -153,6 +155,40 @@ def _quat(pose: Any) -> tuple[float, float, float, float]:
     return (float(o.x), float(o.y), float(o.z), float(o.w))
 
 
+def _joint_planner(rospy: Any, service: RecallService) -> Any:
+    """The joint planner of the ``~urdf`` and ``~scene`` parameters, subscribed."""
+    from robomem.errors import UsageError
+    from robomem.plan.robot import PlanningRobot, parse_fixed_joints
+    from robomem.ros.joint_planner import JointPlanner, JointPlannerNode
+
+    if not (rospy.has_param("~urdf") and rospy.has_param("~scene")):
+        raise UsageError("plans need both of the private parameters urdf and scene")
+    acceleration = rospy.get_param("~max_acceleration", None)
+    arm = PlanningRobot.from_urdf(
+        str(rospy.get_param("~urdf")),
+        service.reference,
+        service.frame,
+        str(rospy.get_param("~scene")),
+        max_acceleration=None if acceleration is None else float(acceleration),
+        fixed_joints=parse_fixed_joints(
+            [f for f in str(rospy.get_param("~fixed_joints", "")).split(",") if f.strip()],
+            "fixed_joints",
+        ),
+    )
+    fallback = str(rospy.get_param("~fallback", "rrtconnect"))
+    if fallback not in ("rrtconnect", "none"):
+        raise UsageError(f"fallback {fallback!r}: expected rrtconnect or none")
+    planner = JointPlanner(
+        service.kb,
+        arm,
+        task=service.task,
+        robot=service.robot,
+        fallback="none" if fallback == "none" else "rrtconnect",
+        time_limit=float(rospy.get_param("~time_limit", 5.0)),
+    )
+    return JointPlannerNode(planner, str(rospy.get_param("~joint_states", "joint_states")))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the node: read its private parameters, offer ``~recall``, spin."""
     import rospy
@@ -178,10 +214,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RobomemError as exc:
         rospy.logfatal(f"robomem recall: {exc}")
         return 2
+    planning = None
+    if rospy.has_param("~urdf") or rospy.has_param("~scene"):
+        try:
+            planning = _joint_planner(rospy, service)
+        except RobomemError as exc:
+            rospy.logfatal(f"robomem plan: {exc}")
+            return 2
     rospy.Service("~recall", GetPlan, service.handle)
     rospy.loginfo(
         f"robomem recall: {service.task} motions of {service.frame} in {service.reference}"
     )
+    if planning is not None:
+        rospy.loginfo(
+            f"robomem plan: goals on {rospy.resolve_name('~plan_goal')}, joint trajectories "
+            f"on {rospy.resolve_name('~joint_trajectory')}"
+        )
     rospy.spin()
     return 0
 
