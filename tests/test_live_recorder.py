@@ -143,8 +143,61 @@ def test_only_the_transforms_a_recorded_task_needs_are_kept(tmp_path: Path) -> N
             np.tile([0, 0, 0, 1.0], (10, 1)),
         )
         recorder.poll()
-    kept = sum(len(records) for records, _ in recorder._dynamic)
+    kept = sum(len(records) for records, _, _ in recorder._dynamic)
     assert kept <= 40  # about the last 2 s (lookback and a second), not 1,000 transforms
     recorder.event(json.dumps({"event": "end", "id": "run", "time": 100.0}))
     assert not recorder.skipped  # its end is known, not "never seen to start"
     assert recorder.pending == 0
+
+
+def test_a_task_log_read_at_the_end_gives_the_episodes_of_the_whole_log(tmp_path: Path) -> None:
+    # No events at all: CRAM's log is handed over once the transforms are in, as a robot
+    # writes it at the end of its run; the recorder keeps the transforms for it.
+    (motion,) = sorted(EXPERIMENT.glob("tf.json*"))
+    records = read_motion(motion)
+    tasks = read_tasks(EXPERIMENT / "task_log.owl")
+    buffer, _ = load_buffer([motion])
+    whole = extract_trajectories(
+        tasks.select(context="GRASP"), buffer, frame=FRAME, reference=REFERENCE
+    )
+    span = float(records.stamps.max() - records.stamps.min()) / 1e9
+    recorder = LiveRecorder(
+        tmp_path / "live", frame=FRAME, reference=REFERENCE, contexts=["GRASP"],
+        keep=span + 10, clock=lambda: 0.0,
+    )  # fmt: skip
+    # one GRASP's start came as an event; the log ends it
+    first = min(tasks.select(context="GRASP"), key=lambda t: t.start)
+    feed(recorder, records, [task_events([first])[0]])
+    assert recorder.pending == 1
+    queued = recorder.add_tasks(list(tasks.tasks))
+    assert queued == len(whole.trajectories) and recorder.pending == queued
+    assert recorder.add_tasks(list(tasks.tasks)) == 0  # read again: nothing new
+    recorder.flush()  # the last GRASP ends within the tail of the log
+    assert recorder.pending == 0 and not recorder.skipped, recorder.skipped
+    live = {t.meta["task_id"]: t for t in read_episodes(tmp_path / "live")}
+    assert sorted(live) == sorted(t.meta["task_id"] for t in whole.trajectories)
+    for t in whole.trajectories:
+        got = live[t.meta["task_id"]]
+        np.testing.assert_array_equal(got.times, t.times)
+        np.testing.assert_allclose(got.positions, t.positions, rtol=0, atol=1e-9)
+        assert got.meta["outcome"] == t.meta["outcome"]
+
+
+def test_without_keep_a_late_task_log_finds_its_windows_gone_and_says_so(
+    tmp_path: Path,
+) -> None:
+    (motion,) = sorted(EXPERIMENT.glob("tf.json*"))
+    records = read_motion(motion)
+    tasks = read_tasks(EXPERIMENT / "task_log.owl")
+    recorder = LiveRecorder(
+        tmp_path / "live", frame=FRAME, reference=REFERENCE, contexts=["GRASP"], clock=lambda: 0.0
+    )
+    feed(recorder, records, [])
+    grasps = len(tasks.select(context="GRASP"))
+    assert recorder.add_tasks(list(tasks.tasks)) == grasps
+    done = recorder.flush()
+    # only a task within the last seconds kept (lookback and a second) is still covered
+    assert len(done.written) + len(done.skipped) == grasps and len(done.skipped) >= grasps - 1
+    assert sum(c for c, _ in recorder.skipped.as_dict().values()) == len(done.skipped)
+    gone = {"no transforms over its window", "window not covered by the transforms"}
+    assert {why for _, why in done.skipped} <= gone

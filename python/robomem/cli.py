@@ -2219,11 +2219,30 @@ def ros_record(
     events: Annotated[
         str, typer.Option(help="The task events' topic (std_msgs/String, JSON).")
     ] = "/robomem/task_events",
+    task_log: Annotated[
+        Path | None,
+        typer.Option(
+            help="CRAM's task log (OWL), written at the end of a run: its tasks are recorded "
+            "too, once it appears or changes."
+        ),
+    ] = None,
+    keep: Annotated[
+        float | None,
+        typer.Option(
+            help="Seconds of transforms kept for the task log's tasks.",
+            min=0,
+            show_default="3600 with --task-log, else 0",
+        ),
+    ] = None,
     name: Annotated[str, typer.Option(help="The node's name.")] = "robomem_record",
 ) -> None:
     """Record each finished task's trajectory from /tf into the store, as it happens."""
     params: dict[str, Any] = {"store": store.absolute(), "frame": frame}
     params |= {"reference": reference, "events": events}
+    if task_log is not None:
+        params["task_log"] = task_log.absolute()
+    if keep is not None:
+        params["keep"] = keep
     if context:
         params["contexts"] = ",".join(context)
     _ros_node("robomem.ros.record", name, params)

@@ -1,15 +1,20 @@
 """robomem ros record against a real master: the transforms and task events of a bundled
 experiment published by a rospy node at the rate they were logged (its first 26 s), the
 episodes stored live equal those extracted from the whole log (positions to 1e-9 m), and
-a node killed with SIGKILL leaves a store that opens, holding the tasks it had stored."""
+a node killed with SIGKILL leaves a store that opens, holding the tasks it had stored,
+and a node given no events but CRAM's task log, written after the run, records the same
+episodes (the three nodes hear the same replay)."""
 
 from __future__ import annotations
 
+import functools
 import json
+import shutil
 import signal
 import subprocess
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -32,7 +37,7 @@ from robomem.io.knowrob import read_tasks
 from robomem.io.motion import read_motion
 from robomem.ros.recorder import task_events
 
-motion, log, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
+motion, log, seconds, listeners = sys.argv[1], sys.argv[2], float(sys.argv[3]), int(sys.argv[4])
 records = read_motion(motion)
 tasks = read_tasks(log).tasks
 rospy.init_node("robomem_test_player", disable_signals=True)
@@ -40,18 +45,24 @@ tf = rospy.Publisher("/tf", TFMessage, queue_size=100000)
 static = rospy.Publisher("/tf_static", TFMessage, queue_size=10, latch=True)
 events = rospy.Publisher("/robomem/task_events", String, queue_size=100000)
 deadline = time.monotonic() + 30
-while time.monotonic() < deadline and tf.get_num_connections() < 1:
+while time.monotonic() < deadline and (
+    tf.get_num_connections() < listeners or events.get_num_connections() < listeners - 1
+):  # every record node hears it all (one of them is given no events)
     time.sleep(0.1)
 time.sleep(0.5)
+
+# the columns once: each attribute of TransformRecords is a new copy of its column
+stamps, parents, children = records.stamps, records.parents, records.children
+translations, rotations = records.translations, records.rotations
 
 def message(rows):
     out = TFMessage()
     for k in rows:
         t = TransformStamped()
-        s = int(records.stamps[k])
+        s = int(stamps[k])
         t.header.stamp = rospy.Time(s // 10**9, s % 10**9)
-        t.header.frame_id, t.child_frame_id = records.parents[k], records.children[k]
-        tr, q = records.translations[k], records.rotations[k]
+        t.header.frame_id, t.child_frame_id = parents[k], children[k]
+        tr, q = translations[k], rotations[k]
         v = t.transform.translation
         v.x, v.y, v.z = map(float, tr)
         (t.transform.rotation.x, t.transform.rotation.y, t.transform.rotation.z,
@@ -62,14 +73,14 @@ def message(rows):
 is_static = records.is_static
 static.publish(message(np.flatnonzero(is_static)))
 dynamic = np.flatnonzero(~is_static)
-t0 = records.stamps[dynamic].min() / 1e9
+t0 = stamps[dynamic].min() / 1e9
 queue = task_events(tasks)
 k_event = 0
 began = time.monotonic()
 sent = 0
 groups = {}
 for k in dynamic:
-    groups.setdefault(int(records.stamps[k]), []).append(k)
+    groups.setdefault(int(stamps[k]), []).append(k)
 for stamp in sorted(groups):
     at = stamp / 1e9 - t0
     if at > seconds:
@@ -87,7 +98,8 @@ print(json.dumps({"sent": sent, "last": stamp / 1e9, "t0": t0}))
 """
 
 
-def _whole_log() -> dict[str, object]:
+@functools.cache
+def _whole_log() -> dict[str, Any]:
     from robomem.extract import extract_trajectories
     from robomem.io.knowrob import read_tasks
     from robomem.io.motion import load_buffer
@@ -99,45 +111,76 @@ def _whole_log() -> dict[str, object]:
     return {t.meta["task_id"]: t for t in cut.trajectories}
 
 
-def _record(master: tuple[str, Path], store: Path, *, kill: bool) -> tuple[dict, str]:
+@pytest.fixture(scope="module")
+def recorded(
+    master: tuple[str, Path], tmp_path_factory: pytest.TempPathFactory
+) -> dict[str, object]:
+    """One replay heard by two record nodes: one stopped by SIGINT, one killed by SIGKILL
+    (the played log's figures, the stores, the first node's log)."""
     uri, folder = master
     env = ros_env(folder, uri)
+    hows = ("stopped", "killed", "from-log")
+    stores = {how: tmp_path_factory.mktemp(how) / "live" for how in hows}
+    cram = tmp_path_factory.mktemp("cram") / "task_log.owl"  # written at the end of the run
     cli = ["-c", "from robomem.cli import main; main()", "ros", "record"]
-    options = [f"--store={store}", f"--frame={FRAME}", f"--reference={REFERENCE}"]
-    with (folder / "record.log").open("ab") as log:
-        node = subprocess.Popen(
-            [str(ROS_PYTHON), *cli, *options, "--context=GRASP"],
-            env=env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-        )
+    nodes = {}
+    for how, store in stores.items():
+        options = [f"--store={store}", f"--frame={FRAME}", f"--reference={REFERENCE}"]
+        if how == "from-log":  # no events: CRAM's task log only
+            options += [f"--task-log={cram}", "--events=/robomem/no_events"]
+        with (folder / f"record-{how}.log").open("ab") as log:
+            nodes[how] = subprocess.Popen(
+                [str(ROS_PYTHON), *cli, *options, "--context=GRASP", f"--name=record_{how}"],
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
     try:
         (motion,) = sorted(EXPERIMENT.glob("tf.json*"))
         played = subprocess.run(
             [str(ROS_PYTHON), "-c", PUBLISHER, str(motion), str(EXPERIMENT / "task_log.owl"),
-             str(SECONDS)],
+             str(SECONDS), str(len(nodes))],
             env=env, capture_output=True, text=True, timeout=180,
         )  # fmt: skip
         assert played.returncode == 0, played.stderr[-3000:]
         time.sleep(1.0)  # a poll (10 Hz) after the last message
+        nodes["killed"].kill()
+        nodes["stopped"].send_signal(signal.SIGINT)
+        shutil.copyfile(EXPERIMENT / "task_log.owl", cram)
+        last = json.loads(played.stdout.strip().splitlines()[-1])["last"]
+        due = {i for i, t in _whole_log().items() if t.times[-1] + 1.5 <= last}
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not due <= _stored(stores["from-log"]):
+            time.sleep(0.2)
     finally:
-        if kill:
-            node.kill()
-        else:
-            node.send_signal(signal.SIGINT)
-        node.wait(timeout=60)
-    return json.loads(played.stdout.strip().splitlines()[-1]), (folder / "record.log").read_text()
+        for how, node in nodes.items():
+            if how == "killed":
+                node.kill()
+            else:
+                node.send_signal(signal.SIGINT)
+        for node in nodes.values():
+            node.wait(timeout=60)
+    return {
+        "played": json.loads(played.stdout.strip().splitlines()[-1]),
+        "stores": stores,
+        "log": (folder / "record-stopped.log").read_text(),
+        "log from the task log": (folder / "record-from-log.log").read_text(),
+    }
 
 
-def test_episodes_recorded_live_are_those_of_the_whole_log(
-    master: tuple[str, Path], tmp_path: Path
-) -> None:
+def _stored(store: Path) -> set[str]:
+    from robomem.io.store import read_episodes
+
+    return {str(t.meta["task_id"]) for t in read_episodes(store)} if store.exists() else set()
+
+
+def test_episodes_recorded_live_are_those_of_the_whole_log(recorded: dict[str, Any]) -> None:
     from robomem.io.store import read_episodes
 
     whole = _whole_log()
-    played, log = _record(master, tmp_path / "live", kill=False)
+    played, log = recorded["played"], recorded["log"]
     assert played["sent"] > 4000  # about 228 transforms a second
-    live = {t.meta["task_id"]: t for t in read_episodes(tmp_path / "live")}
+    live = {t.meta["task_id"]: t for t in read_episodes(recorded["stores"]["stopped"])}
     # every GRASP that ended within what was played (its transforms past its end came in)
     expected = {i for i, t in whole.items() if t.times[-1] + 1.5 <= played["last"]}
     assert len(expected) >= 3
@@ -149,15 +192,29 @@ def test_episodes_recorded_live_are_those_of_the_whole_log(
         np.testing.assert_allclose(got.orientations, t.orientations, rtol=0, atol=1e-9)
 
 
-def test_a_killed_record_node_leaves_a_store_that_opens(
-    master: tuple[str, Path], tmp_path: Path
-) -> None:
+def test_a_killed_record_node_leaves_a_store_that_opens(recorded: dict[str, Any]) -> None:
     from robomem.io.store import read_episodes
 
     whole = _whole_log()
-    played, _ = _record(master, tmp_path / "live", kill=True)
-    live = {t.meta["task_id"]: t for t in read_episodes(tmp_path / "live")}
+    played = recorded["played"]
+    live = {t.meta["task_id"]: t for t in read_episodes(recorded["stores"]["killed"])}
     expected = {i for i, t in whole.items() if t.times[-1] + 1.5 <= played["last"] - 0.5}
     assert expected and expected <= set(live)  # stored as they ended, before the kill
     for task_id, got in live.items():
         np.testing.assert_allclose(got.positions, whole[task_id].positions, rtol=0, atol=1e-9)
+
+
+def test_a_cram_task_log_written_at_the_end_is_recorded_too(recorded: dict[str, Any]) -> None:
+    from robomem.io.store import read_episodes
+
+    whole = _whole_log()
+    played = recorded["played"]
+    live = {t.meta["task_id"]: t for t in read_episodes(recorded["stores"]["from-log"])}
+    # the log's GRASPs that the transforms played cover; the later ones are skipped
+    expected = {i for i, t in whole.items() if t.times[-1] + 1.5 <= played["last"]}
+    assert len(expected) >= 3
+    assert set(live) == expected, recorded["log from the task log"][-3000:]
+    for task_id, got in live.items():
+        np.testing.assert_array_equal(got.times, whole[task_id].times)
+        np.testing.assert_allclose(got.positions, whole[task_id].positions, rtol=0, atol=1e-9)
+    assert "skipped" in recorded["log from the task log"]  # the GRASPs past the replay

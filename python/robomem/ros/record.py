@@ -3,13 +3,23 @@
 Run as a node::
 
     python -m robomem.ros.record _store:=episodes/ _frame:=panda_hand \\
-        _reference:=panda_link0 [_contexts:=GRASP,PLACE] [_events:=/robomem/task_events]
+        _reference:=panda_link0 [_contexts:=GRASP,PLACE] [_events:=/robomem/task_events] \\
+        [_task_log:=/path/to/cram/task_log.owl [_keep:=3600]]
 
 It subscribes to ``/tf``, ``/tf_static`` and the task events (``std_msgs/String``, one
 JSON object a message: :mod:`robomem.ros.recorder` says which) and hands them to a
 :class:`~robomem.ros.recorder.LiveRecorder` ten times a second; each episode is in the
 store as soon as its task has ended and the transforms past its end have come in, so a
-killed node loses at most the tasks in progress. Stamps are the transforms' header
+killed node loses at most the tasks in progress.
+
+Where the robot runs CRAM, its task log (the OWL file it writes at the end of a run) is
+a source of tasks too: with ``_task_log`` the node looks at that file at every poll,
+and once it has appeared or changed and stayed the same size for a poll, reads it
+(:func:`robomem.io.knowrob.read_tasks`) and records the tasks no event has ended
+(:meth:`~robomem.ros.recorder.LiveRecorder.add_tasks`) from the transforms of the last
+``_keep`` seconds (default 3600 with a task log, else 0) that it keeps for that. A log
+that does not read (still being written, or not a task log) is read again when it
+changes, the error logged. Stamps are the transforms' header
 stamps and the events' own times, never the time a message arrived. What is skipped is
 logged with why. At shutdown (SIGINT, ``rosnode kill``) the tasks that have ended are
 cut with the transforms there are.
@@ -20,6 +30,7 @@ from __future__ import annotations
 import sys
 import threading
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 __all__ = ["main"]
@@ -77,6 +88,29 @@ def _hand_over(inbox: _Inbox, recorder: Any) -> Any:
     return recorder.poll()
 
 
+class _TaskLog:
+    """A task log file looked at each poll: read once it changed and then held still."""
+
+    def __init__(self, path: str) -> None:
+        self.path = Path(path)
+        self._read: tuple[int, int] | None = None  # the (mtime, size) last read
+        self._last: tuple[int, int] | None = None  # the (mtime, size) seen last poll
+
+    def changed(self) -> bool:
+        """True once per change, when the file is there and as it was at the last poll."""
+        try:
+            st = self.path.stat()
+        except OSError:
+            self._last = None
+            return False
+        now = (st.st_mtime_ns, st.st_size)
+        steady, self._last = now == self._last, now
+        if steady and now != self._read:
+            self._read = now
+            return True
+        return False
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the node until shutdown; 2 when its parameters are missing or wrong."""
     import rospy
@@ -94,6 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     contexts = rospy.get_param("~contexts", None)
     if isinstance(contexts, str):
         contexts = [c.strip() for c in contexts.split(",") if c.strip()]
+    task_log = str(rospy.get_param("~task_log", "")).strip()
     try:
         recorder = LiveRecorder(
             str(rospy.get_param("~store")),
@@ -103,6 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             lookback=float(rospy.get_param("~lookback", 1.0)),
             tail=float(rospy.get_param("~tail", 1.5)),
             wait=float(rospy.get_param("~wait", 2.0)),
+            keep=float(rospy.get_param("~keep", 3600.0 if task_log else 0.0)),
         )
     except RobomemError as exc:
         rospy.logfatal(f"robomem record: {exc}")
@@ -126,13 +162,32 @@ def main(argv: Sequence[str] | None = None) -> int:
                 seen[why] = count
                 rospy.logwarn(f"robomem record: {count} skipped so far: {why} (first: {first})")
 
+    watched = _TaskLog(task_log) if task_log else None
+
+    def read_log() -> None:
+        from robomem.io.knowrob import read_tasks
+
+        if watched is None or not watched.changed():
+            return
+        try:
+            tasks = read_tasks(watched.path).tasks
+        except RobomemError as exc:
+            rospy.logwarn(
+                f"robomem record: the task log did not read (read again when it changes): {exc}"
+            )
+            return
+        queued = recorder.add_tasks(tasks)
+        rospy.loginfo(f"robomem record: {watched.path}: {len(tasks)} tasks, {queued} to record")
+
     def tick(_: Any) -> None:
         with lock:
+            read_log()
             report(_hand_over(inbox, recorder))
 
     def finish() -> None:
         with lock:
             report(_hand_over(inbox, recorder))
+            read_log()
             report(recorder.flush())
 
     rospy.on_shutdown(finish)

@@ -18,10 +18,13 @@ end (or ``wait`` seconds of the caller's clock have gone by), its trajectory of
 cuts it from a whole log, from a buffer of the transforms since ``lookback`` before its
 start, and written into the episode store at once (one part file an episode, as
 ``write_episodes`` writes it: a killed recorder loses at most the tasks not yet ended).
+A task log written at the end (CRAM's) is a source of tasks too
+(:meth:`LiveRecorder.add_tasks`, with ``keep`` seconds of transforms kept for it).
 Tasks of kinds other than ``contexts`` are not recorded; events that are not what the
 format says, and tasks whose window the transforms do not cover, are counted in
 :attr:`LiveRecorder.skipped` with why, never dropped silently. Only the transforms a
-task still needs are kept: memory stays bounded on a long run.
+task still needs (and the last ``keep`` seconds) are kept: memory stays bounded on a
+long run.
 """
 
 from __future__ import annotations
@@ -81,6 +84,10 @@ class LiveRecorder:
         whole log (CRAM logs the whole state once a second; the default is 1.5 s).
     wait : float
         Seconds (of ``clock``) after a task's end to cut it even without them.
+    keep : float
+        Seconds of transforms kept even when no task needs them: the window a task log
+        read at the end (:meth:`add_tasks`, CRAM's) can reach back over. 0 keeps only
+        what the tasks begun need.
     source : str
         Named in every episode's ``meta["sources"]``.
     clock : callable
@@ -97,6 +104,7 @@ class LiveRecorder:
         lookback: float = 1.0,
         tail: float = 1.5,
         wait: float = 2.0,
+        keep: float = 0.0,
         source: str = "ros:/tf",
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
@@ -106,17 +114,21 @@ class LiveRecorder:
         self.frame, self.reference = frame.lstrip("/"), reference.lstrip("/")
         self.contexts = None if contexts is None else frozenset(contexts)
         self.lookback, self.tail, self.wait = float(lookback), float(tail), float(wait)
+        self.keep = float(keep)
+        if not (math.isfinite(self.keep) and self.keep >= 0):
+            raise RobomemError(f"keep must be a finite number of seconds ≥ 0, not {keep!r}")
         self.source = source
         self.clock = clock
         self.skipped = SkipCounter()
         # Batches as TransformRecords, checked (and their bad rows counted) once, on
-        # arrival; a dynamic one with its newest stamp.
+        # arrival; a dynamic one with its oldest and newest stamps.
         self._static: list[TransformRecords] = []
-        self._dynamic: list[tuple[TransformRecords, int]] = []
+        self._dynamic: list[tuple[TransformRecords, int, int]] = []
         self._latest: int | None = None  # the newest dynamic stamp, ns
         self._open: dict[str, dict[str, Any]] = {}
         self._ignored: set[str] = set()  # begun, of a kind not recorded
         self._ended: list[_Ended] = []
+        self._seen: set[str] = set()  # ended: cut, queued or skipped
         write_episodes(self.store, [])  # the store exists before the first episode
 
     # -- input
@@ -154,7 +166,7 @@ class LiveRecorder:
             self._static.append(records)
             return
         newest = int(ns.max())
-        self._dynamic.append((records, newest))
+        self._dynamic.append((records, int(ns.min()), newest))
         self._latest = newest if self._latest is None else max(self._latest, newest)
 
     def event(self, text: str) -> None:
@@ -184,6 +196,7 @@ class LiveRecorder:
             else:
                 self.skipped.add("task ended that was not seen to start", ident)
             return
+        self._seen.add(ident)
         fields = {**begun, **{k: v for k, v in said.items() if v is not None}}
         context = fields.get("context")
         if self.contexts is not None and context not in self.contexts:
@@ -204,6 +217,25 @@ class LiveRecorder:
             self.skipped.add(f"task event not understood ({exc})", ident)
             return
         self._ended.append(_Ended(task, self.clock()))
+
+    def add_tasks(self, tasks: Sequence[Task]) -> int:
+        """Tasks of a task log written at the end (CRAM's, :func:`robomem.io.knowrob.
+        read_tasks`): each of the kinds recorded that no event has ended yet is queued as
+        ended, and cut at the next :meth:`poll` from the transforms kept (``keep``);
+        one whose window they do not cover is skipped, and counted, as an event's task
+        would be. A task the events began is ended by the log. Returns how many were
+        queued (a log read again queues none)."""
+        queued = 0
+        for task in tasks:
+            if task.id in self._seen or (
+                self.contexts is not None and task.context not in self.contexts
+            ):
+                continue
+            self._seen.add(task.id)
+            self._open.pop(task.id, None)
+            self._ended.append(_Ended(task, self.clock()))
+            queued += 1
+        return queued
 
     # -- output
 
@@ -240,8 +272,11 @@ class LiveRecorder:
         from robomem.extract import extract_trajectories
         from robomem.io.store import write_episodes
 
+        # a second more on either side than the cut reaches (the lookback, the tail): a
+        # task of a log read late is cut from its window's batches, not from all kept
         lo = int((task.start - self.lookback - 1.0) * _NS)
-        window = [records for records, newest in self._dynamic if newest >= lo]
+        hi = int((task.end + self.tail + 1.0) * _NS)
+        window = [r for r, oldest, newest in self._dynamic if newest >= lo and oldest <= hi]
         if not window:
             return "no transforms over its window"
         buffer = TransformBuffer()
@@ -272,8 +307,9 @@ class LiveRecorder:
         if self._latest is None:
             return
         oldest = min(starts) if starts else self._latest / _NS
+        oldest = min(oldest, self._latest / _NS - self.keep)
         keep_from = int((oldest - self.lookback - 1.0) * _NS)
-        self._dynamic = [(r, newest) for r, newest in self._dynamic if newest >= keep_from]
+        self._dynamic = [batch for batch in self._dynamic if batch[2] >= keep_from]
 
 
 def task_events(tasks: Sequence[Task]) -> list[tuple[float, str]]:
