@@ -1019,3 +1019,38 @@ def test_a_second_open_keeps_this_process_readers_locks(
         second.close()
         reader.close()
     assert not kb_module._OPEN_FILES
+
+
+def test_a_reader_for_any_thread_is_handed_between_threads(tmp_path: Path) -> None:
+    import threading
+
+    from robomem.average import stereotype
+    from robomem.errors import StoreError
+
+    path = tmp_path / "m.sqlite"
+    members = [np.array([[0.0, 0, 0], [0.5, 0, 0], [1.0, 0, 0]]) + k * 0.01 for k in range(3)]
+    with MotionKB(path) as kb:
+        kb.add(stereotype(members, "union"), task="PUSH", frame="hand", reference="base")
+    pooled = MotionKB(path, readonly=True, any_thread=True)
+    own = MotionKB(path, readonly=True)
+    got: dict[str, object] = {}
+
+    def elsewhere() -> None:
+        got["pooled"] = [
+            c.id for c in pooled.query([0, 0, 0], [1, 0, 0], task="PUSH", frame="hand")
+        ]
+        try:
+            own.query([0, 0, 0], [1, 0, 0], task="PUSH", frame="hand")
+        except StoreError as exc:  # the default: its own thread only
+            got["own"] = str(exc)
+
+    worker = threading.Thread(target=elsewhere)
+    worker.start()
+    worker.join()
+    assert got["pooled"] == [1]
+    assert "thread" in str(got["own"])
+    assert [c.id for c in pooled.query([0, 0, 0], [1, 0, 0], task="PUSH", frame="hand")] == [
+        1
+    ]  # back here
+    pooled.close()
+    own.close()

@@ -73,8 +73,9 @@ sorted (with their ids, starts and ends) in memory, loaded on the first query an
 only after the file changed (``PRAGMA data_version``, or a write through this object);
 the candidates are a bisected slice of it, so a query costs ``O(log N + C)`` for ``N``
 stored and ``C`` candidates, and only the arrays of the ``limit`` returned are read from
-the file. Lengths are computed as ``sqrt((x² + y²) + z²)`` in that order, so that any
-implementation doing the same gets the same ranking bit for bit.
+the file (and kept, decoded, until it changes: up to 4,096 motions). Lengths are
+computed as ``sqrt((x² + y²) + z²)`` in that order, so that any implementation doing
+the same gets the same ranking bit for bit.
 
 **JSON** (:meth:`MotionKB.export_json`, :meth:`MotionKB.import_json`): an object
 ``{"format": "robomem-motion-kb", "version": 1, "motions": [...]}``, each motion
@@ -545,6 +546,8 @@ def _migrate(conn: sqlite3.Connection, found: int, target: int) -> None:
 
 # --- the KB ------------------------------------------------------------------------------
 
+_CACHED_MOTIONS = 4_096  # decoded motions a MotionKB keeps (then it starts afresh)
+
 
 class MotionKB:
     """A knowledge base of stereotypical motions in one SQLite file.
@@ -558,6 +561,10 @@ class MotionKB:
         the file must exist and be at :data:`SCHEMA_VERSION`.
     timeout : float
         Seconds to wait for another process's write to finish.
+    any_thread : bool
+        Let the connection be used from any thread, one thread at a time (a pool of
+        readers handed from thread to thread); by default only the thread that opened it
+        may use it.
 
     Raises
     ------
@@ -569,8 +576,8 @@ class MotionKB:
 
     Notes
     -----
-    One object holds one connection: use it from one thread (open one per thread or
-    process; any number may read at once). See the module docstring for the file.
+    One object holds one connection: use it from one thread at a time (open one per
+    thread or process; any number may read at once). See the module docstring for the file.
 
     Examples
     --------
@@ -586,15 +593,24 @@ class MotionKB:
     """
 
     def __init__(
-        self, path: str | os.PathLike[str], *, readonly: bool = False, timeout: float = 30.0
+        self,
+        path: str | os.PathLike[str],
+        *,
+        readonly: bool = False,
+        timeout: float = 30.0,
+        any_thread: bool = False,
     ) -> None:
         self.path = Path(path)
         self.readonly = bool(readonly)
+        self._same_thread = not any_thread
         self._conn: sqlite3.Connection | None = None
         self._held: tuple[int, int] | None = None  # the file's id in _OPEN_FILES
         self._version: int | None = None
         self._indices: dict[tuple[str, str], dict[tuple[str, str], _KeyIndex]] = {}
         self._keys: dict[tuple[str, str, str, str], int] | None = None
+        # Motions decoded, by id (their arrays are read-only), until the file changes:
+        # a long-lived reader (a service) recalls the same few again and again.
+        self._motions: dict[int, StoredMotion] = {}
         self._conn = self._open(float(timeout))
 
     # -- opening
@@ -643,9 +659,15 @@ class MotionKB:
             try:
                 if self.readonly:
                     uri = self.path.absolute().as_uri() + "?mode=ro"
-                    conn = sqlite3.connect(uri, uri=True, timeout=timeout, isolation_level=None)
+                    conn = sqlite3.connect(
+                        uri, uri=True, timeout=timeout, isolation_level=None,
+                        check_same_thread=self._same_thread,
+                    )  # fmt: skip
                 else:
-                    conn = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
+                    conn = sqlite3.connect(
+                        self.path, timeout=timeout, isolation_level=None,
+                        check_same_thread=self._same_thread,
+                    )  # fmt: skip
             except sqlite3.Error as exc:
                 raise self._fail("cannot be opened as SQLite", exc) from exc
             try:
@@ -807,6 +829,7 @@ class MotionKB:
     def _invalidate(self) -> None:
         self._indices.clear()
         self._keys = None
+        self._motions.clear()
 
     def _refresh(self) -> None:
         """Forget the cached index if another connection changed the file."""
@@ -1092,13 +1115,21 @@ class MotionKB:
     def _load(self, ids: Sequence[int]) -> dict[int, StoredMotion]:
         if not ids:
             return {}
-        marks = ", ".join("?" * len(ids))
-        with self._reading() as conn:
-            rows = conn.execute(
-                f"SELECT {_FULL_COLUMNS} FROM motions WHERE id IN ({marks})",  # noqa: S608
-                [int(i) for i in ids],
-            ).fetchall()
-        return {int(row[0]): self._decode(row) for row in rows}
+        self._refresh()  # the cache holds only what the file holds now
+        wanted = [int(i) for i in ids]
+        missing = [i for i in wanted if i not in self._motions]
+        if missing:
+            marks = ", ".join("?" * len(missing))
+            with self._reading() as conn:
+                rows = conn.execute(
+                    f"SELECT {_FULL_COLUMNS} FROM motions WHERE id IN ({marks})",  # noqa: S608
+                    missing,
+                ).fetchall()
+            if len(self._motions) + len(rows) > _CACHED_MOTIONS:
+                self._motions.clear()
+            for row in rows:
+                self._motions[int(row[0])] = self._decode(row)
+        return {i: self._motions[i] for i in wanted if i in self._motions}
 
     def _decode(self, row: Sequence[Any]) -> StoredMotion:
         (mid, task, frame, reference, robot, n, created, sources, info, *blobs) = row

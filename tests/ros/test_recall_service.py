@@ -59,6 +59,47 @@ print(json.dumps(out))
 """
 
 
+SAME_BYTES = """
+import io, json, sys
+import numpy as np
+import rospy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from nav_msgs.srv import GetPlanResponse
+from robomem.ros.recall_service import packed_plan
+rng = np.random.default_rng(0)
+for n, frame in ((174, "panda_link0"), (1, "base"), (3, "bäse/ö"), (0, "x")):
+    t = np.cumsum(rng.uniform(0.001, 0.3, n)) + rng.uniform(0, 5)
+    xyz, q = rng.normal(size=(n, 3)), rng.normal(size=(n, 4))
+    now = rospy.Time(1767225600 + int(rng.integers(0, 10**6)), int(rng.integers(0, 10**9)))
+    plan = Path(); plan.header.frame_id, plan.header.stamp = frame, now
+    for k in range(n):
+        p = PoseStamped(); p.header.frame_id = frame
+        p.header.stamp = now + rospy.Duration.from_sec(float(t[k]) - float(t[0]))
+        p.pose.position.x, p.pose.position.y, p.pose.position.z = map(float, xyz[k])
+        o = p.pose.orientation; o.x, o.y, o.z, o.w = map(float, q[k])
+        plan.poses.append(p)
+    a, b = io.BytesIO(), io.BytesIO()
+    GetPlanResponse(plan=plan).serialize(a)
+    packed_plan(frame, now.to_nsec(), t, xyz, q).serialize(b)
+    assert a.getvalue() == b.getvalue(), (n, frame)
+    back = GetPlanResponse(); back.deserialize(b.getvalue())
+    assert len(back.plan.poses) == n
+print("same bytes")
+"""
+
+
+def test_the_packed_answer_is_the_bytes_genpy_writes(master: tuple[str, Path]) -> None:
+    # packed_plan writes the poses at once with numpy: the bytes must be genpy's for the
+    # same Path, message by message (with a unicode frame, one pose and none)
+    uri, folder = master
+    done = subprocess.run(
+        [str(ROS_PYTHON), "-c", SAME_BYTES], env=ros_env(folder, uri),
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0 and "same bytes" in done.stdout, done.stderr[-3000:]
+
+
 @pytest.fixture(scope="module")
 def kb(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """GRASP stereotypes learned from the bundled open-table experiment."""

@@ -19,25 +19,31 @@ stored for the frame, none covers about the same distance, or the request is mal
 the plan is empty and the node logs why (``rospy.logerr``). The request's ``tolerance``
 is not used: the match is ``eps_delta`` (metres, on the start-to-goal distance).
 
-The knowledge base is opened read-only (a connection per rospy thread) and is re-read
-when it changes: motions stored by a learn meanwhile are seen at the next request.
+The knowledge base is opened read-only (a pool of connections, each serving one call at
+a time) and is re-read when it changes: motions stored by a learn meanwhile are seen at
+the next request.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import os
+import queue
+import struct
 import sys
-import threading
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RecallService", "main"]
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["RecallService", "main", "packed_plan"]
 
 
 class RecallService:
-    """The ``GetPlan`` handler: a read-only KB per rospy thread.
+    """The ``GetPlan`` handler: a pool of read-only KB connections, one a call at a time.
 
     Parameters
     ----------
@@ -69,24 +75,30 @@ class RecallService:
         self.kb = Path(kb)
         self.task, self.frame, self.reference, self.robot = task, frame, reference, robot
         self.eps_delta, self.rotate = float(eps_delta), bool(rotate)
-        self._local = threading.local()
+        self._idle: queue.SimpleQueue[Any] = queue.SimpleQueue()  # readers not in use
         with MotionKB(self.kb, readonly=True):  # a clear error now, not at the first call
             pass
 
-    def _reader(self) -> Any:
-        from robomem.kb import MotionKB
-
-        kb = getattr(self._local, "kb", None)
-        if kb is None:
-            kb = self._local.kb = MotionKB(self.kb, readonly=True)
-        return kb
-
     def recall(self, start: Sequence[float], goal: Sequence[float]) -> Any:
         """The best recalled motion from ``start`` to ``goal`` (x, y, z), or None."""
+        from robomem.kb import MotionKB
+
+        # rospy serves each connection on a thread of its own: the readers (and the
+        # indices they have loaded) are pooled, not made anew for each connection
+        try:
+            kb = self._idle.get_nowait()
+        except queue.Empty:
+            kb = MotionKB(self.kb, readonly=True, any_thread=True)
+        try:
+            return self._best(kb, start, goal)
+        finally:
+            self._idle.put(kb)
+
+    def _best(self, kb: Any, start: Sequence[float], goal: Sequence[float]) -> Any:
         from robomem.recall import recall
 
         found = recall(
-            self._reader(),
+            kb,
             start,
             goal,
             task=self.task,
@@ -102,7 +114,6 @@ class RecallService:
     def handle(self, request: Any) -> Any:
         """A ``GetPlanRequest`` → ``GetPlanResponse`` (rospy calls it)."""
         import rospy
-        from geometry_msgs.msg import PoseStamped
         from nav_msgs.msg import Path as PathMsg
         from nav_msgs.srv import GetPlanResponse
 
@@ -130,19 +141,80 @@ class RecallService:
             return GetPlanResponse(plan=plan)
         motion = best.motion
         quats = motion.orientations
-        q_start, q_goal = _quat(request.start), _quat(request.goal)
-        t0 = float(motion.times[0])
-        last = len(motion.times) - 1
-        for k, (t, p) in enumerate(zip(motion.times, motion.positions, strict=True)):
-            pose = PoseStamped()
-            pose.header.frame_id = self.reference
-            pose.header.stamp = now + rospy.Duration.from_sec(float(t) - t0)
-            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, p)
-            q = quats[k] if quats is not None else (q_goal if k == last else q_start)
-            o = pose.pose.orientation
-            o.x, o.y, o.z, o.w = map(float, q)
-            plan.poses.append(pose)
-        return GetPlanResponse(plan=plan)
+        if quats is None:  # the start's, and at the last point the goal's
+            quats = np.tile(_quat(request.start), (len(motion.times), 1))
+            quats[-1] = _quat(request.goal)
+        return packed_plan(self.reference, now.to_nsec(), motion.times, motion.positions, quats)
+
+
+def packed_plan(
+    reference: str,
+    now_ns: int,
+    times: npt.ArrayLike,
+    positions: npt.ArrayLike,
+    orientations: npt.ArrayLike,
+) -> Any:
+    """A ``GetPlanResponse`` of one pose a point, written at once.
+
+    Its ``serialize`` writes the bytes genpy would write for the same ``nav_msgs/Path``
+    (``header.frame_id`` ``reference`` and stamp ``now_ns``; each pose's header stamped
+    ``now + Duration.from_sec(t - t0)``, as genpy rounds it), built with numpy instead
+    of a Python object for every header, point and quaternion: 0.05 ms for 174 poses
+    where building the messages took 8.7 ms (docs/benchmarks.md). rospy sends a
+    response of the declared type as it is (``convert_return_to_response``).
+    ``tests/ros/test_recall_service.py`` checks the bytes against genpy's.
+    """
+    from nav_msgs.srv import GetPlanResponse
+
+    t = np.asarray(times, dtype=np.float64)
+    xyz = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    q = np.asarray(orientations, dtype=np.float64).reshape(-1, 4)
+    if not (len(t) == len(xyz) == len(q)):
+        raise ValueError("times, positions and orientations of different lengths")
+    frame = reference.encode("utf-8")
+    offset = t - t[0] if len(t) else t
+    whole = np.trunc(offset)  # genpy's Duration.from_sec: int(), then int() of the rest
+    stamps = int(now_ns) + whole.astype(np.int64) * _NS + ((offset - whole) * _NS).astype(np.int64)
+    pose = np.dtype(
+        [
+            ("seq", "<u4"),
+            ("secs", "<u4"),
+            ("nsecs", "<u4"),
+            ("frame_len", "<u4"),
+            ("frame", f"V{len(frame)}"),
+            ("xyz", "<f8", (3,)),
+            ("q", "<f8", (4,)),
+        ]
+    )
+    rows = np.zeros(len(t), dtype=pose)
+    rows["secs"], rows["nsecs"] = stamps // _NS, stamps % _NS
+    rows["frame_len"] = len(frame)
+    if frame:
+        rows["frame"] = np.void(frame)
+    rows["xyz"], rows["q"] = xyz, q
+    secs, nsecs = divmod(int(now_ns), _NS)
+    head = struct.pack(f"<4I{len(frame)}sI", 0, secs, nsecs, len(frame), frame, len(t))
+    response = _packed_class(GetPlanResponse)()
+    response.plan.header.frame_id = reference
+    response.plan.header.stamp.secs, response.plan.header.stamp.nsecs = secs, nsecs
+    response.packed = head + rows.tobytes()
+    return response
+
+
+_NS = 1_000_000_000
+
+
+@functools.cache
+def _packed_class(base: type) -> type:
+    class PackedGetPlanResponse(base):  # type: ignore[misc]
+        """A GetPlanResponse whose poses are already bytes (see :func:`packed_plan`)."""
+
+        __slots__ = ("packed",)
+
+        def serialize(self, buff: Any) -> None:
+            buff.write(self.packed)
+
+    return PackedGetPlanResponse
 
 
 def _xyz(pose: Any) -> list[float]:
