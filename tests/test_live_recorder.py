@@ -169,6 +169,10 @@ def test_a_task_log_read_at_the_end_gives_the_episodes_of_the_whole_log(tmp_path
     first = min(tasks.select(context="GRASP"), key=lambda t: t.start)
     feed(recorder, records, [task_events([first])[0]])
     assert recorder.pending == 1
+    # what is kept a while is kept compact (numpy columns, not a record a batch)
+    from robomem.ros.recorder import _Columns
+
+    assert any(isinstance(r, _Columns) for r, _, _ in recorder._dynamic)
     queued = recorder.add_tasks(list(tasks.tasks))
     assert queued == len(whole.trajectories) and recorder.pending == queued
     assert recorder.add_tasks(list(tasks.tasks)) == 0  # read again: nothing new

@@ -121,9 +121,10 @@ class LiveRecorder:
         self.clock = clock
         self.skipped = SkipCounter()
         # Batches as TransformRecords, checked (and their bad rows counted) once, on
-        # arrival; a dynamic one with its oldest and newest stamps.
+        # arrival; a dynamic one with its oldest and newest stamps. Those older than
+        # COMPACT_AFTER seconds are merged into _Columns (72 bytes a transform, not ~400).
         self._static: list[TransformRecords] = []
-        self._dynamic: list[tuple[TransformRecords, int, int]] = []
+        self._dynamic: list[tuple[TransformRecords | _Columns, int, int]] = []
         self._latest: int | None = None  # the newest dynamic stamp, ns
         self._open: dict[str, dict[str, Any]] = {}
         self._ignored: set[str] = set()  # begun, of a kind not recorded
@@ -276,7 +277,11 @@ class LiveRecorder:
         # task of a log read late is cut from its window's batches, not from all kept
         lo = int((task.start - self.lookback - 1.0) * _NS)
         hi = int((task.end + self.tail + 1.0) * _NS)
-        window = [r for r, oldest, newest in self._dynamic if newest >= lo and oldest <= hi]
+        window = [
+            r.records(lo, hi) if isinstance(r, _Columns) else r
+            for r, oldest, newest in self._dynamic
+            if newest >= lo and oldest <= hi
+        ]
         if not window:
             return "no transforms over its window"
         buffer = TransformBuffer()
@@ -310,6 +315,83 @@ class LiveRecorder:
         oldest = min(oldest, self._latest / _NS - self.keep)
         keep_from = int((oldest - self.lookback - 1.0) * _NS)
         self._dynamic = [batch for batch in self._dynamic if batch[2] >= keep_from]
+        # what stays a while is kept compact: the batches past COMPACT_AFTER, merged
+        settled = self._latest - int(COMPACT_AFTER * _NS)
+        old = [
+            (r, oldest, newest)
+            for r, oldest, newest in self._dynamic
+            if newest < settled and isinstance(r, TransformRecords)
+        ]
+        if sum(len(r) for r, _, _ in old) >= COMPACT_ROWS:
+            merged = _Columns.merge([r for r, _, _ in old], self.source)
+            gone = {id(r) for r, _, _ in old}
+            at = next(k for k, b in enumerate(self._dynamic) if id(b[0]) in gone)
+            span = (min(b[1] for b in old), max(b[2] for b in old))
+            # in the place of the first merged (the buffer takes each edge's stamps in
+            # the order they came)
+            self._dynamic = [
+                *self._dynamic[:at],
+                (merged, *span),
+                *(b for b in self._dynamic[at:] if id(b[0]) not in gone),
+            ]
+
+
+COMPACT_AFTER = 5.0  # seconds behind the newest stamp
+COMPACT_ROWS = 4_096  # transforms merged at a time, at least
+
+
+class _Columns:
+    """Dynamic transforms kept compact: numpy columns and the frame names once."""
+
+    def __init__(
+        self,
+        stamps: npt.NDArray[np.int64],
+        parents: npt.NDArray[np.int32],
+        children: npt.NDArray[np.int32],
+        translations: npt.NDArray[np.float64],
+        rotations: npt.NDArray[np.float64],
+        names: list[str],
+        source: str,
+    ) -> None:
+        self.stamps, self.parents, self.children = stamps, parents, children
+        self.translations, self.rotations, self.names = translations, rotations, names
+        self.source = source
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    @classmethod
+    def merge(cls, batches: Sequence[TransformRecords], source: str) -> _Columns:
+        codes: dict[str, int] = {}
+        parents, children = [], []
+        for b in batches:  # each column of a TransformRecords is read once (a copy)
+            parents += [codes.setdefault(n, len(codes)) for n in b.parents]
+            children += [codes.setdefault(n, len(codes)) for n in b.children]
+        return cls(
+            np.concatenate([b.stamps for b in batches]),
+            np.array(parents, dtype=np.int32),
+            np.array(children, dtype=np.int32),
+            np.concatenate([b.translations for b in batches]),
+            np.concatenate([b.rotations for b in batches]),
+            list(codes),
+            source,
+        )
+
+    def records(self, lo: int, hi: int) -> TransformRecords:
+        """The transforms stamped within [lo, hi] (ns) as TransformRecords again."""
+        pick = np.flatnonzero((self.stamps >= lo) & (self.stamps <= hi))
+        names = self.names
+        return TransformRecords(
+            self.source,
+            self.stamps[pick],
+            [names[k] for k in self.parents[pick]],
+            [names[k] for k in self.children[pick]],
+            self.translations[pick],
+            self.rotations[pick],
+            np.zeros(len(pick), dtype=bool),
+            [f"kept transform {k}" for k in range(len(pick))],
+            on_error="raise",
+        )
 
 
 def task_events(tasks: Sequence[Task]) -> list[tuple[float, str]]:
