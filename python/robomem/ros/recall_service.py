@@ -27,6 +27,7 @@ the next request.
 from __future__ import annotations
 
 import functools
+import gc
 import math
 import os
 import queue
@@ -302,6 +303,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"robomem plan: goals on {rospy.resolve_name('~plan_goal')}, joint trajectories "
             f"on {rospy.resolve_name('~joint_trajectory')}"
         )
+    # Everything loaded so far (rospy, numpy, the KB's index) lives as long as the node:
+    # out of the collector's sight, so that its full collections, in the middle of a
+    # call, do not walk it (they set the p99 of an answer otherwise).
+    gc.collect()
+    gc.freeze()
     rospy.spin()
     return 0
 
