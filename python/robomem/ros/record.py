@@ -19,10 +19,11 @@ and once it has appeared or changed and stayed the same size for a poll, reads i
 (:meth:`~robomem.ros.recorder.LiveRecorder.add_tasks`) from the transforms of the last
 ``_keep`` seconds (default 3600 with a task log, else 0) that it keeps for that. A log
 that does not read (still being written, or not a task log) is read again when it
-changes, the error logged. Stamps are the transforms' header
-stamps and the events' own times, never the time a message arrived. What is skipped is
-logged with why. At shutdown (SIGINT, ``rosnode kill``) the tasks that have ended are
-cut with the transforms there are.
+changes, the error logged.
+
+Stamps are the transforms' header stamps and the events' own times, never the time a
+message arrived. What is skipped is logged with why. At shutdown (SIGINT, ``rosnode
+kill``) the tasks that have ended are cut with the transforms there are.
 """
 
 from __future__ import annotations
