@@ -198,6 +198,108 @@ def test_joint_trajectories_are_robomem_plans(
         np.testing.assert_allclose(got["positions"][0], HOME, rtol=0, atol=1e-12)
 
 
+SERVICE_CALLER = """
+import json, sys
+import rospy
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from robomem.ros.joint_planner import plan_service
+
+asked = json.loads(sys.argv[1])
+rospy.init_node("robomem_plan_service_caller", disable_signals=True)
+rospy.wait_for_service("/robomem/plan", timeout=60)
+call = rospy.ServiceProxy("/robomem/plan", plan_service())
+out = []
+for a in asked:
+    start = JointState()
+    start.name = [f"panda_joint{k}" for k in range(1, 8)]
+    start.position = a["start"]
+    goal = PoseStamped()
+    goal.header.frame_id = a["frame"]
+    p, o = goal.pose.position, goal.pose.orientation
+    p.x, p.y, p.z = a["goal"][:3]
+    o.x, o.y, o.z, o.w = a["goal"][3:]
+    t = call(start, goal)
+    out.append({"error": t.error, "joints": list(t.trajectory.joint_names),
+                "times": [pt.time_from_start.to_nsec() for pt in t.trajectory.points],
+                "positions": [list(pt.positions) for pt in t.trajectory.points]})
+print(json.dumps(out))
+"""
+
+SRV_MD5 = """
+import genmsg, genmsg.gentools, genmsg.msg_loader
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+from robomem.ros.joint_planner import PLAN_SRV, plan_service
+
+# genmsg's own MD5 of the .srv text, its dependencies loaded from the messages' full texts
+context = genmsg.MsgContext.create_default()
+for cls in (JointState, PoseStamped, JointTrajectory):
+    sections = cls._full_text.split("\\n" + "=" * 80 + "\\n")
+    found = [(cls._type, sections[0])]
+    for section in sections[1:]:
+        head, _, body = section.partition("\\n")
+        found.append((head.removeprefix("MSG: ").strip(), body))
+    for name, text in reversed(found):
+        if not context.is_registered(name):
+            spec = genmsg.msg_loader.load_msg_from_string(context, text, name)
+            context.register(name, spec)
+spec = genmsg.msg_loader.load_srv_from_string(context, PLAN_SRV, "robomem/PlanJointTrajectory")
+service = plan_service()
+assert genmsg.gentools.compute_md5(context, spec) == service._md5sum
+assert genmsg.gentools.compute_md5(context, spec.request) == service._request_class._md5sum
+assert genmsg.gentools.compute_md5(context, spec.response) == service._response_class._md5sum
+print("same md5")
+"""
+
+
+def test_the_plan_service_type_has_the_md5_genmsg_gives_its_srv(master: tuple[str, Path]) -> None:
+    uri, folder = master
+    done = subprocess.run(
+        [str(ROS_PYTHON), "-c", SRV_MD5], env=ros_env(folder, uri),
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0 and "same md5" in done.stdout, done.stderr[-3000:]
+
+
+def test_the_plan_service_answers_a_start_and_a_goal(
+    master: tuple[str, Path], kb: Path, node: subprocess.Popen[bytes]
+) -> None:
+    # The node's posture memory has seen these goals by now (the topic's test), so the
+    # paths need not be the CLI's: each must start at the start given and put the hand
+    # at the goal (by the chain's FK), timed from 0.
+    from robomem.kinematics import SerialChain
+
+    uri, folder = master
+    wanted = goals(kb)
+    called = [*({"goal": g, "frame": "panda_link0"} for g in wanted)]
+    called.append({"goal": wanted[0], "frame": "map"})
+    done = subprocess.run(
+        [str(ROS_PYTHON), "-c", SERVICE_CALLER,
+         json.dumps([{**a, "start": HOME} for a in called])],
+        env=ros_env(folder, uri), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    answers = json.loads(done.stdout.strip().splitlines()[-1])
+    chain = SerialChain.from_urdf(PANDA, "panda_link0", "panda_hand")
+    planned = 0
+    for goal, got in zip(wanted, answers, strict=False):
+        assert got["joints"] == [f"panda_joint{k}" for k in range(1, 8)]
+        if not got["positions"]:
+            assert got["error"].startswith("no path to the goal")
+            continue
+        assert got["error"] == ""
+        assert got["times"][0] == 0 and all(np.diff(got["times"]) > 0)
+        np.testing.assert_allclose(got["positions"][0], HOME, rtol=0, atol=1e-9)
+        p, _ = chain.fk(got["positions"][-1])
+        assert np.linalg.norm(np.asarray(p) - goal[:3]) < 1e-3
+        planned += 1
+    assert planned >= 1
+    assert answers[-1]["positions"] == []
+    assert answers[-1]["error"] == "the goal is in 'map', not 'panda_link0'"
+
+
 def test_a_goal_not_planned_is_an_empty_trajectory_and_a_logged_error(
     master: tuple[str, Path], node: subprocess.Popen[bytes]
 ) -> None:
