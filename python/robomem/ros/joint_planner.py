@@ -199,7 +199,13 @@ class JointPlannerNode:
         with self._lock:
             self._jobs.append(job)
             self._lock.notify()
-        job.done.wait()
+        import rospy
+
+        while not job.done.wait(0.5):  # a plan takes what it takes; a shutdown ends it
+            if rospy.is_shutdown():
+                return plan_service()._response_class(
+                    trajectory=self._empty(), error="the node is shutting down"
+                )
         assert job.answer is not None
         trajectory, error = job.answer
         return plan_service()._response_class(trajectory=trajectory, error=error)
