@@ -73,7 +73,7 @@ sorted (with their ids, starts and ends) in memory, loaded on the first query an
 only after the file changed (``PRAGMA data_version``, or a write through this object);
 the candidates are a bisected slice of it, so a query costs ``O(log N + C)`` for ``N``
 stored and ``C`` candidates, and only the arrays of the ``limit`` returned are read from
-the file (and kept, decoded, until it changes: up to 4,096 motions). Lengths are
+the file (and kept, decoded, until it changes: up to 1,024 motions). Lengths are
 computed as ``sqrt((x² + y²) + z²)`` in that order, so that any implementation doing
 the same gets the same ranking bit for bit.
 
@@ -546,7 +546,7 @@ def _migrate(conn: sqlite3.Connection, found: int, target: int) -> None:
 
 # --- the KB ------------------------------------------------------------------------------
 
-_CACHED_MOTIONS = 4_096  # decoded motions a MotionKB keeps (then it starts afresh)
+_CACHED_MOTIONS = 1_024  # decoded motions a MotionKB keeps (then it starts afresh): ~14 MiB
 
 
 class MotionKB:
