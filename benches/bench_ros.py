@@ -63,14 +63,23 @@ from _common import machine
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "ros"))
 
-from rosing import ROS_PYTHON, ros_env, running_master, system_state, why_not  # noqa: E402
+from rosing import (  # noqa: E402
+    ROBOMEM,
+    ROS_PYTHON,
+    last_json,
+    ros_env,
+    ros_script,
+    running,
+    running_master,
+    system_state,
+    why_not,
+)
 
 RATE = 1_000  # transforms a second
 TARGET_CORES = 1.0
 TARGET_P99_S = 5e-3
 KEY = {"task": "GRASP", "frame": "panda_hand", "reference": "panda_link0"}
 STEREOTYPES = 1_000
-CLI = ["-c", "from robomem.cli import main; main()"]
 
 PUBLISHER = r"""
 import json, math, sys, time
@@ -285,17 +294,15 @@ def record_run(uri: str, folder: Path, subject: str, shape: str, seconds: float)
     env = ros_env(folder, uri)
     store = folder / f"store-{subject}-{shape}-{time.monotonic_ns()}"
     if subject.startswith("record"):
-        command = [*CLI, "ros", "record", f"--store={store}", "--frame=panda_hand"]
+        command = [*ROBOMEM, "ros", "record", f"--store={store}", "--frame=panda_hand"]
         command += ["--reference=panda_link0", "--context=GRASP", "--name=bench_record"]
         if subject == "record-keep":  # a task log to come: every transform kept
             command += [f"--task-log={folder / 'no-log-yet.owl'}"]
     else:
-        command = ["-c", COUNTER]
+        command = [str(ROS_PYTHON), "-c", COUNTER]
     before = subscribers(uri, "/tf")
     with (folder / f"{subject}.log").open("ab") as log:
-        node = subprocess.Popen(
-            [str(ROS_PYTHON), *command], env=env, stdout=subprocess.PIPE, stderr=log
-        )
+        node = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=log)
     wait_for(lambda: subscribers(uri, "/tf") > before, f"{subject} to subscribe to /tf")
     if subject.startswith("record"):
         wait_for(lambda: subscribers(uri, "/robomem/task_events") > 0, "the recorder's events")
@@ -393,25 +400,13 @@ def bench_recall(uri: str, folder: Path, calls: int) -> bool:
         (s.tolist(), g.tolist()) for _, s, g in shifted(np.random.default_rng(1), seeds, calls)
     ]
     options = [f"--{k}={v}" for k, v in KEY.items()]
-    node = subprocess.Popen(
-        [str(ROS_PYTHON), *CLI, "ros", "serve", f"--kb={kb}", *options, "--eps-delta=0.05"],
-        env=env, stdout=subprocess.DEVNULL, stderr=(folder / "serve.log").open("ab"),
-    )  # fmt: skip
-    try:
+    serve = [*ROBOMEM, "ros", "serve", f"--kb={kb}", *options, "--eps-delta=0.05"]
+    with running(serve, env, folder / "serve.log", stop=signal.SIGINT):
         ours = call_all(env, "/robomem/recall", asked)
-    finally:
-        node.send_signal(signal.SIGINT)
-        node.wait(timeout=60)
     length = int(np.median(ours["lengths"]))
-    floor_node = subprocess.Popen(
-        [str(ROS_PYTHON), "-c", FLOOR, str(length)],
-        env=env, stdout=subprocess.DEVNULL, stderr=(folder / "floor.log").open("ab"),
-    )  # fmt: skip
-    try:
+    floor_node = [str(ROS_PYTHON), "-c", FLOOR, str(length)]
+    with running(floor_node, env, folder / "floor.log", stop=signal.SIGINT):
         floor = call_all(env, "/bench_floor/recall", asked)
-    finally:
-        floor_node.send_signal(signal.SIGINT)
-        floor_node.wait(timeout=60)
     empty = sum(n == 0 for n in ours["lengths"])
     print(f"answers: median {length} poses, {empty} of {calls} empty (nothing fits)")
     print(f"{'':<34} {'n':>6} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}")
@@ -441,13 +436,9 @@ def bench_recall(uri: str, folder: Path, calls: int) -> bool:
 
 
 def call_all(env: dict[str, str], service: str, asked: list[Any]) -> dict[str, Any]:
-    done = subprocess.run(
-        [str(ROS_PYTHON), "-c", CALLER, service, str(min(500, len(asked)))],
-        input=json.dumps(asked), env=env, capture_output=True, text=True, timeout=1800,
-    )  # fmt: skip
-    if done.returncode != 0:
-        raise SystemExit(f"the caller failed: {done.stderr[-3000:]}")
-    return dict(json.loads(done.stdout.strip().splitlines()[-1]))
+    fresh = str(min(500, len(asked)))
+    out = ros_script(env, CALLER, service, fresh, input=json.dumps(asked), timeout=1800)
+    return dict(last_json(out))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1358,6 +1358,19 @@ def _joint_values(text: str, option: str) -> list[float]:
     return values
 
 
+# The options `robomem plan` and `robomem ros serve` share.
+_FallbackOption = Annotated[
+    FallbackChoice, typer.Option(help="What plans where memory falls short (the sim extra).")
+]
+_TimeLimitOption = Annotated[
+    float, typer.Option(help="Seconds the fallback planner may take.", min=0)
+]
+_FixedJointOption = Annotated[
+    list[str] | None,
+    typer.Option(help="A joint off the chain held at a value, NAME=VALUE (repeatable)."),
+]
+
+
 def _fixed_joints(items: Sequence[str]) -> dict[str, float]:
     from robomem.plan.robot import parse_fixed_joints
 
@@ -1421,16 +1434,9 @@ def plan_command(
             "this name; without it, nothing is written."
         ),
     ] = None,
-    fallback: Annotated[
-        FallbackChoice, typer.Option(help="What plans where memory falls short (the sim extra).")
-    ] = FallbackChoice.rrtconnect,
-    time_limit: Annotated[
-        float, typer.Option(help="Seconds the fallback planner may take.", min=0)
-    ] = 5.0,
-    fixed_joint: Annotated[
-        list[str] | None,
-        typer.Option(help="A joint off the chain held at a value, NAME=VALUE (repeatable)."),
-    ] = None,
+    fallback: _FallbackOption = FallbackChoice.rrtconnect,
+    time_limit: _TimeLimitOption = 5.0,
+    fixed_joint: _FixedJointOption = None,
     padding: Annotated[
         float, typer.Option(help="Clearance (m) the robot keeps from obstacles.", min=0)
     ] = 0.0,
@@ -2161,12 +2167,8 @@ def ros_serve(
     scene: Annotated[
         Path | None, typer.Option(help="The obstacles (JSON or YAML scene file) for plans.")
     ] = None,
-    fallback: Annotated[
-        FallbackChoice, typer.Option(help="What plans where memory falls short (the sim extra).")
-    ] = FallbackChoice.rrtconnect,
-    time_limit: Annotated[
-        float, typer.Option(help="Seconds the fallback planner may take.", min=0)
-    ] = 5.0,
+    fallback: _FallbackOption = FallbackChoice.rrtconnect,
+    time_limit: _TimeLimitOption = 5.0,
     max_acceleration: Annotated[
         float | None,
         typer.Option(help="Joint acceleration limit (rad/s²) of the timing, as in plan.", min=0),
@@ -2174,10 +2176,7 @@ def ros_serve(
     joint_states: Annotated[
         str, typer.Option(help="The topic of the robot's sensor_msgs/JointState: the start.")
     ] = "joint_states",
-    fixed_joint: Annotated[
-        list[str] | None,
-        typer.Option(help="A joint off the chain held at a value, NAME=VALUE (repeatable)."),
-    ] = None,
+    fixed_joint: _FixedJointOption = None,
 ) -> None:
     """Offer recall as the ROS service NAME/recall (nav_msgs/GetPlan) until stopped.
 

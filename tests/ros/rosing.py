@@ -8,6 +8,7 @@ rospy nodes too), its logs in the test's folder; it is stopped at the end.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -91,3 +92,51 @@ def running_master(folder: Path) -> Iterator[str]:
         except subprocess.TimeoutExpired:
             os.killpg(core.pid, signal.SIGKILL)
             core.wait(timeout=10)
+
+
+#: ``robomem`` (its command line) run by the ROS venv's Python.
+ROBOMEM = [str(ROS_PYTHON), "-c", "from robomem.cli import main; main()"]
+
+
+@contextmanager
+def running(
+    argv: list[str], env: dict[str, str], log: Path, *, stop: int = signal.SIGTERM
+) -> Iterator[subprocess.Popen[bytes]]:
+    """A ROS process while the block runs, its output appended to ``log``; ``stop`` sent
+    at the end (SIGKILL after 60 s)."""
+    with log.open("ab") as out:
+        process = subprocess.Popen(argv, env=env, stdout=out, stderr=subprocess.STDOUT)
+    try:
+        yield process
+    finally:
+        if process.poll() is None:
+            process.send_signal(stop)
+        try:
+            process.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait(timeout=10)
+
+
+def ros_script(
+    env: dict[str, str],
+    code: str,
+    *args: str,
+    timeout: float = 120,
+    input: str | None = None,
+    log: Path | None = None,
+) -> str:
+    """Run ``code`` in the ROS venv's Python; its stdout. A failure is an assertion with
+    its stderr (and the end of ``log``, a node's log, when given)."""
+    done = subprocess.run(
+        [str(ROS_PYTHON), "-c", code, *args],
+        env=env, input=input, capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+    seen = log.read_text(errors="replace")[-3000:] if log is not None and log.exists() else ""
+    assert done.returncode == 0, done.stderr[-3000:] + seen
+    return done.stdout
+
+
+def last_json(stdout: str) -> Any:
+    """The JSON of a script's last line of output."""
+    return json.loads(stdout.strip().splitlines()[-1])

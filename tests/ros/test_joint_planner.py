@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from rosing import ROOT, ROS_PYTHON, ros_env, why_not
+from rosing import ROBOMEM, ROOT, last_json, ros_env, ros_script, running, why_not
 
 pytestmark = pytest.mark.skipif(why_not() is not None, reason=str(why_not()))
 pytest.importorskip("pybullet")
@@ -124,34 +124,20 @@ def goals(kb: Path) -> list[list[float]]:
 @pytest.fixture(scope="module")
 def node(master: tuple[str, Path], kb: Path, scene: Path) -> Iterator[subprocess.Popen[bytes]]:
     uri, folder = master
-    command = ["-c", "from robomem.cli import main; main()", "ros", "serve", f"--kb={kb}"]
-    options = ["--task=GRASP", *(f"--{k}={v}" for k, v in CHAIN.items())]
-    options += [f"--urdf={PANDA}", f"--scene={scene}", "--fallback=none"]
-    options += [f"--fixed-joint={f}" for f in FINGERS]
-    with (folder / "planner.log").open("wb") as log:
-        process = subprocess.Popen(
-            [str(ROS_PYTHON), *command, *options],
-            env=ros_env(folder, uri),
-            stdout=log,
-            stderr=subprocess.STDOUT,
-        )
-    yield process
-    process.terminate()
-    process.wait(timeout=30)
+    command = [*ROBOMEM, "ros", "serve", f"--kb={kb}", "--task=GRASP"]
+    command += [f"--{k}={v}" for k, v in CHAIN.items()]
+    command += [f"--urdf={PANDA}", f"--scene={scene}", "--fallback=none"]
+    command += [f"--fixed-joint={f}" for f in FINGERS]
+    with running(command, ros_env(folder, uri), folder / "planner.log") as process:
+        yield process
 
 
 def ask(master: tuple[str, Path], asked: list[dict[str, Any]]) -> list[dict[str, Any]]:
     uri, folder = master
-    done = subprocess.run(
-        [str(ROS_PYTHON), "-c", CALLER, json.dumps(asked)],
-        env=ros_env(folder, uri),
-        capture_output=True,
-        text=True,
-        timeout=300,
+    out = ros_script(
+        ros_env(folder, uri), CALLER, json.dumps(asked), timeout=300, log=folder / "planner.log"
     )
-    log = (folder / "planner.log").read_text(errors="replace")
-    assert done.returncode == 0, done.stderr[-3000:] + log[-3000:]
-    return list(json.loads(done.stdout.strip().splitlines()[-1]))
+    return list(last_json(out))
 
 
 def cli_plans(kb: Path, scene: Path, wanted: list[list[float]], folder: Path) -> list[Any]:
@@ -256,11 +242,7 @@ print("same md5")
 
 def test_the_plan_service_type_has_the_md5_genmsg_gives_its_srv(master: tuple[str, Path]) -> None:
     uri, folder = master
-    done = subprocess.run(
-        [str(ROS_PYTHON), "-c", SRV_MD5], env=ros_env(folder, uri),
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert done.returncode == 0 and "same md5" in done.stdout, done.stderr[-3000:]
+    assert "same md5" in ros_script(ros_env(folder, uri), SRV_MD5)
 
 
 def test_the_plan_service_answers_a_start_and_a_goal(
@@ -275,13 +257,8 @@ def test_the_plan_service_answers_a_start_and_a_goal(
     wanted = goals(kb)
     called = [*({"goal": g, "frame": "panda_link0"} for g in wanted)]
     called.append({"goal": wanted[0], "frame": "map"})
-    done = subprocess.run(
-        [str(ROS_PYTHON), "-c", SERVICE_CALLER,
-         json.dumps([{**a, "start": HOME} for a in called])],
-        env=ros_env(folder, uri), capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr[-3000:]
-    answers = json.loads(done.stdout.strip().splitlines()[-1])
+    asked = json.dumps([{**a, "start": HOME} for a in called])
+    answers = last_json(ros_script(ros_env(folder, uri), SERVICE_CALLER, asked, timeout=300))
     chain = SerialChain.from_urdf(PANDA, "panda_link0", "panda_hand")
     planned = 0
     for goal, got in zip(wanted, answers, strict=False):

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from rosing import ROOT, ROS_PYTHON, ros_env, why_not
+from rosing import ROBOMEM, ROOT, last_json, ros_env, ros_script, running, why_not
 
 pytestmark = pytest.mark.skipif(why_not() is not None, reason=str(why_not()))
 
@@ -93,11 +93,7 @@ def test_the_packed_answer_is_the_bytes_genpy_writes(master: tuple[str, Path]) -
     # packed_plan writes the poses at once with numpy: the bytes must be genpy's for the
     # same Path, message by message (with a unicode frame, one pose and none)
     uri, folder = master
-    done = subprocess.run(
-        [str(ROS_PYTHON), "-c", SAME_BYTES], env=ros_env(folder, uri),
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert done.returncode == 0 and "same bytes" in done.stdout, done.stderr[-3000:]
+    assert "same bytes" in ros_script(ros_env(folder, uri), SAME_BYTES)
 
 
 @pytest.fixture(scope="module")
@@ -126,30 +122,14 @@ def node(master: tuple[str, Path], kb: Path) -> Iterator[subprocess.Popen[bytes]
     uri, folder = master
     # robomem ros serve, the command, run by the ROS venv's Python
     options = [f"--{k}={v}" for k, v in KEY.items()]
-    command = ["-c", "from robomem.cli import main; main()", "ros", "serve", f"--kb={kb}"]
-    with (folder / "node.log").open("wb") as log:
-        process = subprocess.Popen(
-            [str(ROS_PYTHON), *command, *options, "--eps-delta=0.2"],
-            env=ros_env(folder, uri),
-            stdout=log,
-            stderr=subprocess.STDOUT,
-        )
-    yield process
-    process.terminate()
-    process.wait(timeout=30)
+    command = [*ROBOMEM, "ros", "serve", f"--kb={kb}", *options, "--eps-delta=0.2"]
+    with running(command, ros_env(folder, uri), folder / "node.log") as process:
+        yield process
 
 
 def call(master: tuple[str, Path], asked: list[dict[str, Any]]) -> list[dict[str, Any]]:
     uri, folder = master
-    done = subprocess.run(
-        [str(ROS_PYTHON), "-c", CALLER, json.dumps(asked)],
-        env=ros_env(folder, uri),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    return list(json.loads(done.stdout.strip().splitlines()[-1]))
+    return list(last_json(ros_script(ros_env(folder, uri), CALLER, json.dumps(asked))))
 
 
 def test_getplan_answers_robomem_recall(

@@ -7,18 +7,17 @@ episodes (the three nodes hear the same replay)."""
 
 from __future__ import annotations
 
+import contextlib
 import functools
-import json
 import shutil
 import signal
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from rosing import ROOT, ROS_PYTHON, ros_env, why_not
+from rosing import ROBOMEM, ROOT, last_json, ros_env, ros_script, running, why_not
 
 pytestmark = pytest.mark.skipif(why_not() is not None, reason=str(why_not()))
 
@@ -115,53 +114,41 @@ def _whole_log() -> dict[str, Any]:
 def recorded(
     master: tuple[str, Path], tmp_path_factory: pytest.TempPathFactory
 ) -> dict[str, object]:
-    """One replay heard by two record nodes: one stopped by SIGINT, one killed by SIGKILL
-    (the played log's figures, the stores, the first node's log)."""
+    """One replay heard by three record nodes: one stopped by SIGINT, one killed by
+    SIGKILL, one given CRAM's task log only (the played log's figures, the stores, the
+    logs)."""
     uri, folder = master
     env = ros_env(folder, uri)
     hows = ("stopped", "killed", "from-log")
     stores = {how: tmp_path_factory.mktemp(how) / "live" for how in hows}
     cram = tmp_path_factory.mktemp("cram") / "task_log.owl"  # written at the end of the run
-    cli = ["-c", "from robomem.cli import main; main()", "ros", "record"]
-    nodes = {}
-    for how, store in stores.items():
-        options = [f"--store={store}", f"--frame={FRAME}", f"--reference={REFERENCE}"]
-        if how == "from-log":  # no events: CRAM's task log only
-            options += [f"--task-log={cram}", "--events=/robomem/no_events"]
-        with (folder / f"record-{how}.log").open("ab") as log:
-            nodes[how] = subprocess.Popen(
-                [str(ROS_PYTHON), *cli, *options, "--context=GRASP", f"--name=record_{how}"],
-                env=env,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-            )
-    try:
+    with contextlib.ExitStack() as stack:
+        nodes = {}
+        for how, store in stores.items():
+            command = [*ROBOMEM, "ros", "record", f"--store={store}", f"--frame={FRAME}"]
+            command += [f"--reference={REFERENCE}", "--context=GRASP", f"--name=record_{how}"]
+            if how == "from-log":  # no events: CRAM's task log only
+                command += [f"--task-log={cram}", "--events=/robomem/no_events"]
+            stop = signal.SIGKILL if how == "killed" else signal.SIGINT
+            log = folder / f"record-{how}.log"
+            nodes[how] = stack.enter_context(running(command, env, log, stop=stop))
         (motion,) = sorted(EXPERIMENT.glob("tf.json*"))
-        played = subprocess.run(
-            [str(ROS_PYTHON), "-c", PUBLISHER, str(motion), str(EXPERIMENT / "task_log.owl"),
-             str(SECONDS), str(len(nodes))],
-            env=env, capture_output=True, text=True, timeout=180,
+        played = last_json(
+            ros_script(
+                env, PUBLISHER, str(motion), str(EXPERIMENT / "task_log.owl"), str(SECONDS),
+                str(len(nodes)), timeout=180,
+            )
         )  # fmt: skip
-        assert played.returncode == 0, played.stderr[-3000:]
         time.sleep(1.0)  # a poll (10 Hz) after the last message
         nodes["killed"].kill()
         nodes["stopped"].send_signal(signal.SIGINT)
         shutil.copyfile(EXPERIMENT / "task_log.owl", cram)
-        last = json.loads(played.stdout.strip().splitlines()[-1])["last"]
-        due = {i for i, t in _whole_log().items() if t.times[-1] + 1.5 <= last}
+        due = {i for i, t in _whole_log().items() if t.times[-1] + 1.5 <= played["last"]}
         deadline = time.monotonic() + 30
         while time.monotonic() < deadline and not due <= _stored(stores["from-log"]):
             time.sleep(0.2)
-    finally:
-        for how, node in nodes.items():
-            if how == "killed":
-                node.kill()
-            else:
-                node.send_signal(signal.SIGINT)
-        for node in nodes.values():
-            node.wait(timeout=60)
     return {
-        "played": json.loads(played.stdout.strip().splitlines()[-1]),
+        "played": played,
         "stores": stores,
         "log": (folder / "record-stopped.log").read_text(),
         "log from the task log": (folder / "record-from-log.log").read_text(),
