@@ -907,9 +907,9 @@ def test_query_reads_only_the_arrays_it_returns(
         loaded: list[list[int]] = []
         original = MotionKB._load
 
-        def spy(self: MotionKB, ids: Any) -> Any:
+        def spy(self: MotionKB, ids: Any, **options: Any) -> Any:
             loaded.append(list(ids))
-            return original(self, ids)
+            return original(self, ids, **options)
 
         monkeypatch.setattr(MotionKB, "_load", spy)
         statements: list[str] = []

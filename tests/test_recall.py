@@ -102,6 +102,48 @@ def test_one_point_goes_to_the_start() -> None:
     assert out.positions.tolist() == [[0.0, 0.0, 0.0]]
 
 
+def numpy_blend(p: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """The module docstring's blend, written out in numpy: the reference the core's one
+    pass must equal to the last bit."""
+    n = len(p)
+    steps = np.sqrt(np.sum(np.diff(p, axis=0) ** 2, axis=1))
+    length = np.concatenate([[0.0], np.cumsum(steps)])
+    if n == 1:
+        frac = np.zeros(1)
+    elif length[-1] > 0:
+        frac = length / length[-1]
+        frac[-1] = 1.0
+    else:
+        frac = np.linspace(0.0, 1.0, n)
+    frac = frac[:, np.newaxis]
+    out = p + frac * (goal - p[-1]) + (1.0 - frac) * (start - p[0])
+    out[0], out[-1] = (start, goal) if n > 1 else (start, start)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_the_blend_equals_numpys_to_the_last_bit(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    for n in (1, 2, 3, 7, 50, 333):
+        p = rng.normal(size=(n, 3)) * rng.uniform(0.01, 3.0)
+        if n > 2 and seed == 4:
+            p[:] = p[0]  # zero length: by index
+        start, goal = rng.normal(size=3), rng.normal(size=3)
+        out = adapt(as_stereotype(p), start, goal)
+        expected = numpy_blend(p, start, goal)
+        assert_array_equal(out.positions, expected)
+        shift = np.max(np.linalg.norm(expected - p, axis=1))
+        assert out.processing[-1]["max_shift"] == shift
+        # rotated first: the blend of the rotated points, the shift from the stored ones
+        turned = adapt(as_stereotype(p), start, goal, rotate=True)
+        rotvec = turned.processing[-1]["rotation"]
+        if rotvec is not None:
+            from scipy.spatial.transform import Rotation
+
+            q = p[0] + Rotation.from_rotvec(rotvec).apply(p - p[0])
+            assert_allclose(turned.positions, numpy_blend(q, start, goal), atol=1e-12)
+
+
 # Rotate, then blend, by hand. The path goes (0,0,0) → (0,1,0) → (2,1,0) → (2,0,0): legs of
 # 1, 2, 1 (progress 0, 1/4, 3/4, 1) and a start-to-end direction of +x.
 HOOK = np.array([[0.0, 0, 0], [0, 1, 0], [2, 1, 0], [2, 0, 0]])

@@ -19,6 +19,9 @@ __all__ = [
     "dtw_neighbors",
     "dtw_path",
     "read_tfjson",
+    "recall_blend",
+    "recall_rank",
+    "ros_path_message",
 ]
 
 __version__: str
@@ -187,6 +190,32 @@ def curve(
     bool,
     list[npt.NDArray[np.int64]],
 ]: ...
+
+# --- Recall (crates/robomem-py/src/recall.rs) ---
+
+def recall_rank(
+    delta: npt.NDArray[np.float64],
+    ids: npt.NDArray[np.int64],
+    points: npt.NDArray[np.float64],
+    start: tuple[float, float, float],
+    goal: tuple[float, float, float],
+    given: float,
+    eps: float,
+    limit: int,
+) -> list[tuple[int, float, float, float, float, float]]: ...
+def recall_blend(
+    points: npt.NDArray[np.float64],
+    original: npt.NDArray[np.float64],
+    start: tuple[float, float, float],
+    goal: tuple[float, float, float],
+) -> tuple[npt.NDArray[np.float64], float]: ...
+def ros_path_message(
+    frame: str,
+    now_ns: int,
+    times: npt.NDArray[np.float64],
+    xyz: npt.NDArray[np.float64],
+    quat: npt.NDArray[np.float64],
+) -> bytes: ...
 
 # --- Serial-chain kinematics (crates/robomem-py/src/kinematics.rs) ---
 

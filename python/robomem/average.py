@@ -202,6 +202,17 @@ class Stereotype:
             raise UsageError("a stereotype's times must be strictly increasing")
         object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
 
+    def _replaced(self, **changes: Any) -> Stereotype:
+        """This stereotype with some fields replaced, without copies or checks (the new
+        values as :meth:`_trusted` requires them): for hot paths only (``adapt``)."""
+        obj = object.__new__(type(self))
+        obj.__dict__.update(self.__dict__)
+        for name, value in changes.items():
+            if name not in obj.__dict__:
+                raise TypeError(f"Stereotype has no field {name!r}")
+            obj.__dict__[name] = value
+        return obj
+
     @classmethod
     def _trusted(cls, **values: Any) -> Stereotype:
         """A stereotype of values the library made itself, without copies or checks.

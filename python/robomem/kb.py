@@ -110,6 +110,7 @@ from typing import Any, Literal, NotRequired, Required, TypedDict
 import numpy as np
 import numpy.typing as npt
 
+from robomem import _core
 from robomem._json import plain_json
 from robomem.average import Stereotype
 from robomem.errors import (
@@ -1112,10 +1113,11 @@ class MotionKB:
             raise UsageError(f"{self.path} holds no motion with id {key}")
         return found[key]
 
-    def _load(self, ids: Sequence[int]) -> dict[int, StoredMotion]:
+    def _load(self, ids: Sequence[int], *, refreshed: bool = False) -> dict[int, StoredMotion]:
         if not ids:
             return {}
-        self._refresh()  # the cache holds only what the file holds now
+        if not refreshed:  # (query has just looked)
+            self._refresh()  # the cache holds only what the file holds now
         wanted = [int(i) for i in ids]
         missing = [i for i in wanted if i not in self._motions]
         if missing:
@@ -1344,7 +1346,8 @@ class MotionKB:
             raise UsageError(f"eps_delta must be a finite number >= 0, not {eps_delta!r}")
         if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
             raise UsageError(f"limit must be an integer >= 1, not {limit!r}")
-        given = float(_norm3(g - s))
+        dx, dy, dz = float(g[0] - s[0]), float(g[1] - s[1]), float(g[2] - s[2])
+        given = math.sqrt((dx * dx + dy * dy) + dz * dz)  # _norm3's order, in floats
         for _ in range(5):
             self._refresh()
             groups = [
@@ -1355,18 +1358,18 @@ class MotionKB:
             if not groups:
                 raise UnknownKeyError(self._unknown(task, frame, reference, robot))
             chosen = _rank(groups, s, g, given, eps, limit)
-            motions = self._load([int(i) for i in chosen[0]])
-            if len(motions) == len(chosen[0]):
+            motions = self._load([row[0] for row in chosen], refreshed=True)
+            if len(motions) == len(chosen):
                 return [
                     Candidate(
-                        motion=motions[int(i)],
-                        score=float(score),
-                        delta=float(d),
-                        delta_difference=float(dd),
-                        start_distance=float(sd),
-                        end_distance=float(ed),
+                        motion=motions[i],
+                        score=score,
+                        delta=d,
+                        delta_difference=dd,
+                        start_distance=sd,
+                        end_distance=ed,
                     )
-                    for i, score, d, dd, sd, ed in zip(*chosen, strict=True)
+                    for i, score, d, dd, sd, ed in chosen
                 ]
             self._invalidate()  # deleted meanwhile by another process: look again
         raise self._fail("changed under every one of 5 attempts to query it")  # pragma: no cover
@@ -1449,13 +1452,23 @@ def export_record(motion: StoredMotion) -> dict[str, Any]:
 
 def check_point(value: npt.ArrayLike, name: str) -> FloatArray:
     """``value`` as a finite float64 point of shape (3,); else a UsageError naming it."""
+    # already checked (recall checks, then query and adapt again): no copy, no numpy call
+    if (
+        type(value) is np.ndarray
+        and value.dtype == np.float64
+        and value.shape == (3,)
+        and math.isfinite(value[0])
+        and math.isfinite(value[1])
+        and math.isfinite(value[2])
+    ):
+        return value
     try:
         p = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise UsageError(f"{name} must be 3 numbers (x, y, z), not {value!r}") from None
     if p.shape != (3,):
         raise UsageError(f"{name} must be 3 numbers (x, y, z), got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
+    if not np.isfinite(p).all():
         raise UsageError(f"{name} must be finite, got {p.tolist()}")
     return p
 
@@ -1467,43 +1480,23 @@ def _rank(
     given: float,
     eps: float,
     limit: int,
-) -> tuple[IntArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """The ``limit`` best candidates of ``groups``: ids, scores, Δ', |Δ − Δ'|, distances."""
-    # Bisect a little wider than the window, then apply the exact test to the slice.
-    margin = 1e-9 * (1.0 + given + eps)
-    sx, sy, sz = (float(v) for v in s)
-    gx, gy, gz = (float(v) for v in g)
-    parts = []
+) -> builtins.list[tuple[int, float, float, float, float, float]]:
+    """The ``limit`` best candidates of ``groups``, best first: ``(id, score, Δ',
+    |Δ − Δ'|, start distance, end distance)``.
+
+    Each group's window (bisected a little wider than ``eps``, then the exact test) is
+    ranked by the core (``robomem_core::recall::rank``, one pass in Rust); the groups'
+    best are then merged by the same order: score, then ``|Δ − Δ'|``, then id.
+    """
+    start, goal = (float(s[0]), float(s[1]), float(s[2])), (float(g[0]), float(g[1]), float(g[2]))
+    found = []
     for index in groups:
-        lo = int(np.searchsorted(index.delta, given - eps - margin, side="left"))
-        hi = int(np.searchsorted(index.delta, given + eps + margin, side="right"))
-        if hi <= lo:
-            continue
-        d = index.delta[lo:hi]
-        dd = np.abs(given - d)
-        p = index.points[:, lo:hi]
-        dx, dy, dz = p[0] - sx, p[1] - sy, p[2] - sz
-        sd = np.sqrt((dx * dx + dy * dy) + dz * dz)
-        dx, dy, dz = p[3] - gx, p[4] - gy, p[5] - gz
-        ed = np.sqrt((dx * dx + dy * dy) + dz * dz)
-        ids = index.ids[lo:hi]
-        inside = dd <= eps
-        if not inside.all():  # only at the window's edges, within the margin
-            ids, d, dd, sd, ed = ids[inside], d[inside], dd[inside], sd[inside], ed[inside]
-        if ids.size:
-            parts.append((ids, d, dd, sd, ed))
-    empty_f = np.zeros(0)
-    if not parts:
-        return (np.zeros(0, dtype=np.int64), empty_f, empty_f, empty_f, empty_f, empty_f)
-    ids, d, dd, sd, ed = (np.concatenate(col) for col in zip(*parts, strict=True))
-    score = sd + ed
-    if score.size > limit:
-        # Everything tied with the limit-th best stays in for the exact ordering below.
-        bound = np.partition(score, limit - 1)[limit - 1]
-        best = np.flatnonzero(score <= bound)
-        ids, d, dd, sd, ed, score = ids[best], d[best], dd[best], sd[best], ed[best], score[best]
-    order = np.lexsort((ids, dd, score))[:limit]
-    return (ids[order], score[order], d[order], dd[order], sd[order], ed[order])
+        found += _core.recall_rank(
+            index.delta, index.ids, index.points, start, goal, given, eps, limit
+        )
+    if len(groups) > 1:
+        found.sort(key=lambda row: (row[1], row[3], row[0]))
+    return found[:limit]
 
 
 # --- JSON import -------------------------------------------------------------------------

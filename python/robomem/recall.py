@@ -43,12 +43,13 @@ from the held-out episode's). So ``rotate=False`` is the default.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, overload
 
 import numpy as np
 import numpy.typing as npt
 
+from robomem import _core
 from robomem.average import Stereotype
 from robomem.errors import UsageError
 from robomem.kb import check_point
@@ -168,7 +169,8 @@ def adapt(
     """
     if not isinstance(motion, Stereotype | Trajectory):
         raise UsageError(f"expected a Stereotype or a Trajectory, got {type(motion).__name__}")
-    p = np.array(motion.positions, dtype=np.float64)
+    original = np.ascontiguousarray(motion.positions, dtype=np.float64)
+    p = original
     if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] == 0:
         raise UsageError(f"adapt needs 3-D positions, got shape {p.shape}")
     new_start, new_goal = check_point(start, "start"), check_point(goal, "goal")
@@ -184,11 +186,11 @@ def adapt(
                 quats = _left_multiply(q_rot, quats)
     t_start = new_start - s
     t_end = new_goal - p[-1]
-    frac = progress(p)[:, np.newaxis]
-    adapted = p + frac * t_end + (1.0 - frac) * t_start
-    adapted[0] = new_start
-    if adapted.shape[0] > 1:
-        adapted[-1] = new_goal
+    # the blend and the largest shift in one pass of the core, to the last bit what
+    # p + frac * t_end + (1 - frac) * t_start with frac = progress(p) computes
+    adapted, max_shift = _core.recall_blend(
+        p, original, tuple(new_start.tolist()), tuple(new_goal.tolist())
+    )
     report = {
         "step": "adapt",
         "start": new_start.tolist(),
@@ -197,7 +199,7 @@ def adapt(
         "rotation": None if rotvec is None else [float(v) for v in rotvec],
         "translation_start": t_start.tolist(),
         "translation_end": t_end.tolist(),
-        "max_shift": float(np.max(np.linalg.norm(adapted - motion.positions, axis=1))),
+        "max_shift": max_shift,
     }
     if isinstance(motion, Stereotype):
         # New arrays of the motion's own lengths, made read-only here: the stereotype
@@ -205,11 +207,9 @@ def adapt(
         adapted.flags.writeable = False
         if quats is not None:
             quats.flags.writeable = False
-        values = {f.name: getattr(motion, f.name) for f in fields(motion)}
-        values.update(
+        return motion._replaced(
             positions=adapted, orientations=quats, processing=(*motion.processing, report)
         )
-        return Stereotype._trusted(**values)
     meta: dict[str, Any] = dict(motion.meta)
     meta["processing"] = [*meta.get("processing", []), report]
     return Trajectory(

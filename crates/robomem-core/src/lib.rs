@@ -6,7 +6,9 @@
 //! - [`tfjson`]: the reader of mongoexport `tf.json` logs;
 //! - [`dtw`]: exact dynamic time warping of multivariate series;
 //! - [`dba`]: DTW barycenter averaging of a set of series;
-//! - [`kinematics`]: serial chains: forward kinematics, Jacobian, damped least-squares IK.
+//! - [`kinematics`]: serial chains: forward kinematics, Jacobian, damped least-squares IK;
+//! - [`recall`]: ranking the stored motions for a new move, and blending one onto it;
+//! - [`rosmsg`]: ROS 1 message bytes written at once (a recalled path as `nav_msgs/Path`).
 
 pub mod bounds;
 pub mod cdist;
@@ -17,7 +19,9 @@ pub mod dtw_lanes;
 pub mod error;
 pub mod kinematics;
 pub mod neighbors;
+pub mod recall;
 pub mod records;
+pub mod rosmsg;
 pub mod se3;
 pub mod tf;
 pub mod tfjson;

@@ -7,6 +7,7 @@ mod average;
 mod dtw;
 mod errors;
 mod kinematics;
+mod recall;
 mod tf;
 
 #[pymodule]
@@ -24,5 +25,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(average::dba, m)?)?;
     m.add_function(wrap_pyfunction!(average::curve, m)?)?;
     m.add_class::<kinematics::PyChain>()?;
+    m.add_function(wrap_pyfunction!(recall::recall_rank, m)?)?;
+    m.add_function(wrap_pyfunction!(recall::recall_blend, m)?)?;
+    m.add_function(wrap_pyfunction!(recall::ros_path_message, m)?)?;
     Ok(())
 }
