@@ -179,3 +179,94 @@ def test_nothing_fits_is_an_empty_path_and_a_logged_error(
     assert "no stored GRASP motion of panda_hand covers about 8.660 m" in logged
     assert "the start is in 'map', not 'panda_link0'" in logged
     assert node.poll() is None  # it answers on
+
+
+DECODE = """
+import io, json
+import numpy as np
+import rospy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from robomem.errors import FormatError
+from robomem.ros.recall_client import decode_path
+rng = np.random.default_rng(3)
+# one frame for every pose (a recalled path's), frames of other lengths, unicode, none
+for n, frames in ((174, ["panda_link0"]), (5, ["a", "base", "bäse/ö"]), (1, [""]), (0, ["x"])):
+    plan = Path()
+    plan.header.frame_id = "top"
+    plan.header.stamp = rospy.Time(1767225600, 123)
+    for k in range(n):
+        p = PoseStamped()
+        p.header.frame_id = frames[k % len(frames)]
+        p.header.stamp = rospy.Time(1767225600 + k, int(rng.integers(0, 10**9)))
+        p.pose.position.x, p.pose.position.y, p.pose.position.z = map(float, rng.normal(size=3))
+        o = p.pose.orientation
+        o.x, o.y, o.z, o.w = map(float, rng.normal(size=4))
+        plan.poses.append(p)
+    b = io.BytesIO()
+    plan.serialize(b)
+    got = decode_path(b.getvalue())
+    assert got.frame == "top" and got.stamp_ns == plan.header.stamp.to_nsec()
+    assert len(got) == n and got.frames == tuple(p.header.frame_id for p in plan.poses)
+    assert got.stamps_ns.tolist() == [p.header.stamp.to_nsec() for p in plan.poses]
+    assert got.positions.tolist() == [[p.pose.position.x, p.pose.position.y,
+                                       p.pose.position.z] for p in plan.poses]
+    assert got.orientations.tolist() == [[p.pose.orientation.x, p.pose.orientation.y,
+                                          p.pose.orientation.z, p.pose.orientation.w]
+                                         for p in plan.poses]
+    data = b.getvalue()
+    for bad in (data[:-1], data + b"\\0"):
+        try:
+            decode_path(bad)
+        except FormatError as exc:
+            assert "byte" in str(exc), exc
+        else:
+            raise AssertionError(f"{len(bad)} bytes of a {len(data)}-byte path were read")
+print("decoded")
+"""
+
+
+def test_decode_path_reads_what_genpy_wrote(master: tuple[str, Path]) -> None:
+    uri, folder = master
+    assert "decoded" in ros_script(ros_env(folder, uri), DECODE)
+
+
+CLIENT = """
+import json, sys
+import rospy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.srv import GetPlan
+from robomem.ros.recall_client import RecallClient
+
+asked = json.loads(sys.argv[1])
+rospy.init_node("robomem_client", disable_signals=True)
+out = []
+with RecallClient("/robomem/recall", timeout=60) as recall:
+    for start, goal in asked:
+        path = recall(start, goal)
+        out.append({"frame": path.frame, "frames": sorted(set(path.frames)),
+                    "positions": path.positions.tolist(),
+                    "orientations": path.orientations.tolist(),
+                    "stamps": path.stamps_ns.tolist()})
+print(json.dumps(out))
+"""
+
+
+def test_recall_client_gets_what_rospy_decodes(
+    master: tuple[str, Path], node: subprocess.Popen[bytes]
+) -> None:
+    uri, folder = master
+    far = ([0.0, 0.0, 0.0], [5.0, 5.0, 5.0])
+    asked = [*GOALS, far]
+    got = last_json(ros_script(ros_env(folder, uri), CLIENT, json.dumps(asked)))
+    q = [0.0, 0.0, 0.0, 1.0]
+    plans = call(master, [{"start": s, "goal": g, "q": q, "frame": ""} for s, g in asked])
+    for mine, theirs in zip(got, plans, strict=True):
+        assert mine["frame"] == theirs["frame"] == KEY["reference"]
+        assert mine["positions"] == theirs["positions"]
+        assert mine["orientations"] == theirs["orientations"]
+        stamps, others = np.array(mine["stamps"]), np.array(theirs["stamps"])
+        assert len(stamps) == len(others)  # stamped at the time of each answer: offsets
+        assert (stamps - stamps[:1]).tolist() == (others - others[:1]).tolist()
+    assert got[-1]["positions"] == [] and len(got[0]["positions"]) > 1
+    assert got[0]["frames"] == [KEY["reference"]]

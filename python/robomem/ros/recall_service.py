@@ -31,7 +31,6 @@ import gc
 import math
 import os
 import queue
-import struct
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -77,8 +76,8 @@ class RecallService:
         self.task, self.frame, self.reference, self.robot = task, frame, reference, robot
         self.eps_delta, self.rotate = float(eps_delta), bool(rotate)
         self._idle: queue.SimpleQueue[Any] = queue.SimpleQueue()  # readers not in use
-        with MotionKB(self.kb, readonly=True):  # a clear error now, not at the first call
-            pass
+        # the first reader opened now: a clear error at start, not at the first call
+        self._idle.put(MotionKB(self.kb, readonly=True, any_thread=True))
 
     def recall(self, start: Sequence[float], goal: Sequence[float]) -> Any:
         """The best recalled motion from ``start`` to ``goal`` (x, y, z), or None."""
@@ -121,25 +120,29 @@ class RecallService:
         from robomem.errors import RobomemError
 
         now = rospy.Time.now()
-        plan = PathMsg()
-        plan.header.frame_id, plan.header.stamp = self.reference, now
+
+        def empty() -> Any:
+            plan = PathMsg()
+            plan.header.frame_id, plan.header.stamp = self.reference, now
+            return GetPlanResponse(plan=plan)
+
         for name, pose in (("start", request.start), ("goal", request.goal)):
             given = pose.header.frame_id.lstrip("/")
             if given not in ("", self.reference):
                 rospy.logerr(f"recall: the {name} is in {given!r}, not {self.reference!r}")
-                return GetPlanResponse(plan=plan)
+                return empty()
         s, g = (_xyz(request.start), _xyz(request.goal))
         try:
             best = self.recall(s, g)
         except RobomemError as exc:
             rospy.logerr(f"recall: {exc}")
-            return GetPlanResponse(plan=plan)
+            return empty()
         if best is None:
             rospy.logerr(
                 f"recall: no stored {self.task} motion of {self.frame} covers about "
                 f"{math.dist(s, g):.3f} m (eps_delta {self.eps_delta:g} m)"
             )
-            return GetPlanResponse(plan=plan)
+            return empty()
         motion = best.motion
         quats = motion.orientations
         if quats is None:  # the start's, and at the last point the goal's
@@ -159,46 +162,27 @@ def packed_plan(
 
     Its ``serialize`` writes the bytes genpy would write for the same ``nav_msgs/Path``
     (``header.frame_id`` ``reference`` and stamp ``now_ns``; each pose's header stamped
-    ``now + Duration.from_sec(t - t0)``, as genpy rounds it), built with numpy instead
-    of a Python object for every header, point and quaternion: 0.05 ms for 174 poses
-    where building the messages took 8.7 ms (docs/benchmarks.md). rospy sends a
-    response of the declared type as it is (``convert_return_to_response``).
-    ``tests/ros/test_recall_service.py`` checks the bytes against genpy's.
+    ``now + Duration.from_sec(t - t0)``, as genpy rounds it), written by the core in one
+    pass (``robomem_core::rosmsg``) instead of a Python object for every header, point
+    and quaternion: microseconds for 174 poses where building the messages took 8.7 ms
+    (docs/benchmarks.md). rospy sends a response of the declared type as it is
+    (``convert_return_to_response``). ``tests/ros/test_recall_service.py`` checks the
+    bytes against genpy's.
     """
     from nav_msgs.srv import GetPlanResponse
 
-    t = np.asarray(times, dtype=np.float64)
-    xyz = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-    q = np.asarray(orientations, dtype=np.float64).reshape(-1, 4)
+    from robomem import _core
+
+    t = np.ascontiguousarray(times, dtype=np.float64)
+    xyz = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
+    q = np.ascontiguousarray(orientations, dtype=np.float64).reshape(-1, 4)
     if not (len(t) == len(xyz) == len(q)):
         raise ValueError("times, positions and orientations of different lengths")
-    frame = reference.encode("utf-8")
-    offset = t - t[0] if len(t) else t
-    whole = np.trunc(offset)  # genpy's Duration.from_sec: int(), then int() of the rest
-    stamps = int(now_ns) + whole.astype(np.int64) * _NS + ((offset - whole) * _NS).astype(np.int64)
-    pose = np.dtype(
-        [
-            ("seq", "<u4"),
-            ("secs", "<u4"),
-            ("nsecs", "<u4"),
-            ("frame_len", "<u4"),
-            ("frame", f"V{len(frame)}"),
-            ("xyz", "<f8", (3,)),
-            ("q", "<f8", (4,)),
-        ]
-    )
-    rows = np.zeros(len(t), dtype=pose)
-    rows["secs"], rows["nsecs"] = stamps // _NS, stamps % _NS
-    rows["frame_len"] = len(frame)
-    if frame:
-        rows["frame"] = np.void(frame)
-    rows["xyz"], rows["q"] = xyz, q
-    secs, nsecs = divmod(int(now_ns), _NS)
-    head = struct.pack(f"<4I{len(frame)}sI", 0, secs, nsecs, len(frame), frame, len(t))
     response = _packed_class(GetPlanResponse)()
     response.plan.header.frame_id = reference
+    secs, nsecs = divmod(int(now_ns), _NS)
     response.plan.header.stamp.secs, response.plan.header.stamp.nsecs = secs, nsecs
-    response.packed = head + rows.tobytes()
+    response.packed = _core.ros_path_message(reference, int(now_ns), t, xyz, q)
     return response
 
 
