@@ -215,7 +215,10 @@ for n, frames in ((174, ["panda_link0"]), (5, ["a", "base", "bäse/ö"]), (1, ["
                                           p.pose.orientation.z, p.pose.orientation.w]
                                          for p in plan.poses]
     data = b.getvalue()
-    for bad in (data[:-1], data + b"\\0"):
+    # cut short, followed by more, and a count of poses the bytes cannot hold
+    at = 16 + len("top")
+    many = data[:at] + (2**32 - 1).to_bytes(4, "little") + data[at + 4 :]
+    for bad in (data[:-1], data + b"\\0", many):
         try:
             decode_path(bad)
         except FormatError as exc:

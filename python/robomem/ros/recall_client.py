@@ -104,6 +104,11 @@ def decode_path(data: bytes | bytearray | memoryview) -> RecalledPath:
     need(at, 4, "the number of poses")
     (n,) = struct.unpack_from("<I", buffer, at)
     at += 4
+    if n * (16 + _POSE) > size - at:  # before any array of n rows is made
+        raise FormatError(
+            f"a nav_msgs/Path of {size} bytes cannot hold the {n} poses it says it has "
+            f"(at least {16 + _POSE} bytes each from byte {at})"
+        )
     stamps = np.empty(n, dtype=np.int64)
     values = np.empty((n, 7), dtype=np.float64)
     frames: list[str] = []
