@@ -16,6 +16,7 @@ __all__ = [
     "dba",
     "dtw_distance",
     "dtw_lower_bounds",
+    "dtw_neighbor_rows",
     "dtw_neighbors",
     "dtw_path",
     "read_tfjson",
@@ -143,6 +144,20 @@ def cdist_dtw_scalar(
 def dtw_neighbors(
     xs: list[npt.NDArray[np.float64]],
     eps: float,
+    *,
+    band: int | None = None,
+    weights: list[float] | None = None,
+    squared: bool = False,
+    threads: int = 0,
+    symmetric: bool = True,
+) -> tuple[
+    npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64], dict[str, int]
+]: ...
+def dtw_neighbor_rows(
+    xs: list[npt.NDArray[np.float64]],
+    eps: float,
+    lo: int,
+    hi: int,
     *,
     band: int | None = None,
     weights: list[float] | None = None,

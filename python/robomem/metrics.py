@@ -116,7 +116,9 @@ def _series(x: SeriesLike, name: str) -> FloatArray:
     if not finite.all():
         point = int(np.argmin(finite.all(axis=1)))
         raise UsageError(f"{name}: non-finite value at point {point}: {arr[point].tolist()}")
-    return np.ascontiguousarray(arr)
+    # C order and aligned, as the core reads it (a view into a byte buffer at an odd
+    # offset, as np.frombuffer or a deserialiser may make, is copied once here)
+    return np.require(arr, dtype=np.float64, requirements=["C", "A"])
 
 
 def _dataset(xs: DatasetLike, name: str) -> list[FloatArray]:
@@ -161,6 +163,16 @@ def _weights(weights: npt.ArrayLike | None, d: int) -> list[float] | None:
         k = int(np.argmax(bad))
         raise UsageError(f"weights[{k}]: must be finite and >= 0, not {w[k]}")
     return [float(v) for v in w]
+
+
+def _eps(eps: float) -> float:
+    try:
+        value = float(eps)
+    except (TypeError, ValueError):
+        raise UsageError(f"eps must be a number >= 0, not {eps!r}") from None
+    if not value >= 0:
+        raise UsageError(f"eps must be a number >= 0, not {eps!r}")
+    return value
 
 
 def _threads(n_jobs: int | None) -> int:
@@ -424,12 +436,7 @@ def dtw_neighbors(
     (5, 3, 1, 2)
     """
     xs = _dataset(X, "X")
-    try:
-        radius_eps = float(eps)
-    except (TypeError, ValueError):
-        raise UsageError(f"eps must be a number >= 0, not {eps!r}") from None
-    if not radius_eps >= 0:
-        raise UsageError(f"eps must be a number >= 0, not {eps!r}")
+    radius_eps = _eps(eps)
     indptr, indices, data, counts = _core.dtw_neighbors(
         xs,
         radius_eps,

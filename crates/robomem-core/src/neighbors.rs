@@ -82,7 +82,8 @@ pub struct PruneStats {
 }
 
 impl PruneStats {
-    fn add(&mut self, other: &Self) {
+    /// Adds another's counts (of other rows) to these.
+    pub fn add(&mut self, other: &Self) {
         self.pairs += other.pairs;
         self.kim += other.kim;
         self.envelope += other.envelope;
@@ -248,6 +249,30 @@ pub fn eps_graph(
     symmetric: bool,
     threads: usize,
 ) -> Result<EpsGraph> {
+    let rows = eps_rows(series, eps, cfg, symmetric, threads, 0..series.len())?;
+    Ok(assemble(series.len(), &rows))
+}
+
+/// One row of the ε-graph: its neighbours `(j, distance)` after it, and what the
+/// cascade did for it.
+pub type Row = (Vec<(usize, f64)>, PruneStats);
+
+/// The pairs `(i, j)` with `i` in `rows` and `j > i` at DTW distance `≤ eps`, as
+/// [`eps_graph`] finds them: row by row, each row's `(j, distance)` in increasing `j`,
+/// with what the cascade did for each row. A row's result does not depend on which
+/// other rows are computed with it, so the rows of a graph may be computed in blocks,
+/// anywhere, and put together by [`assemble`] into the same graph, bit for bit.
+///
+/// # Errors
+/// As [`eps_graph`]; and a range of rows that is not within `0..series.len()`.
+pub fn eps_rows(
+    series: &[Series<'_>],
+    eps: f64,
+    cfg: &DtwConfig,
+    symmetric: bool,
+    threads: usize,
+    rows: std::ops::Range<usize>,
+) -> Result<Vec<Row>> {
     let dim = check_series(series, "series")?;
     check_config(cfg, dim)?;
     if eps.is_nan() || eps < 0.0 {
@@ -255,8 +280,15 @@ pub fn eps_graph(
             "eps must be a number >= 0, not {eps}"
         )));
     }
+    if rows.start > rows.end || rows.end > series.len() {
+        return Err(Error::InvalidArgument(format!(
+            "rows {}..{} of {} series",
+            rows.start,
+            rows.end,
+            series.len()
+        )));
+    }
     let threshold = cost_threshold(eps, cfg);
-    let n = series.len();
     let pool = thread_pool(threads)?;
     let isa = Isa::detect();
     let summary = Summary::new(series, cfg.band.is_none());
@@ -271,11 +303,10 @@ pub fn eps_graph(
     let reversed: Vec<Series<'_>> = flipped.iter().map(|d| Series::new(d, dim)).collect();
     let longest = series.iter().map(|s| s.len).max().unwrap_or(0);
     let ends = Ends::new(threshold, longest);
-    let rows: Vec<(Vec<(usize, f64)>, PruneStats)> = pool.install(|| {
+    Ok(pool.install(|| {
         // Row i holds n − 1 − i pairs: one row per task, so that idle threads steal
         // the short rows at the end.
-        (0..n)
-            .into_par_iter()
+        rows.into_par_iter()
             .with_max_len(1)
             .map_init(RowScratch::default, |s, i| {
                 let sets = Sets {
@@ -286,7 +317,21 @@ pub fn eps_graph(
                 row_neighbors(&sets, i, cfg, ends, symmetric, isa, s)
             })
             .collect()
-    });
+    }))
+}
+
+/// The symmetric CSR graph of `n` series from the rows of [`eps_rows`] over `0..n`:
+/// the diagonal as 0, each pair in both its rows, every row sorted by column.
+///
+/// # Panics
+/// When `rows` is not of `n` rows.
+pub fn assemble(n: usize, rows: &[Row]) -> EpsGraph {
+    assert_eq!(
+        rows.len(),
+        n,
+        "assemble: {} rows for {n} series",
+        rows.len()
+    );
     let mut stats = PruneStats::default();
     let mut degree = vec![1usize; n];
     for (i, (found, st)) in rows.iter().enumerate() {
@@ -320,12 +365,12 @@ pub fn eps_graph(
             cursor[j] += 1;
         }
     }
-    Ok(EpsGraph {
+    EpsGraph {
         indptr,
         indices,
         distances,
         stats,
-    })
+    }
 }
 
 /// Candidates are grouped by orientation, direction and the length of series `j` in

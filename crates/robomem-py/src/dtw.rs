@@ -8,7 +8,7 @@ use pyo3::types::PyDict;
 use rayon::prelude::*;
 use robomem_core::bounds::{lb_envelope, lb_kim};
 use robomem_core::dtw::{dtw_cost, dtw_path as core_path, DtwConfig, Series};
-use robomem_core::neighbors::{check_config, eps_graph, thread_pool};
+use robomem_core::neighbors::{check_config, eps_graph, eps_rows, thread_pool, PruneStats};
 use robomem_core::Error;
 
 use crate::errors::IntoPy;
@@ -260,7 +260,15 @@ pub fn dtw_neighbors<'py>(
         .detach(|| eps_graph(&x, eps, &cfg, symmetric, threads))
         .py()?;
     let to_i64 = |v: &[usize]| v.iter().map(|&k| k as i64).collect::<Vec<i64>>();
-    let s = g.stats;
+    Ok((
+        PyArray1::from_vec(py, to_i64(&g.indptr)),
+        PyArray1::from_vec(py, to_i64(&g.indices)),
+        PyArray1::from_vec(py, g.distances),
+        stats_dict(py, &g.stats)?,
+    ))
+}
+
+fn stats_dict<'py>(py: Python<'py>, s: &PruneStats) -> PyResult<Bound<'py, PyDict>> {
     let stats = PyDict::new(py);
     for (key, value) in [
         ("pairs", s.pairs),
@@ -273,10 +281,53 @@ pub fn dtw_neighbors<'py>(
     ] {
         stats.set_item(key, value)?;
     }
+    Ok(stats)
+}
+
+/// Rows `lo..hi` of the ε-graph (robomem_core::neighbors::eps_rows): each row's pairs
+/// with later series, as CSR arrays of those rows (`indptr` of `hi − lo + 1` entries,
+/// columns increasing within a row), and the pruning statistics of those rows.
+#[pyfunction]
+#[pyo3(signature = (xs, eps, lo, hi, *, band = None, weights = None, squared = false, threads = 0, symmetric = true))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+pub fn dtw_neighbor_rows<'py>(
+    py: Python<'py>,
+    xs: Vec<Array<'py>>,
+    eps: f64,
+    lo: usize,
+    hi: usize,
+    band: Option<usize>,
+    weights: Option<Vec<f64>>,
+    squared: bool,
+    threads: usize,
+    symmetric: bool,
+) -> PyResult<(
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<i64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyDict>,
+)> {
+    let cfg = config(band, weights, squared);
+    let x = series(&xs, "X")?;
+    let rows = py
+        .detach(|| eps_rows(&x, eps, &cfg, symmetric, threads, lo..hi))
+        .py()?;
+    let mut indptr = Vec::with_capacity(rows.len() + 1);
+    let (mut indices, mut distances) = (Vec::new(), Vec::new());
+    let mut stats = PruneStats::default();
+    indptr.push(0i64);
+    for (found, st) in &rows {
+        stats.add(st);
+        for &(j, d) in found {
+            indices.push(j as i64);
+            distances.push(d);
+        }
+        indptr.push(indices.len() as i64);
+    }
     Ok((
-        PyArray1::from_vec(py, to_i64(&g.indptr)),
-        PyArray1::from_vec(py, to_i64(&g.indices)),
-        PyArray1::from_vec(py, g.distances),
-        stats,
+        PyArray1::from_vec(py, indptr),
+        PyArray1::from_vec(py, indices),
+        PyArray1::from_vec(py, distances),
+        stats_dict(py, &stats)?,
     ))
 }

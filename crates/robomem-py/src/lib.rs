@@ -22,6 +22,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(dtw::cdist_dtw, m)?)?;
     m.add_function(wrap_pyfunction!(dtw::cdist_dtw_scalar, m)?)?;
     m.add_function(wrap_pyfunction!(dtw::dtw_neighbors, m)?)?;
+    m.add_function(wrap_pyfunction!(dtw::dtw_neighbor_rows, m)?)?;
     m.add_function(wrap_pyfunction!(average::dba, m)?)?;
     m.add_function(wrap_pyfunction!(average::curve, m)?)?;
     m.add_class::<kinematics::PyChain>()?;
