@@ -179,18 +179,20 @@ def dtw_neighbors(
     if isinstance(blocks, bool) or not isinstance(blocks, int) or blocks < 1:
         raise UsageError(f"blocks must be an integer >= 1, not {blocks!r}")
     ranges = row_blocks(n, min(blocks, n))
+    from distributed import as_completed
+
     [shared] = cluster.scatter([xs], broadcast=True, hash=False)
     futures = [
         cluster.submit(_rows, shared, radius_eps, lo, hi, options, pure=False) for lo, hi in ranges
     ]
-    from distributed import as_completed
-
     parts: dict[Any, Any] = {}
-    for done, future in enumerate(as_completed(futures), 1):  # type: ignore[no-untyped-call]
-        parts[future.key] = future.result()
-        if on_block is not None:
-            on_block(done, len(futures))
-    cluster.cancel([shared])
+    try:
+        for done, future in enumerate(as_completed(futures), 1):  # type: ignore[no-untyped-call]
+            parts[future.key] = future.result()
+            if on_block is not None:
+                on_block(done, len(futures))
+    finally:  # the series and any block still running released, also on an error
+        cluster.cancel([*futures, shared])
     rows_i, cols, dists = [], [], []
     counts: dict[str, int] = {}
     for (lo, hi), future in zip(ranges, futures, strict=True):
