@@ -121,6 +121,15 @@ def numpy_blend(p: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarra
     return out
 
 
+def test_adapt_keeps_the_fields_and_nothing_cached() -> None:
+    motion = as_stereotype(PATH)
+    object.__setattr__(motion, "_cached_length", 99.0)  # as a cached property would
+    out = adapt(motion, [0, 0, 0], [1, 3, 1])
+    assert not hasattr(out, "_cached_length")
+    assert out.member_ids == motion.member_ids and out.times is motion.times
+    assert out.processing[:-1] == motion.processing
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_the_blend_equals_numpys_to_the_last_bit(seed: int) -> None:
     rng = np.random.default_rng(seed)

@@ -205,10 +205,12 @@ class Stereotype:
     def _replaced(self, **changes: Any) -> Stereotype:
         """This stereotype with some fields replaced, without copies or checks (the new
         values as :meth:`_trusted` requires them): for hot paths only (``adapt``)."""
+        names = _STEREOTYPE_FIELDS
         obj = object.__new__(type(self))
-        obj.__dict__.update(self.__dict__)
+        own = self.__dict__
+        obj.__dict__.update({name: own[name] for name in names})  # fields only, no caches
         for name, value in changes.items():
-            if name not in obj.__dict__:
+            if name not in names:
                 raise TypeError(f"Stereotype has no field {name!r}")
             obj.__dict__[name] = value
         return obj
@@ -463,6 +465,10 @@ class Stereotype:
             f"Stereotype({self.method}, {len(self)} points, {self.duration:.3f} s, "
             f"delta {self.delta:.3f}, {len(self.member_ids)} members)"
         )
+
+
+_STEREOTYPE_FIELDS = frozenset(f.name for f in fields(Stereotype))
+"""The fields :meth:`Stereotype._replaced` copies (no cached attribute besides them)."""
 
 
 # --- members ---------------------------------------------------------------------------
