@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import os
 import signal
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -98,9 +99,16 @@ def test_a_worker_killed_in_the_middle(client: Any) -> None:
 
     there = dtw_neighbors(series, 3.0, client=client, blocks=16, on_block=kill_once)
     assert killed and killed[0] < 16  # killed with blocks still to come
-    with pytest.raises(ProcessLookupError):
-        os.kill(victim, 0)
     assert_same_graph(here, there)
+    deadline = time.monotonic() + 60  # gone (once its nanny has reaped it)
+    while time.monotonic() < deadline:
+        try:
+            os.kill(victim, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError(f"worker {victim} was not killed")
     client.wait_for_workers(2, timeout=60)  # the nanny started another
 
 
