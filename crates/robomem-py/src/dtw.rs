@@ -1,6 +1,6 @@
 //! Bindings of the DTW kernels: distances, paths, the full matrix, lower bounds and the
-//! pruned ε-graph. Series arrive as C-contiguous float64 arrays of shape (len, dim)
-//! (robomem.metrics validates and converts them); the GIL is released while kernels run.
+//! pruned ε-graph. Series arrive as C-contiguous, aligned float64 arrays of shape (len,
+//! dim) (robomem.metrics validates and converts them); the GIL is released while kernels run.
 
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
@@ -39,7 +39,9 @@ pub(crate) fn series<'a>(arrays: &'a [Array<'_>], what: &str) -> PyResult<Vec<Se
             .ok()
             .filter(|_| a.is_c_contiguous())
             .ok_or_else(|| {
-                Error::InvalidArgument(format!("{what}[{i}]: the array must be C-contiguous"))
+                Error::InvalidArgument(format!(
+                    "{what}[{i}]: the array must be C-contiguous and aligned"
+                ))
             });
         let data = data.py()?;
         if len == 0 || dim == 0 {

@@ -16,7 +16,11 @@ fn contiguous<'a, T: numpy::Element>(
     a.as_slice()
         .ok()
         .filter(|_| a.is_c_contiguous())
-        .ok_or_else(|| Error::InvalidArgument(format!("{what}: the array must be C-contiguous")))
+        .ok_or_else(|| {
+            Error::InvalidArgument(format!(
+                "{what}: the array must be C-contiguous and aligned"
+            ))
+        })
         .py()
 }
 
