@@ -41,9 +41,7 @@ from robomem.metrics import (
     PruningStats,
     _dataset,
     _eps,
-    _radius,
-    _threads,
-    _weights,
+    _graph_options,
 )
 
 if TYPE_CHECKING:
@@ -165,13 +163,9 @@ def dtw_neighbors(
     xs = _dataset(X, "X")
     radius_eps = _eps(eps)
     cluster: Any = client  # distributed's API is untyped
-    options = {
-        "band": _radius(sakoe_chiba_radius),
-        "weights": _weights(weights, xs[0].shape[1]),
-        "squared": bool(squared),
-        "threads": _threads(threads_per_task),
-        "symmetric": bool(symmetric_bound),
-    }
+    options = _graph_options(
+        xs, sakoe_chiba_radius, weights, squared, threads_per_task, symmetric_bound
+    )
     n = len(xs)
     if blocks is None:
         threads = sum(cluster.nthreads().values()) or 1

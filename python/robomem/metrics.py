@@ -37,7 +37,7 @@ from __future__ import annotations
 import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, TypeAlias, overload
+from typing import Any, Literal, TypeAlias, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -173,6 +173,24 @@ def _eps(eps: float) -> float:
     if not value >= 0:
         raise UsageError(f"eps must be a number >= 0, not {eps!r}")
     return value
+
+
+def _graph_options(
+    xs: list[FloatArray],
+    sakoe_chiba_radius: int | None,
+    weights: npt.ArrayLike | None,
+    squared: bool,
+    n_jobs: int | None,
+    symmetric_bound: bool,
+) -> dict[str, Any]:
+    """The core's keywords of the ε-graph kernels, checked (:func:`dtw_neighbors`)."""
+    return {
+        "band": _radius(sakoe_chiba_radius),
+        "weights": _weights(weights, xs[0].shape[1]),
+        "squared": bool(squared),
+        "threads": _threads(n_jobs),
+        "symmetric": bool(symmetric_bound),
+    }
 
 
 def _threads(n_jobs: int | None) -> int:
@@ -440,11 +458,7 @@ def dtw_neighbors(
     indptr, indices, data, counts = _core.dtw_neighbors(
         xs,
         radius_eps,
-        band=_radius(sakoe_chiba_radius),
-        weights=_weights(weights, xs[0].shape[1]),
-        squared=squared,
-        threads=_threads(n_jobs),
-        symmetric=symmetric_bound,
+        **_graph_options(xs, sakoe_chiba_radius, weights, squared, n_jobs, symmetric_bound),
     )
     n = len(xs)
     graph = csr_matrix((data, indices, indptr), shape=(n, n))
