@@ -524,6 +524,21 @@ struct RowScratch {
     lanes: LaneScratch,
     candidates: Vec<Candidate>,
     tails: Vec<f64>,
+    // The buffers of the lane pass, kept from row to row: a row's are as long as its
+    // candidates (10,000 series: half a MB), and an allocation that size a row costs a
+    // third more time where glibc maps and unmaps it each time (Dask's nannies set
+    // `MALLOC_TRIM_THRESHOLD_`, which fixes the mmap threshold at 128 KiB).
+    pairs: Vec<dtw_lanes::Pair<'static>>,
+    out: Vec<f64>,
+}
+
+/// An emptied buffer of pairs, its allocation kept, for pairs of any lifetime.
+fn recycled<'t>(pairs: Vec<dtw_lanes::Pair<'_>>) -> Vec<dtw_lanes::Pair<'t>> {
+    // Empty, so the closure never runs; collecting a `Vec`'s own `into_iter` into
+    // items of the same layout reuses its allocation.
+    let mut pairs = pairs;
+    pairs.clear();
+    pairs.into_iter().map(|_| unreachable!()).collect()
 }
 
 /// The remaining-rows bounds of `terms` (see [`range_test`]) appended to `out`, each
@@ -587,6 +602,8 @@ fn row_neighbors(
         lanes,
         candidates,
         tails,
+        pairs: kept_pairs,
+        out,
     } = s;
     candidates.clear();
     tails.clear();
@@ -755,26 +772,26 @@ fn row_neighbors(
     if cfg.band.is_none() {
         // Without a band, all of them through the streaming lanes: a lane freed by an
         // abandoned pair takes the next at once.
-        let pairs: Vec<dtw_lanes::Pair<'_>> = candidates
-            .iter()
-            .map(|c| {
-                let (x, y) = if c.swapped {
-                    (series[c.j], a)
-                } else {
-                    (a, series[c.j])
-                };
-                dtw_lanes::Pair {
-                    a: x,
-                    b: y,
-                    tail: &tails[c.tail..c.tail + x.len + 1],
-                    reversed: c.reversed,
-                }
-            })
-            .collect();
-        let mut out = vec![0.0; pairs.len()];
+        let mut pairs = recycled(std::mem::take(kept_pairs));
+        pairs.extend(candidates.iter().map(|c| {
+            let (x, y) = if c.swapped {
+                (series[c.j], a)
+            } else {
+                (a, series[c.j])
+            };
+            dtw_lanes::Pair {
+                a: x,
+                b: y,
+                tail: &tails[c.tail..c.tail + x.len + 1],
+                reversed: c.reversed,
+            }
+        }));
+        out.clear();
+        out.resize(pairs.len(), 0.0);
         let w = cfg.weights.as_deref();
-        dtw_lanes::run_stream(isa, &pairs, w, ends.high, lanes, &mut out);
-        for (c, &cost) in candidates.iter().zip(&out) {
+        dtw_lanes::run_stream(isa, &pairs, w, ends.high, lanes, out);
+        *kept_pairs = recycled(pairs);
+        for (c, &cost) in candidates.iter().zip(out.iter()) {
             settle(c, cost, &mut st);
         }
         found.sort_unstable_by_key(|&(j, _)| j);
@@ -783,7 +800,8 @@ fn row_neighbors(
     // Every group goes to the lane kernel, the last one partial: a group of even one
     // pair costs less than the scalar kernel (about 10× slower per cell).
     let width = isa.lanes();
-    let mut out = vec![0.0; width];
+    out.clear();
+    out.resize(width, 0.0);
     let mut xs = Vec::with_capacity(width);
     let mut ys = Vec::with_capacity(width);
     let mut ts: Vec<&[f64]> = Vec::with_capacity(width);
