@@ -1,5 +1,6 @@
-"""The ε-graph on a Dask cluster of 2 worker processes (loopback): the same graph as the
-local run, bit for bit, also when a worker is killed in the middle."""
+"""robomem on a Dask cluster of 2 worker processes (loopback): the ε-graph and the DTW
+matrix bit for bit those of the local run, ingest the same episodes and learn the same
+knowledge base, also when a worker is killed in the middle."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import os
 import signal
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,7 +20,11 @@ from robomem.metrics import dtw_neighbors as local_neighbors
 
 distributed = pytest.importorskip("distributed", reason="the dask extra is not installed")
 
-from robomem.distributed import dtw_neighbors, row_blocks  # noqa: E402
+from robomem.distributed import cdist_dtw, connect, dtw_neighbors, row_blocks  # noqa: E402
+
+SIM = Path(__file__).resolve().parents[1] / "examples" / "data" / "sim"
+EXPERIMENTS = sorted(p for p in SIM.iterdir() if p.is_dir())
+GRASPS = {"task": "GRASP", "frame": "panda_hand", "reference": "panda_link0"}
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +34,7 @@ def client() -> Iterator[Any]:
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",  # its HTTP server: loopback, any free port
         silence_logs=40,
     )
     with cluster, distributed.Client(cluster) as c:
@@ -85,21 +91,36 @@ def test_one_series_and_two(client: Any) -> None:
         assert_same_graph(local_neighbors(series, 1.0), dtw_neighbors(series, 1.0, client=client))
 
 
+class Killer:
+    """Kills one worker (SIGKILL) at the first progress call; then waits until it is gone
+    and the nanny has started another."""
+
+    def __init__(self, client: Any) -> None:
+        self.client = client
+        self.victim = sorted(client.run(os.getpid).values())[0]
+        self.killed: list[int] = []
+
+    def __call__(self, *args: Any) -> None:
+        done = next(a for a in args if isinstance(a, int))
+        if not self.killed:
+            os.kill(self.victim, signal.SIGKILL)
+            self.killed.append(done)
+
+    def wait(self) -> None:
+        wait_for_replacement(self.client, self.victim)
+
+
 def test_a_worker_killed_in_the_middle(client: Any) -> None:
     series = walks(1, 1000, (40, 100))
     here = local_neighbors(series, 3.0)
-    pids = client.run(os.getpid)
-    victim = sorted(pids.values())[0]
-    killed: list[int] = []
-
-    def kill_once(done: int, total: int) -> None:
-        if not killed:
-            os.kill(victim, signal.SIGKILL)
-            killed.append(done)
-
-    there = dtw_neighbors(series, 3.0, client=client, blocks=16, on_block=kill_once)
-    assert killed and killed[0] < 16  # killed with blocks still to come
+    kill = Killer(client)
+    there = dtw_neighbors(series, 3.0, client=client, blocks=16, on_block=kill)
+    assert kill.killed and kill.killed[0] < 16  # killed with blocks still to come
     assert_same_graph(here, there)
+    kill.wait()
+
+
+def wait_for_replacement(client: Any, victim: int) -> None:
     deadline = time.monotonic() + 60  # gone (once its nanny has reaped it)
     while time.monotonic() < deadline:
         try:
@@ -110,6 +131,33 @@ def test_a_worker_killed_in_the_middle(client: Any) -> None:
     else:
         raise AssertionError(f"worker {victim} was not killed")
     client.wait_for_workers(2, timeout=60)  # the nanny started another
+
+
+@pytest.mark.parametrize("options", [{}, {"sakoe_chiba_radius": 4, "squared": True}])
+def test_the_dtw_matrix_of_the_local_run_bit_for_bit(client: Any, options: dict[str, Any]) -> None:
+    from robomem.metrics import cdist_dtw as local_cdist
+
+    series = walks(3, 150, (10, 60))
+    here = local_cdist(series, **options)
+    seen: list[int] = []
+    there = cdist_dtw(
+        series, client=client, blocks=5, on_block=lambda d, t: seen.append(t), **options
+    )
+    assert there.tobytes() == here.tobytes()
+    assert seen == [5] * 5
+    if not options:  # and against a naive DTW of a few pairs (independent of the core)
+        for i, j in ((0, 1), (7, 140), (149, 3)):
+            assert there[i, j] == pytest.approx(naive_dtw(series[i], series[j]), rel=1e-12)
+
+
+def naive_dtw(a: np.ndarray, b: np.ndarray) -> float:
+    acc = np.full((len(a) + 1, len(b) + 1), np.inf)
+    acc[0, 0] = 0.0
+    for i in range(1, len(a) + 1):
+        for j in range(1, len(b) + 1):
+            cost = float(np.sum((a[i - 1] - b[j - 1]) ** 2))
+            acc[i, j] = cost + min(acc[i - 1, j], acc[i, j - 1], acc[i - 1, j - 1])
+    return float(np.sqrt(acc[-1, -1]))
 
 
 def test_row_blocks_cover_the_rows_in_even_shares() -> None:
@@ -129,3 +177,239 @@ def test_row_blocks_cover_the_rows_in_even_shares() -> None:
         row_blocks(5, 0)
     with pytest.raises(UsageError):
         dtw_neighbors([np.zeros((3, 2))], 1.0, client=None, blocks=0)  # type: ignore[arg-type]
+
+
+# --- ingest and learn ----------------------------------------------------------------------
+
+
+def same_episodes(a: Path, b: Path) -> int:
+    from robomem.io.store import read_episodes
+
+    here, there = read_episodes(a), read_episodes(b)
+    assert len(here) == len(there)
+    for x, y in zip(here, there, strict=True):
+        assert x.meta == y.meta
+        assert (x.frame, x.reference) == (y.frame, y.reference)
+        for name in ("times", "positions", "orientations"):
+            assert getattr(x, name).tobytes() == getattr(y, name).tobytes()
+    return len(here)
+
+
+def test_ingest_on_workers_writes_the_episodes_of_the_local_run(
+    client: Any, tmp_path: Path
+) -> None:
+    from robomem.ingest import ingest
+
+    here = ingest(EXPERIMENTS, **GRASPS, output=tmp_path / "here")
+    seen: list[tuple[str, int, int]] = []
+    there = ingest(
+        EXPERIMENTS,
+        **GRASPS,
+        output=tmp_path / "there",
+        client=client,
+        on_experiment=lambda exp, done, total: seen.append((exp.name, done, total)),
+    )
+    assert same_episodes(tmp_path / "here", tmp_path / "there") == here.written.stored > 20
+    assert there.experiments == here.experiments
+    assert (there.skipped, there.unplaced, there.context) == (
+        here.skipped,
+        here.unplaced,
+        here.context,
+    )
+    assert (there.written.stored, there.written.points) == (
+        here.written.stored,
+        here.written.points,
+    )
+    # one part a experiment with episodes, in the experiments' order; progress for each
+    with_episodes = [e for e in here.experiments if e.extracted]
+    assert len(there.written) == len(with_episodes) == len(EXPERIMENTS)
+    assert [d for _, d, _ in seen] == list(range(1, len(EXPERIMENTS) + 1))
+    assert sorted(n for n, _, _ in seen) == sorted(str(p) for p in EXPERIMENTS)
+
+    # again: append skips what is stored, replace replaces it, as locally
+    for mode in ("append", "replace"):
+        again_here = ingest(EXPERIMENTS, **GRASPS, output=tmp_path / "here", mode=mode)
+        again = ingest(EXPERIMENTS, **GRASPS, output=tmp_path / "there", mode=mode, client=client)
+        for attr in ("stored", "points", "replaced"):
+            assert getattr(again.written, attr) == getattr(again_here.written, attr), (mode, attr)
+        assert {k: n for k, (n, _) in again.written.skipped.items()} == {
+            k: n for k, (n, _) in again_here.written.skipped.items()
+        }
+        assert same_episodes(tmp_path / "here", tmp_path / "there") == here.written.stored
+    assert again_here.written.replaced == here.written.stored  # replace did replace
+
+
+def test_ingest_errors_on_workers_are_the_local_ones(client: Any, tmp_path: Path) -> None:
+    from robomem.errors import FormatError
+    from robomem.ingest import ingest
+
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "task_log.owl").write_text("<rdf:RDF><unclosed>", encoding="utf-8")
+    (bad / "tf.json").symlink_to(EXPERIMENTS[0] / "tf.json.gz")
+    with pytest.raises(FormatError) as local:
+        ingest([EXPERIMENTS[0], bad], **GRASPS, output=tmp_path / "a")
+    with pytest.raises(FormatError) as remote:
+        ingest([EXPERIMENTS[0], bad], **GRASPS, output=tmp_path / "b", client=client)
+    assert str(remote.value) == str(local.value)
+    assert "task_log.owl" in str(remote.value)
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # nothing left
+
+
+def test_ingest_with_a_worker_killed_writes_each_part_once(client: Any, tmp_path: Path) -> None:
+    from robomem.ingest import ingest
+
+    folders = []  # 12 experiments: the bundled ones under other names
+    for k in range(12):
+        folder = tmp_path / "runs" / f"run-{k:02d}"
+        folder.mkdir(parents=True)
+        for child in EXPERIMENTS[k % len(EXPERIMENTS)].iterdir():
+            (folder / child.name).symlink_to(child)
+        folders.append(folder)
+    here = ingest(folders, **GRASPS, output=tmp_path / "here")
+    kill = Killer(client)
+    there = ingest(folders, **GRASPS, output=tmp_path / "there", client=client, on_experiment=kill)
+    assert kill.killed and kill.killed[0] < 12  # killed with experiments still to come
+    assert same_episodes(tmp_path / "here", tmp_path / "there") == here.written.stored
+    parts = sorted(p.name for p in (tmp_path / "there").iterdir() if p.suffix == ".parquet")
+    assert len(parts) == 12 and [p.name for p in there.written] == parts
+    assert not [p for p in (tmp_path / "there").iterdir() if p.name.endswith(".tmp")]
+    kill.wait()
+
+
+def test_learn_on_workers_stores_the_knowledge_base_of_the_local_run(
+    client: Any, tmp_path: Path
+) -> None:
+    from robomem.ingest import ingest
+
+    ingest(EXPERIMENTS, **GRASPS, output=tmp_path / "e")
+    for name, episodes in (("bundled", tmp_path / "e"), ("synthetic", synthetic_episodes())):
+        assert_learned_alike(client, tmp_path / name, episodes)
+
+
+def synthetic_episodes() -> list[Any]:
+    """3 task kinds, each 2 shapes of 6 noisy repeats of lengths 50–90 (with
+    orientations), and 2 episodes unlike any other."""
+    from robomem.model import Trajectory
+
+    rng = np.random.default_rng(4)
+    episodes = []
+    for g in range(3):
+        for shape in range(2):
+            for k in range(6):
+                n = int(rng.integers(50, 90))
+                u = np.linspace(0.0, 1.0, n)[:, None]
+                end = np.array([0.5, 0.3 if shape else -0.3, 0.2 + 0.05 * g])
+                path = u * end + np.sin(np.pi * u) * np.array([0.0, 0.0, 0.3 - 0.6 * shape])
+                yaw = 0.5 * u[:, 0] + rng.normal(scale=0.01, size=n)
+                quat = np.stack([0 * yaw, 0 * yaw, np.sin(yaw / 2), np.cos(yaw / 2)], axis=1)
+                episodes.append(
+                    Trajectory(
+                        np.arange(n) * 0.02,
+                        path + rng.normal(scale=0.003, size=path.shape),
+                        quat,
+                        frame="hand",
+                        reference="base",
+                        meta={"task_id": f"t{g}{shape}{k}", "context": f"TASK{g}"},
+                    )
+                )
+    for k in range(2):
+        path = rng.normal(size=(40, 3)).cumsum(axis=0) * 0.05
+        episodes.append(
+            Trajectory(
+                np.arange(40) * 0.02,
+                path,
+                frame="hand",
+                reference="base",
+                meta={"task_id": f"odd{k}", "context": "TASK0"},
+            )
+        )
+    return episodes
+
+
+def assert_learned_alike(client: Any, folder: Path, episodes: Any) -> None:
+    from robomem.kb import MotionKB, learn
+
+    folder.mkdir()
+    with MotionKB(folder / "here.sqlite") as a, MotionKB(folder / "there.sqlite") as b:
+        here = learn(episodes, a, outcome="any")
+        there = learn(episodes, b, outcome="any", client=client)
+        assert [(g.episodes, g.clusters, g.noise, g.stored) for g in there.groups] == [
+            (g.episodes, g.clusters, g.noise, g.stored) for g in here.groups
+        ]
+        assert sum(g.clusters for g in here.groups) >= 2
+        motions_a, motions_b = a.list(), b.list()
+        assert len(motions_a) == len(motions_b) == len(here.stored)
+        for x, y in zip(motions_a, motions_b, strict=True):
+            sx, sy = a.get(x.id), b.get(y.id)
+            assert (sx.task, sx.frame, sx.reference, sx.sources) == (
+                sy.task,
+                sy.frame,
+                sy.reference,
+                sy.sources,
+            )
+            u, v = sx.stereotype, sy.stereotype
+            for name in ("member_ids", "method", "params", "success_rate", "processing"):
+                assert getattr(u, name) == getattr(v, name), name
+            assert v.coverage == pytest.approx(u.coverage, abs=1e-12)
+            for name in ("times", "positions", "orientations", "std", "tube_radius"):
+                if getattr(u, name) is None:
+                    assert getattr(v, name) is None
+                else:
+                    np.testing.assert_allclose(getattr(v, name), getattr(u, name), atol=1e-12)
+
+
+def test_the_command_line_runs_on_a_local_cluster(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from robomem.cli import app
+
+    runner = CliRunner()
+    common = ["--task", "GRASP", "--frame", "panda_hand", "--reference", "panda_link0"]
+    local = runner.invoke(
+        app, ["ingest", *map(str, EXPERIMENTS[:2]), *common, "-o", str(tmp_path / "a")]
+    )
+    assert local.exit_code == 0, local.output
+    on_dask = runner.invoke(
+        app,
+        [
+            "ingest",
+            *map(str, EXPERIMENTS[:2]),
+            *common,
+            "-o",
+            str(tmp_path / "b"),
+            "--workers",
+            "1",
+        ],
+    )
+    assert on_dask.exit_code == 0, on_dask.output
+    assert "(2 parts)" in on_dask.stdout
+    assert same_episodes(tmp_path / "a", tmp_path / "b") > 10
+    learned = runner.invoke(
+        app, ["learn", str(tmp_path / "b"), "--kb", str(tmp_path / "kb.sqlite"), "--workers", "1"]
+    )
+    assert learned.exit_code == 0, learned.output
+    assert "stored motion 1:" in learned.stdout
+    both = runner.invoke(
+        app,
+        [
+            "learn",
+            str(tmp_path / "b"),
+            "--kb",
+            str(tmp_path / "k2.sqlite"),
+            "--workers",
+            "1",
+            "--scheduler",
+            "tcp://127.0.0.1:1",
+        ],
+    )
+    assert (
+        both.exit_code == 1 and "either a scheduler address or a number of workers" in both.output
+    )
+
+
+def test_connect_says_what_is_wrong() -> None:
+    with pytest.raises(UsageError, match="either a scheduler"), connect():
+        pass
+    with pytest.raises(UsageError, match="workers must be an integer"), connect(workers=0):
+        pass

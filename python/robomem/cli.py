@@ -7,7 +7,6 @@ never a traceback; progress bars go to stderr, results to stdout.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import shutil
@@ -15,7 +14,6 @@ import sys
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
@@ -26,14 +24,13 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from robomem._skips import SkipCounter, describe_skips
+from robomem._skips import describe_skips
 from robomem.errors import RobomemError, SourceNotFoundError, UsageError
 
 # A command imports what it needs in its body: numpy, scipy, pyarrow and the readers
 # take over a second to import, which --help and --version should not wait for.
 if TYPE_CHECKING:
     from robomem.model import Task
-    from robomem.timespan import TimeSpec
 
 __all__ = ["Experiment", "app", "find_experiments", "main"]
 
@@ -456,70 +453,8 @@ def info(
 
 # --- ingest ------------------------------------------------------------------------------
 
-_BAG_SUFFIXES = (".bag", ".mcap", ".db3")
-_TFJSON_SUFFIXES = (".json", ".json.gz", ".jsonl", ".jsonl.gz")
-
-
-def _is_motion_name(name: str) -> bool:
-    return name.endswith(_BAG_SUFFIXES) or (
-        name.startswith("tf") and name.endswith(_TFJSON_SUFFIXES)
-    )
-
-
-@dataclass
-class Experiment:
-    """One run: its task logs and its motion logs."""
-
-    name: str
-    task_logs: list[Path] = field(default_factory=list)
-    motion_logs: list[Path] = field(default_factory=list)
-
-
-def _is_xml(path: Path) -> bool:
-    with path.open("rb") as f:
-        return f.read(256).lstrip().startswith(b"<")
-
-
-def find_experiments(paths: Sequence[Path]) -> list[Experiment]:
-    """Group the paths a user named into experiments.
-
-    A folder is one experiment: its ``*.owl`` task logs, and its motion logs
-    (``tf*.json`` and ``tf*.json.gz`` as CRAM wrote them, ``*.bag``, ``*.mcap``,
-    ``*.db3``, and ROS 2 bag folders, i.e. those holding ``metadata.yaml``); other files
-    are not read. A folder that is itself a ROS 2 bag is a motion log.
-    Files named directly together form one more experiment, each told apart by its
-    content (XML is a task log, anything else must be a motion log).
-    """
-    experiments: list[Experiment] = []
-    loose = Experiment(name="(files)")
-    for path in paths:
-        if not path.exists():
-            raise SourceNotFoundError("no such file or folder", source=str(path))
-        if path.is_dir() and not (path / "metadata.yaml").exists():
-            exp = Experiment(name=str(path))
-            for child in sorted(path.iterdir()):
-                if child.is_dir():
-                    if (child / "metadata.yaml").exists():
-                        exp.motion_logs.append(child)
-                elif child.suffix == ".owl":
-                    exp.task_logs.append(child)
-                elif _is_motion_name(child.name) and not _inside_bag_folder(child):
-                    exp.motion_logs.append(child)
-            if not exp.motion_logs:
-                raise UsageError(f"{path}: no motion log (tf.json, .bag, .mcap, ROS 2 bag) in it")
-            experiments.append(exp)
-        elif path.is_file() and _is_xml(path):
-            loose.task_logs.append(path)
-        else:
-            from robomem.io.motion import detect_motion_kind
-
-            detect_motion_kind(path)
-            loose.motion_logs.append(path)
-    if loose.task_logs or loose.motion_logs:
-        if not loose.motion_logs:
-            raise UsageError("task logs were given without a motion log to go with them")
-        experiments.append(loose)
-    return experiments
+# Experiment discovery is the library's (robomem.io.experiments); kept importable here.
+from robomem.io.experiments import Experiment, find_experiments  # noqa: E402
 
 
 def _short_names(names: Sequence[str]) -> tuple[dict[str, str], str | None]:
@@ -543,36 +478,51 @@ def _short_names(names: Sequence[str]) -> tuple[dict[str, str], str | None]:
     return shown, os.path.relpath(base)
 
 
-def _inside_bag_folder(path: Path) -> bool:
-    return (path.parent / "metadata.yaml").exists()
+def _ingest_table(experiments: Sequence[Any]) -> Table:
+    names, base = _short_names([exp.name for exp in experiments])
+    title = f"ingested (experiments in {base})" if base else "ingested"
+    table = Table("experiment", "tasks", "extracted", "skipped", title=title)
+    table.columns[0].overflow = "fold"  # never cut: what tells experiments apart may be last
+    for exp in experiments:
+        table.add_row(names[exp.name], str(exp.tasks), str(exp.extracted), str(exp.skipped))
+    return table
 
 
-def _seconds_text(t: float) -> str:
-    return f"{t:.6f}".rstrip("0").rstrip(".")
+@contextmanager
+def _table_on(error: type[Exception]) -> Iterator[None]:
+    """Print the ingest table of an ingest that had nothing to write, then fail."""
+    try:
+        yield
+    except error as exc:
+        _out.print(_ingest_table(getattr(exc, "experiments", ())))
+        raise
 
 
-def _window_tasks(
-    windows: Sequence[tuple[float, float]], context: str | None, motion_logs: Sequence[Path]
-) -> list[Task]:
-    """Tasks for time windows of motion logs: of an unknown outcome (nothing says how they
-    ended), with ids unique per source and the same at every ingest:
-    ``<first log's stem>-<hash of the logs' resolved paths>@<start>-<end>``."""
-    stem = motion_logs[0].name.split(".")[0] or motion_logs[0].name
-    where = "\n".join(str(p.resolve()) for p in motion_logs)
-    digest = hashlib.sha256(where.encode("utf-8")).hexdigest()[:8]
-    from robomem.model import Outcome, Task
+_INGEST_OPTIONS = {
+    "task": "--task",
+    "type": "--type",
+    "outcome": "--outcome",
+    "window": "--window",
+}
+_SCHEDULER_HELP = (
+    "Run on the Dask cluster of this scheduler (tcp://host:8786); needs robomem[dask]."
+)
+_WORKERS_HELP = (
+    "Run on a local Dask cluster of this many worker processes (one thread each, on "
+    "loopback); needs robomem[dask]."
+)
 
-    return [
-        Task(
-            id=f"{stem}-{digest}@{_seconds_text(a)}-{_seconds_text(b)}",
-            type="TimeWindow",
-            context=context,
-            start=a,
-            end=b,
-            outcome=Outcome.unknown(),
-        )
-        for a, b in windows
-    ]
+
+@contextmanager
+def _dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
+    """The Dask client that --scheduler or --workers ask for, or None."""
+    if scheduler is None and workers is None:
+        yield None
+        return
+    from robomem.distributed import connect
+
+    with connect(scheduler=scheduler, workers=workers) as client:
+        yield client
 
 
 @app.command()
@@ -614,128 +564,52 @@ def ingest(
     on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad records.")] = (
         OnErrorChoice.raise_
     ),
+    scheduler: Annotated[str | None, typer.Option(help=_SCHEDULER_HELP)] = None,
+    workers: Annotated[int | None, typer.Option(help=_WORKERS_HELP, min=1)] = None,
 ) -> None:
     """Extract per-task trajectories of FRAME in REFERENCE into an episode store."""
 
     def body() -> None:
-        from robomem.extract import attach_objects, extract_trajectories
-        from robomem.io.knowrob import TaskLog, read_tasks
-        from robomem.io.motion import load_buffer
-        from robomem.io.sightings import SightingLog, read_sightings
-        from robomem.io.store import write_episodes
-        from robomem.timespan import parse_window, resolve_window
+        from robomem.ingest import NothingToWriteError
+        from robomem.ingest import ingest as run_ingest
 
-        windows: list[tuple[str, TimeSpec, TimeSpec]] = [
-            (text, *parse_window(text)) for text in window or []
-        ]
-        if windows and outcome is not None:
-            raise UsageError(
-                "--outcome selects tasks of a task log by outcome; episodes cut by --window "
-                "have an unknown outcome"
-            )
-        experiments = find_experiments(sources)
-        trajectories = []
-        skipped = SkipCounter()
-        unplaced = SkipCounter()  # objects seen whose pose the motion log cannot place
-        names, base = _short_names([exp.name for exp in experiments])
-        title = f"ingested (experiments in {base})" if base else "ingested"
-        table = Table("experiment", "tasks", "extracted", "skipped", title=title)
-        table.columns[0].overflow = "fold"  # never cut: what tells experiments apart may be last
-        logs: dict[str, list[tuple[Path, TaskLog]]] = {}
-        for exp in experiments:
-            if exp.task_logs and windows:
-                raise UsageError(
-                    f"{exp.name}: has a task log; --window is for motion logs without one"
-                )
-            if not exp.task_logs and not windows:
-                raise UsageError(
-                    f"{exp.name}: no task log (*.owl); give --window START:END to cut "
-                    "the motion log into episodes"
-                )
-            logs[exp.name] = [
-                (path, read_tasks(path, on_error=on_error.value)) for path in exp.task_logs
-            ]
-        every_task = [t for read in logs.values() for _, log in read for t in log.tasks]
-        context = task if windows else _resolve_context("--task", task, every_task)
-        n_chosen = 0
-        with _progress() as bar:
-            job = bar.add_task("ingesting", total=len(experiments))
-            for exp in experiments:
-                bar.update(job, description=f"reading {exp.name}")
-                chosen: list[Task] = []
-                seen: list[tuple[SightingLog, dict[str, Task]]] = []
-                for log_path, log in logs[exp.name]:
-                    skipped.merge(log.skipped)
-                    chosen += log.select(
-                        type=type_, context=context, outcome=outcome.value if outcome else None
-                    )
-                    sightings = read_sightings(log_path, on_error=on_error.value)
-                    skipped.merge(sightings.skipped)
-                    seen.append((sightings, log.by_id()))
-                if not windows:
-                    n_chosen += len(chosen)
-                    if not chosen:  # nothing to cut: the motion logs need not be read
-                        table.add_row(names[exp.name], "0", "0", "0")
-                        bar.advance(job)
-                        continue
-                buffer, motion_skips = load_buffer(exp.motion_logs, on_error=on_error.value)
-                skipped.merge(motion_skips.as_dict())
-                if windows:
-                    cut = []
-                    files = ", ".join(str(path) for path in exp.motion_logs)
-                    named = files if exp.name == "(files)" else exp.name
-                    for text, a, b in windows:
-                        win = resolve_window(
-                            buffer, frame, reference, a, b, label=f"{named}: --window {text}"
-                        )
-                        if win.clipped:
-                            _err.print(win.describe_clipping(), markup=False, highlight=False)
-                        cut.append((win.start, win.end))
-                    chosen = _window_tasks(cut, task, exp.motion_logs)
-                    n_chosen += len(chosen)
-                result = extract_trajectories(
-                    chosen,
-                    buffer,
+        def note(text: str) -> None:
+            _err.print(text, markup=False, highlight=False)
+
+        with _progress() as bar, _dask_client(scheduler, workers) as client:
+            job = bar.add_task("ingesting", total=None)
+
+            def advance(exp: Any, done: int, total: int) -> None:
+                for text in exp.notes:
+                    note(text)
+                bar.update(job, completed=done, total=total, description=f"read {exp.name}")
+
+            with _undo_on_failure(output), _table_on(NothingToWriteError):
+                report = run_ingest(
+                    sources,
                     frame=frame,
                     reference=reference,
+                    output=output,
+                    task=task,
+                    type=type_,
+                    outcome=outcome.value if outcome else None,
+                    windows=window or (),
                     lookback=lookback,
                     rate=rate,
-                    sources=[str(p) for p in exp.motion_logs],
+                    mode=mode.value,
                     on_error=on_error.value,
+                    client=client,
+                    on_experiment=advance,
+                    on_note=note,
+                    option_names=_INGEST_OPTIONS,
                 )
-                skipped.merge(result.skipped)
-                placed, missed = attach_objects(
-                    result.trajectories, seen, buffer, lookback=lookback
-                )
-                unplaced.merge(missed)
-                trajectories += placed
-                n_skip = len(chosen) - len(result.trajectories)
-                table.add_row(
-                    names[exp.name], str(len(chosen)), str(len(result.trajectories)), str(n_skip)
-                )
-                bar.advance(job)
-        if not trajectories:
-            _out.print(table)
-            if n_chosen == 0:
-                wanted = " ".join(
-                    f"{name} {value}"
-                    for name, value in (
-                        ("--task", context),
-                        ("--type", type_),
-                        ("--outcome", outcome),
-                    )
-                    if value is not None
-                )
-                why = f"none of the {len(every_task)} tasks of the task logs matches {wanted}"
-            else:
-                why = f"none of the {n_chosen} tasks chosen could be extracted"
-                if skipped:
-                    why += f" ({describe_skips(skipped.as_dict())})"
-            raise UsageError(f"nothing to write to {output}: {why}")
-        with _undo_on_failure(output):
-            written = write_episodes(output, trajectories, mode=mode.value)
-        _out.print(table)
-        where = written[0] if written else output
+        _out.print(_ingest_table(report.experiments))
+        written = report.written
+        where = (
+            f"{output} ({len(written)} parts)"
+            if len(written) > 1
+            else str(written[0] if written else output)
+        )
         line = f"wrote {written.stored} trajectories ({written.points} points) to {where}"
         repeated = written.skipped.get("given more than once")
         if repeated:
@@ -748,12 +622,13 @@ def ingest(
         if written.replaced:
             line += f"; replaced {written.replaced} stored before"
         _out.print(line, markup=False)
-        if skipped:
-            _err.print(describe_skips(skipped.as_dict()), highlight=False)
-        if unplaced:
-            parts = [f"{n} {why} (first at {at})" for why, (n, at) in unplaced.as_dict().items()]
+        if report.skipped:
+            _err.print(describe_skips(report.skipped), highlight=False)
+        if report.unplaced:
+            parts = [f"{n} {why} (first at {at})" for why, (n, at) in report.unplaced.items()]
+            total = sum(n for n, _ in report.unplaced.values())
             _err.print(
-                f"{unplaced.total} trajectories without their object's pose: " + "; ".join(parts),
+                f"{total} trajectories without their object's pose: " + "; ".join(parts),
                 highlight=False,
             )
 
@@ -929,6 +804,8 @@ def learn_command(
             "whose log does not say)."
         ),
     ] = LearnOutcomeChoice.succeeded,
+    scheduler: Annotated[str | None, typer.Option(help=_SCHEDULER_HELP)] = None,
+    workers: Annotated[int | None, typer.Option(help=_WORKERS_HELP, min=1)] = None,
 ) -> None:
     """Learn stereotypical motions from an episode store into a motion KB.
 
@@ -948,7 +825,11 @@ def learn_command(
             _learn()
 
     def _learn() -> None:
-        with MotionKB(kb) as motions, _progress() as bar:
+        with (
+            MotionKB(kb) as motions,
+            _progress() as bar,
+            _dask_client(scheduler, workers) as client,
+        ):
             job = bar.add_task("learning", total=None)
 
             def stored(motion: StoredMotion, label: int, members: int) -> None:
@@ -980,6 +861,7 @@ def learn_command(
                 on_stored=stored,
                 on_group=lambda _: bar.advance(job),
                 on_groups=lambda n: bar.update(job, total=n),
+                client=client,
             )
             total = len(motions)
         ignored = ", ".join(

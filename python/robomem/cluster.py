@@ -64,6 +64,7 @@ from robomem.metrics import cdist_dtw, dtw_neighbors
 from robomem.preprocess import SeriesInput, as_series, inverse_variance_weights
 
 if TYPE_CHECKING:
+    from distributed import Client
     from matplotlib.axes import Axes
 
 __all__ = [
@@ -464,6 +465,7 @@ def cluster_motions(
     min_cluster_size: int | None = None,
     tolerance: float = 0.01,
     n_jobs: int | None = None,
+    client: Client | None = None,
 ) -> MotionClusters:
     """Cluster motions by shape the way :func:`robomem.kb.learn` does: a density-based
     clusterer on the DTW matrix, then series that are the same motion joined.
@@ -488,6 +490,12 @@ def cluster_motions(
         At least 2; by default :func:`auto_min_cluster_size` of the number of series.
     tolerance : float
         In the series' units (metres for positions); 0 joins only exact repeats.
+    n_jobs : int, optional
+        Threads of the DTW matrix; None or -1 for one per core.
+    client : distributed.Client, optional
+        Compute the DTW matrix on this Dask cluster
+        (:func:`robomem.distributed.cdist_dtw`, the same matrix); the clustering runs
+        here.
 
     Returns
     -------
@@ -522,7 +530,12 @@ def cluster_motions(
     if n < 2:
         none = np.full(n, -1, dtype=np.int64)
         return MotionClusters(none, mcs, none.copy(), 0)
-    D = np.asarray(cdist_dtw(series, n_jobs=n_jobs), dtype=np.float64)
+    if client is not None:
+        from robomem import distributed
+
+        D = distributed.cdist_dtw(series, client=client)
+    else:
+        D = np.asarray(cdist_dtw(series, n_jobs=n_jobs), dtype=np.float64)
     if clusterer == "hdbscan":
         found = HDBSCAN(min_cluster_size=min(mcs, n), metric="precomputed", copy=True).fit(D)
         first = np.asarray(found.labels_, dtype=np.int64)

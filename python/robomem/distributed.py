@@ -26,32 +26,99 @@ robomem imports this module.
 
 from __future__ import annotations
 
+import copy
 import itertools
-from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, Literal, overload
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any, Literal, TypeVar, overload
 
 import numpy as np
 import numpy.typing as npt
 from scipy.sparse import coo_matrix, csr_matrix
 
 from robomem import _core
-from robomem.errors import UsageError
+from robomem.errors import RobomemError, UsageError
 from robomem.metrics import (
     DatasetLike,
     PruningStats,
     _dataset,
     _eps,
     _graph_options,
+    _radius,
+    _threads,
+    _weights,
 )
 
 if TYPE_CHECKING:
     from distributed import Client
 
-__all__ = ["dtw_neighbors", "row_blocks"]
+T = TypeVar("T")
+
+__all__ = ["cdist_dtw", "connect", "dtw_neighbors", "on_worker", "row_blocks"]
 
 BLOCKS_PER_THREAD = 4
 """Blocks a worker thread gets by default: enough that a slow or lost worker's share
 is spread over the others, few enough that scheduling stays a small part of the run."""
+
+
+def on_worker(task: Callable[..., T], *args: Any) -> T:
+    """``task(*args)``, as a Dask task: a robomem error it raises reaches the client as
+    itself (the same class and message) without the exceptions it was raised from,
+    which Dask may not be able to send (an lxml parser's error log cannot be pickled,
+    and Dask would then send a bare ``Exception``)."""
+    try:
+        return task(*args)
+    except RobomemError as exc:
+        caught = exc
+    detached = copy.copy(caught)  # made outside the handler: no __context__ either
+    detached.__cause__ = None
+    detached.__traceback__ = None
+    raise detached
+
+
+@contextmanager
+def connect(*, scheduler: str | None = None, workers: int | None = None) -> Iterator[Client]:
+    """A Dask client: of the cluster whose scheduler is at ``scheduler``
+    (``"tcp://host:8786"``), or of a local cluster of ``workers`` processes (one thread
+    each, on loopback, its HTTP server on a free port), closed (with the local cluster) on leaving.
+
+    Raises
+    ------
+    UsageError
+        Neither or both given, ``workers`` not a positive integer, or Dask not installed
+        (the ``dask`` extra).
+    """
+    if (scheduler is None) == (workers is None):
+        raise UsageError("give either a scheduler address or a number of workers")
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise UsageError(f"workers must be an integer >= 1, not {workers!r}")
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:
+        raise UsageError(
+            f"running on Dask needs the dask extra: pip install 'robomem[dask]' ({exc})"
+        ) from exc
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="10s")  # type: ignore[no-untyped-call]
+        except (OSError, TimeoutError) as exc:
+            raise UsageError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
+        with client:
+            yield client
+        return
+    with (
+        LocalCluster(  # type: ignore[no-untyped-call]
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",  # its HTTP server: loopback, any free port
+        ) as cluster,
+        Client(cluster) as client,  # type: ignore[no-untyped-call]
+    ):
+        yield client
 
 
 def row_blocks(n: int, blocks: int) -> list[tuple[int, int]]:
@@ -79,10 +146,8 @@ def row_blocks(n: int, blocks: int) -> list[tuple[int, int]]:
 _aligned: tuple[Any, Any] = (None, None)  # on a worker: the series last given, aligned
 
 
-def _rows(
-    xs: list[npt.NDArray[np.float64]], eps: float, lo: int, hi: int, options: dict[str, Any]
-) -> tuple[Any, Any, Any, dict[str, int]]:
-    """One block: rows ``lo … hi − 1`` (run on a worker)."""
+def _aligned_series(xs: list[npt.NDArray[np.float64]]) -> list[npt.NDArray[np.float64]]:
+    """The series as the core reads them (run on a worker)."""
     # Dask's deserialiser may place small arrays at unaligned offsets of one frame; the
     # core reads aligned float64. Aligned once a worker (its tasks get the same list);
     # the pair is read and replaced whole, so tasks of other graphs on other threads
@@ -92,7 +157,112 @@ def _rows(
     if given is not xs:
         aligned = [np.require(x, np.float64, ["C", "A"]) for x in xs]
         _aligned = (xs, aligned)
-    return _core.dtw_neighbor_rows(aligned, eps, lo, hi, **options)
+    return list(aligned)
+
+
+def _neighbor_rows(
+    xs: list[npt.NDArray[np.float64]], lo: int, hi: int, eps: float, options: dict[str, Any]
+) -> tuple[Any, Any, Any, dict[str, int]]:
+    """One block of the ε-graph: rows ``lo … hi − 1`` (run on a worker)."""
+    return _core.dtw_neighbor_rows(_aligned_series(xs), eps, lo, hi, **options)
+
+
+def _matrix_rows(
+    xs: list[npt.NDArray[np.float64]], lo: int, hi: int, options: dict[str, Any]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]:
+    """One block of the DTW matrix (run on a worker): its rows ``lo … hi − 1`` against
+    themselves (symmetric, as the local run computes them) and against the rows after."""
+    series = _aligned_series(xs)
+    block = series[lo:hi]
+    square = np.asarray(_core.cdist_dtw(block, None, **options))
+    rest = series[hi:]
+    after = np.asarray(_core.cdist_dtw(block, rest, **options)) if rest else None
+    return square, after
+
+
+def cdist_dtw(
+    X: DatasetLike,  # noqa: N803
+    *,
+    client: Client,
+    sakoe_chiba_radius: int | None = None,
+    weights: npt.ArrayLike | None = None,
+    squared: bool = False,
+    blocks: int | None = None,
+    threads_per_task: int = 1,
+    on_block: Callable[[int, int], None] | None = None,
+) -> npt.NDArray[np.float64]:
+    """:func:`robomem.metrics.cdist_dtw` of ``X`` against itself on the workers of
+    ``client``, in blocks of rows of about equal pair counts (:func:`row_blocks`).
+
+    Each task computes its rows against themselves and against every later row, with
+    the core's lane kernels as the local run does; each distance is the scalar kernel's
+    bit for bit whatever pairs share its lanes, so the matrix is the local one exactly.
+
+    Parameters
+    ----------
+    X, sakoe_chiba_radius, weights, squared
+        As in :func:`robomem.metrics.cdist_dtw`.
+    client, blocks, threads_per_task, on_block
+        As in :func:`dtw_neighbors`.
+
+    Returns
+    -------
+    ndarray of shape (n, n)
+        Symmetric, with a zero diagonal.
+    """
+    xs = _dataset(X, "X")
+    cluster: Any = client  # distributed's API is untyped
+    options = {
+        "band": _radius(sakoe_chiba_radius),
+        "weights": _weights(weights, xs[0].shape[1]),
+        "squared": bool(squared),
+        "threads": _threads(threads_per_task),
+    }
+    n = len(xs)
+    ranges = row_blocks(n, min(_blocks(cluster, blocks), n))
+    out = np.zeros((n, n))
+    for (lo, hi), (square, after) in zip(
+        ranges, _run_blocks(cluster, xs, _matrix_rows, ranges, (options,), on_block), strict=True
+    ):
+        out[lo:hi, lo:hi] = square
+        if after is not None:
+            out[lo:hi, hi:] = after
+            out[hi:, lo:hi] = after.T
+    return out
+
+
+def _blocks(cluster: Any, blocks: int | None) -> int:
+    if blocks is None:
+        threads = sum(cluster.nthreads().values()) or 1
+        blocks = BLOCKS_PER_THREAD * threads
+    if isinstance(blocks, bool) or not isinstance(blocks, int) or blocks < 1:
+        raise UsageError(f"blocks must be an integer >= 1, not {blocks!r}")
+    return blocks
+
+
+def _run_blocks(
+    cluster: Any,
+    xs: list[npt.NDArray[np.float64]],
+    task: Callable[..., Any],
+    ranges: list[tuple[int, int]],
+    args: tuple[Any, ...],
+    on_block: Callable[[int, int], None] | None,
+) -> list[Any]:
+    """``task(series, lo, hi, *args)`` for each range, on the workers (the series
+    scattered to each once); the results in the order of ``ranges``."""
+    from distributed import as_completed
+
+    [shared] = cluster.scatter([xs], broadcast=True, hash=False)
+    futures = [cluster.submit(task, shared, lo, hi, *args, pure=False) for lo, hi in ranges]
+    parts: dict[Any, Any] = {}
+    try:
+        for done, future in enumerate(as_completed(futures), 1):  # type: ignore[no-untyped-call]
+            parts[future.key] = future.result()
+            if on_block is not None:
+                on_block(done, len(futures))
+    finally:  # the series and any block still running released, also on an error
+        cluster.cancel([*futures, shared])
+    return [parts[f.key] for f in futures]
 
 
 @overload
@@ -167,30 +337,11 @@ def dtw_neighbors(
         xs, sakoe_chiba_radius, weights, squared, threads_per_task, symmetric_bound
     )
     n = len(xs)
-    if blocks is None:
-        threads = sum(cluster.nthreads().values()) or 1
-        blocks = BLOCKS_PER_THREAD * threads
-    if isinstance(blocks, bool) or not isinstance(blocks, int) or blocks < 1:
-        raise UsageError(f"blocks must be an integer >= 1, not {blocks!r}")
-    ranges = row_blocks(n, min(blocks, n))
-    from distributed import as_completed
-
-    [shared] = cluster.scatter([xs], broadcast=True, hash=False)
-    futures = [
-        cluster.submit(_rows, shared, radius_eps, lo, hi, options, pure=False) for lo, hi in ranges
-    ]
-    parts: dict[Any, Any] = {}
-    try:
-        for done, future in enumerate(as_completed(futures), 1):  # type: ignore[no-untyped-call]
-            parts[future.key] = future.result()
-            if on_block is not None:
-                on_block(done, len(futures))
-    finally:  # the series and any block still running released, also on an error
-        cluster.cancel([*futures, shared])
+    ranges = row_blocks(n, min(_blocks(cluster, blocks), n))
+    results = _run_blocks(cluster, xs, _neighbor_rows, ranges, (radius_eps, options), on_block)
     rows_i, cols, dists = [], [], []
     counts: dict[str, int] = {}
-    for (lo, hi), future in zip(ranges, futures, strict=True):
-        indptr, indices, distances, block_counts = parts[future.key]
+    for (lo, hi), (indptr, indices, distances, block_counts) in zip(ranges, results, strict=True):
         rows_i.append(np.repeat(np.arange(lo, hi, dtype=np.int64), np.diff(indptr)))
         cols.append(indices)
         dists.append(distances)

@@ -105,7 +105,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Literal, NotRequired, Required, TypedDict
+from typing import TYPE_CHECKING, Any, Literal, NotRequired, Required, TypedDict
 
 import numpy as np
 import numpy.typing as npt
@@ -121,6 +121,9 @@ from robomem.errors import (
     UsageError,
 )
 from robomem.model import Trajectory
+
+if TYPE_CHECKING:
+    from distributed import Client
 
 __all__ = [
     "EXPORT_VERSION",
@@ -1794,6 +1797,7 @@ def learn(
     on_stored: Callable[[StoredMotion, int, int], None] | None = None,
     on_group: Callable[[LearnedGroup], None] | None = None,
     on_groups: Callable[[int], None] | None = None,
+    client: Client | None = None,
 ) -> LearnReport:
     """Learn stereotypes from episodes into ``kb``.
 
@@ -1831,6 +1835,11 @@ def learn(
         Which episodes to learn from, by outcome (:func:`group_episodes`; ``"any"``:
         all). Episodes of an unknown outcome left out are counted as ``"outcome
         unknown"``.
+    client : distributed.Client, optional
+        Run on this Dask cluster (the ``dask`` extra): each group's DTW matrix in blocks
+        on the workers (:func:`robomem.distributed.cdist_dtw`, the same matrix), and the
+        averaging of each of its clusters as a task; the clustering and every write to
+        ``kb`` stay in this process. The same motions are stored, in the same order.
 
     Returns
     -------
@@ -1853,9 +1862,26 @@ def learn(
     if on_groups is not None:
         on_groups(len(groups))
 
-    def store(chosen: Sequence[Trajectory], key: tuple[str, str, str], label: int) -> int:
+    chosen_method = DEFAULT_METHOD if method is None else method
+
+    def averaged(sets: Sequence[Sequence[Trajectory]]) -> builtins.list[Stereotype]:
+        if client is None:
+            return [stereotype(chosen, chosen_method) for chosen in sets]
+        from robomem.distributed import on_worker
+
+        cluster: Any = client  # distributed's API is untyped
+        futures = [
+            cluster.submit(on_worker, stereotype, c, chosen_method, pure=False) for c in sets
+        ]
+        try:
+            return builtins.list(cluster.gather(futures))
+        finally:
+            cluster.cancel(futures)
+
+    def store(
+        st: Stereotype, chosen: Sequence[Trajectory], key: tuple[str, str, str], label: int
+    ) -> int:
         kind, fr, ref = key
-        st = stereotype(chosen, DEFAULT_METHOD if method is None else method)
         sources: dict[str, None] = {}
         for m in chosen:
             for s in m.meta.get("sources", ()) or ():
@@ -1869,18 +1895,25 @@ def learn(
     report = []
     for key, members in sorted(groups.items()):
         found = cluster_motions(
-            members, clusterer=clusterer, min_cluster_size=min_cluster_size, tolerance=tolerance
+            members,
+            clusterer=clusterer,
+            min_cluster_size=min_cluster_size,
+            tolerance=tolerance,
+            client=client,
         )
-        labels = found.labels
-        stored = [
-            store(
-                [m for m, k in zip(members, labels.tolist(), strict=True) if k == label], key, label
-            )
+        labels = found.labels.tolist()
+        clusters = [
+            [m for m, k in zip(members, labels, strict=True) if k == label]
             for label in range(found.n_clusters)
         ]
-        alone = [m for m, k in zip(members, labels.tolist(), strict=True) if k < 0]
-        singles = [store([m], key, -1) for m in alone] if noise == "keep" else []
-        stored += singles
+        alone = [[m] for m, k in zip(members, labels, strict=True) if k < 0]
+        sets = clusters + (alone if noise == "keep" else [])
+        marks = [*range(found.n_clusters), *([-1] * (len(sets) - found.n_clusters))]
+        stored = [
+            store(st, chosen, key, label)
+            for st, chosen, label in zip(averaged(sets), sets, marks, strict=True)
+        ]
+        singles = stored[found.n_clusters :]
         why = None
         if not stored:
             why = (

@@ -713,3 +713,69 @@ def test_sources_are_compared_as_absolute_paths(
     write_episodes(folder, [traj(task_id="a", sources=["run/tf.json.gz"])])
     again = write_episodes(folder, [traj(task_id="a", sources=[str(tmp_path / "run/tf.json.gz")])])
     assert again.stored == 0 and again.skipped == {"already in the store": (1, "a")}
+
+
+# --- one write split over tasks (robomem.ingest on Dask) ----------------------------------
+
+
+def episode(task_id: str, source: str, n: int = 5) -> Trajectory:
+    return Trajectory(
+        np.arange(n, dtype=float),
+        np.full((n, 3), float(len(task_id))),
+        frame="hand",
+        reference="base",
+        meta={"task_id": task_id, "sources": [source]},
+    )
+
+
+def split_write(folder: Path, chunks: list[list[Trajectory]], mode: str) -> store.Written:
+    """What robomem.ingest does on workers, in one process: a part a chunk, one written
+    twice (a retried task), then finished."""
+    before = [p.name for p in list_parts(folder)] if folder.exists() else []
+    parts = store.job_part_names(folder, len(chunks))
+    exclude = store.stored_keys(folder) if mode == "append" else frozenset()
+    results = []
+    for k, (name, chunk) in enumerate(zip(parts, chunks, strict=True)):
+        results.append(store.write_named_part(folder, chunk, name, exclude=exclude))
+        if k == 0:  # the retry writes the same part again, in its place
+            results[0] = store.write_named_part(folder, chunk, name, exclude=exclude)
+    return store.finish_split_write(folder, parts, results, before=before, mode=mode)
+
+
+@pytest.mark.parametrize("mode", ["append", "replace", "overwrite"])
+def test_a_split_write_stores_what_one_write_stores(tmp_path: Path, mode: str) -> None:
+    first = [episode("a", "x"), episode("b", "x", 7), episode("c", "y")]
+    chunks = [
+        [episode("b", "x", 7), episode("d", "y", 3), episode("d", "y", 3)],  # b: stored; d twice
+        [episode("e", "z", 4), episode("d", "y", 3)],  # d again, in another part
+        [],
+    ]
+    one, split = tmp_path / "one", tmp_path / "split"
+    for folder in (one, split):
+        write_episodes(folder, first)
+    expected = write_episodes(one, [t for chunk in chunks for t in chunk], mode=mode)
+    got = split_write(split, chunks, mode)
+    assert (got.stored, got.points, got.replaced) == (
+        expected.stored,
+        expected.points,
+        expected.replaced,
+    )
+    assert {k: n for k, (n, _) in got.skipped.items()} == {
+        k: n for k, (n, _) in expected.skipped.items()
+    }
+
+    def content(folder: Path) -> list[tuple[str, int]]:
+        return sorted((t.meta["task_id"], len(t)) for t in read_episodes(folder))
+
+    assert content(split) == content(one)
+    assert len(got) == 2  # the two chunks with episodes, each once
+    assert not [p for p in split.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_split_part_names_sort_after_the_store_and_are_checked(tmp_path: Path) -> None:
+    write_episodes(tmp_path, [episode("a", "x")])
+    names = store.job_part_names(tmp_path, 3)
+    assert names == sorted(names) and names[0] > list_parts(tmp_path)[-1].name
+    assert len(set(names)) == 3 and names != store.job_part_names(tmp_path, 3)
+    with pytest.raises(UsageError, match="not a part file name"):
+        store.write_named_part(tmp_path, [episode("b", "x")], "../escape.parquet")

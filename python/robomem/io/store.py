@@ -524,6 +524,37 @@ def _drop_rows(folder: Path, part: Path, drop: Collection[int]) -> None:
     _atomic_write(folder, part.name, lambda handle: _write_part(handle, groups))
 
 
+def _checked_keys(items: Sequence[Any]) -> list[_Key | None]:
+    """Each item's identity; UsageError for an item that is not a Trajectory or meta that
+    JSON cannot carry, before anything is written."""
+    keys: list[_Key | None] = []
+    for index, item in enumerate(items):
+        if not isinstance(item, Trajectory):
+            raise UsageError(
+                f"trajectory {index} is a {type(item).__name__}, expected robomem.Trajectory"
+            )
+        _, plain = _meta_to_json(item.meta, index)  # bad meta anywhere: nothing written
+        keys.append(_episode_key(item.frame, item.reference, plain))
+    return keys
+
+
+def _first_of_each(keys: Sequence[_Key | None]) -> tuple[list[int], dict[str, list[Any]]]:
+    """The indices to write (the first of each identity, and every one without), and
+    the repeats counted as ``reason → [count, first task id]``."""
+    skipped: dict[str, list[Any]] = {}
+    given: set[_Key] = set()
+    chosen: list[int] = []
+    for index, key in enumerate(keys):
+        if key is not None and key in given:
+            entry = skipped.setdefault("given more than once", [0, key[0]])
+            entry[0] += 1
+            continue
+        if key is not None:
+            given.add(key)
+        chosen.append(index)
+    return chosen, skipped
+
+
 def write_episodes(
     path: str | os.PathLike[str],
     trajectories: Iterable[Trajectory],
@@ -587,29 +618,13 @@ def write_episodes(
     if mode not in _MODES:
         raise UsageError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
     items = list(trajectories)
-    keys: list[_Key | None] = []
-    for index, item in enumerate(items):
-        if not isinstance(item, Trajectory):
-            raise UsageError(
-                f"trajectory {index} is a {type(item).__name__}, expected robomem.Trajectory"
-            )
-        _, plain = _meta_to_json(item.meta, index)  # bad meta anywhere: nothing written
-        keys.append(_episode_key(item.frame, item.reference, plain))
-    skipped: dict[str, list[Any]] = {}
+    keys = _checked_keys(items)
+    chosen, skipped = _first_of_each(keys)
+    given = {key for key in keys if key is not None}
 
     def skip(reason: str, key: _Key) -> None:
         entry = skipped.setdefault(reason, [0, key[0]])
         entry[0] += 1
-
-    given: set[_Key] = set()
-    chosen: list[int] = []
-    for index, key in enumerate(keys):
-        if key is not None and key in given:
-            skip("given more than once", key)
-            continue
-        if key is not None:
-            given.add(key)
-        chosen.append(index)
 
     folder = Path(path)
     replaced = 0
@@ -655,6 +670,165 @@ def write_episodes(
         written,
         stored=len(kept),
         points=sum(len(t) for t in kept),
+        skipped={reason: (int(n), str(first)) for reason, (n, first) in sorted(skipped.items())},
+        replaced=replaced,
+    )
+
+
+# ------------------------------------------------- one write split over several tasks
+#
+# robomem.ingest's distributed ingest: the client opens the store and names the parts
+# (job_part_names), each task writes its own (write_named_part), and the client then
+# removes repeats across parts and applies the mode to the parts that were there before
+# (finish_split_write). A retried task writes the same name again: os.replace puts
+# its part in place of the earlier attempt's, so a part is never there twice.
+
+
+def job_part_names(path: str | os.PathLike[str], count: int) -> list[str]:
+    """``count`` new part names, in order, sorting after every part of the store (which
+    is created when missing, as by :func:`write_episodes`)."""
+    folder = Path(path)
+    try:
+        _open_store_for_writing(folder)
+        existing = _part_paths(folder)
+    except OSError as exc:
+        raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
+    ns = time.time_ns()
+    if existing:
+        ns = max(ns, _part_ns(existing[-1].name) + 1)
+    job = uuid.uuid4().hex
+    names = []
+    for k in range(count):
+        seconds, fraction = divmod(ns + k, 1_000_000_000)
+        stamp = time.strftime("%Y%m%dT%H%M%S", time.gmtime(seconds))
+        tag = uuid.uuid5(uuid.NAMESPACE_OID, f"{job}/{k}").hex[:8]
+        names.append(f"part-{stamp}.{fraction:09d}Z-{tag}.parquet")
+    return names
+
+
+def stored_keys(path: str | os.PathLike[str]) -> frozenset[_Key]:
+    """The identities of the episodes the store holds (none when it does not exist)."""
+    folder = Path(path)
+    if not folder.is_dir() or _read_manifest(folder) is None:
+        return frozenset()
+    return frozenset(
+        key for part in _part_paths(folder) for key in _stored_keys(part) if key is not None
+    )
+
+
+def write_named_part(
+    path: str | os.PathLike[str],
+    trajectories: Sequence[Trajectory],
+    name: str,
+    *,
+    exclude: Collection[_Key] = frozenset(),
+) -> tuple[Written, list[_Key | None]]:
+    """Write ``trajectories`` as the part ``name`` of an existing store, replacing a part
+    of that name (a retried task's earlier attempt).
+
+    Repeats within ``trajectories`` are written once and episodes in ``exclude`` not at
+    all, both counted as by :func:`write_episodes`. Returns what was written and the
+    identity of each row written, in order.
+    """
+    if not _PART_RE.match(name):
+        raise UsageError(f"{name!r} is not a part file name of an episode store")
+    folder = _open_store_for_reading(path)
+    items = list(trajectories)
+    keys = _checked_keys(items)
+    chosen, skipped = _first_of_each(keys)
+    if exclude:
+        kept = []
+        for i in chosen:
+            key = keys[i]
+            if key is not None and key in exclude:
+                entry = skipped.setdefault("already in the store", [0, key[0]])
+                entry[0] += 1
+            else:
+                kept.append(i)
+        chosen = kept
+    rows = [items[i] for i in chosen]
+    batches = [_batch(group, first) for first, group in _row_groups(rows)]
+    written: list[Path] = []
+    try:
+        if batches:
+            written.append(_atomic_write(folder, name, lambda h: _write_part(h, batches)))
+    except (OSError, pa.ArrowException) as exc:
+        raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
+    done = Written(
+        written,
+        stored=len(rows),
+        points=sum(len(t) for t in rows),
+        skipped={reason: (int(n), str(first)) for reason, (n, first) in sorted(skipped.items())},
+    )
+    return done, [keys[i] for i in chosen]
+
+
+def finish_split_write(
+    path: str | os.PathLike[str],
+    names: Sequence[str],
+    results: Sequence[tuple[Written, Sequence[_Key | None]] | None],
+    *,
+    before: Sequence[str],
+    mode: WriteMode,
+) -> Written:
+    """After every task of a split write: the repeats across its parts removed (the
+    first kept, in the order of ``names``), then ``mode`` applied to the parts ``before``
+    it (``"replace"``: their copies of the episodes written removed; ``"overwrite"``:
+    they are removed), and the attempts' temporary files cleared. ``results[k]`` is
+    what :func:`write_named_part` returned for ``names[k]`` (None: nothing was written).
+    """
+    folder = Path(path)
+    seen: set[_Key] = set()
+    skipped: dict[str, list[Any]] = {}
+    parts: list[Path] = []
+    stored = points = replaced = 0
+    try:
+        for name, result in zip(names, results, strict=True):
+            for temp in folder.glob(f".{name}.*.tmp"):
+                temp.unlink(missing_ok=True)
+            if result is None:
+                continue
+            written, keys = result
+            for reason, (n, first) in written.skipped.items():
+                entry = skipped.setdefault(reason, [0, first])
+                entry[0] += n
+            stored += written.stored
+            points += written.points
+            drop = set()
+            for row, key in enumerate(keys):
+                if key is None:
+                    continue
+                if key in seen:
+                    drop.add(row)
+                    entry = skipped.setdefault("given more than once", [0, key[0]])
+                    entry[0] += 1
+                seen.add(key)
+            part = folder / name
+            if drop:
+                table = pq.read_table(part, columns=["positions"])
+                lengths = pc.list_value_length(table.column("positions")).to_pylist()
+                points -= sum(int(lengths[row]) for row in drop)
+                stored -= len(drop)
+                _drop_rows(folder, part, drop)
+            if part.exists():
+                parts.append(part)
+        old = [folder / name for name in before if (folder / name).exists()]
+        if mode == "replace" and seen:
+            for part in old:
+                rows = {r for r, key in enumerate(_stored_keys(part)) if key in seen}
+                if rows:
+                    _drop_rows(folder, part, rows)
+                    replaced += len(rows)
+        if mode == "overwrite":
+            for part in old:
+                part.unlink(missing_ok=True)
+        _fsync_dir(folder)
+    except (OSError, pa.ArrowException) as exc:
+        raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
+    return Written(
+        parts,
+        stored=stored,
+        points=points,
         skipped={reason: (int(n), str(first)) for reason, (n, first) in sorted(skipped.items())},
         replaced=replaced,
     )

@@ -1,0 +1,602 @@
+"""Ingest: experiments' task and motion logs → per-task trajectories → an episode store.
+
+:func:`ingest` is what ``robomem ingest`` runs. For each experiment
+(:func:`robomem.io.experiments.find_experiments`) it reads the task logs
+(:func:`robomem.io.knowrob.read_tasks`) and their object sightings, chooses the tasks
+(by taskContext, ``rdf:type`` and outcome), or cuts the motion logs into time windows
+when there is no task log, rebuilds the transform tree from the motion logs
+(:func:`robomem.io.motion.load_buffer`), cuts out the trajectory of ``frame`` in
+``reference`` for each task (:func:`robomem.extract.extract_trajectories`), puts in each
+its object's pose (:func:`robomem.extract.attach_objects`), and writes the trajectories
+into the episode store (:func:`robomem.io.store.write_episodes`).
+
+**On a Dask cluster** (``client=``, the ``dask`` extra): the same work, one task an
+experiment, in two rounds. First every experiment's task logs are read on the workers
+and only their taskContexts come back (``task`` is matched against all of them, as
+locally); then each experiment is extracted where its logs were read and written as
+its own part of the store, under a name the client chose before the round
+(:func:`robomem.io.store.job_part_names`). A task whose worker dies is run again by the
+scheduler: it writes the same part name, which :func:`os.replace` puts in place of any
+earlier attempt's, so no part is ever there twice. Once every experiment is in, the
+client removes repeats across parts and applies ``mode`` to the parts that were there
+before (:func:`robomem.io.store.finish_split_write`). The episodes read back are those
+of the local run, in the same order (parts sort by the experiments' order), and the
+report is the same. The workers must see the files at the paths the client names
+(a shared filesystem); relative paths are taken from the client's working folder.
+If the job fails, the parts it wrote are removed; a store the job created is removed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from collections import Counter
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+from robomem._skips import SkipCounter, check_on_error, describe_skips
+from robomem.errors import StoreError, UsageError
+from robomem.io.experiments import LOOSE, Experiment, find_experiments
+from robomem.io.store import Written
+
+if TYPE_CHECKING:
+    from distributed import Client
+
+    from robomem.io.knowrob import TaskLog
+    from robomem.io.sightings import SightingLog
+    from robomem.model import Task, Trajectory
+    from robomem.timespan import TimeSpec
+
+__all__ = ["ExperimentReport", "IngestReport", "NothingToWriteError", "ingest"]
+
+WriteMode = Literal["append", "replace", "overwrite", "error"]
+_MODES = ("append", "replace", "overwrite", "error")
+_OUTCOMES = ("succeeded", "failed")
+
+
+@dataclass(frozen=True)
+class ExperimentReport:
+    """What :func:`ingest` did with one experiment.
+
+    Attributes
+    ----------
+    name : str
+        The experiment (its folder as given, or ``"(files)"``).
+    tasks : int
+        Tasks chosen (or time windows cut).
+    extracted : int
+        Trajectories extracted from them.
+    notes : tuple of str
+        What to tell the user about it (a window clipped to the data).
+    """
+
+    name: str
+    tasks: int
+    extracted: int
+    notes: tuple[str, ...] = ()
+
+    @property
+    def skipped(self) -> int:
+        """Tasks chosen but not extracted (counted by reason in
+        :attr:`IngestReport.skipped`)."""
+        return self.tasks - self.extracted
+
+
+@dataclass(frozen=True)
+class IngestReport:
+    """The outcome of :func:`ingest`.
+
+    Attributes
+    ----------
+    experiments : tuple of ExperimentReport
+        One an experiment, in order.
+    written : robomem.io.store.Written
+        The store's new parts, and the episodes stored, skipped (already stored, given
+        twice) and replaced.
+    skipped : dict of str to (int, str)
+        Records and tasks skipped while reading and extracting (``on_error="skip"``):
+        reason → (count, first location).
+    unplaced : dict of str to (int, str)
+        Objects seen whose pose the motion logs cannot place: reason → (count, first
+        task id); those trajectories have no object.
+    context : str or None
+        The taskContext chosen by, as the logs spell it.
+    notes : tuple of str
+        What to tell the user (the context matched ignoring case).
+    """
+
+    experiments: tuple[ExperimentReport, ...]
+    written: Written
+    skipped: dict[str, tuple[int, str]] = field(default_factory=dict)
+    unplaced: dict[str, tuple[int, str]] = field(default_factory=dict)
+    context: str | None = None
+    notes: tuple[str, ...] = ()
+
+
+class NothingToWriteError(UsageError):
+    """No trajectory to write: no task matched, or none could be extracted. Nothing was
+    written; :attr:`experiments` says what each experiment gave."""
+
+    def __init__(self, message: str, experiments: Sequence[ExperimentReport]) -> None:
+        super().__init__(message)
+        self.experiments = tuple(experiments)
+
+
+# ------------------------------------------------------------------ the two rounds
+
+
+@dataclass
+class _Logs:
+    """An experiment's task logs, read (round one)."""
+
+    logs: list[tuple[Path, TaskLog, SightingLog]]
+
+    def contexts(self) -> tuple[Counter[str], int]:
+        tasks = [t for _, log, _ in self.logs for t in log.tasks]
+        return Counter(t.context for t in tasks if t.context is not None), len(tasks)
+
+
+@dataclass(frozen=True)
+class _Job:
+    """What every experiment is extracted with (round two)."""
+
+    frame: str
+    reference: str
+    context: str | None
+    type: str | None
+    outcome: str | None
+    windows: tuple[tuple[str, TimeSpec, TimeSpec], ...]
+    window_context: str | None
+    lookback: float
+    rate: float | None
+    on_error: str
+    base: Path  # the client's working folder: relative paths are taken from it
+    options: dict[str, str]
+
+    def option(self, name: str) -> str:
+        """How messages name the parameter ``name``."""
+        return self.options.get(name, name)
+
+
+@dataclass
+class _Extracted:
+    """An experiment extracted (round two): its report row, trajectories and counts."""
+
+    report: ExperimentReport
+    trajectories: list[Trajectory]
+    skipped: dict[str, tuple[int, str]]
+    unplaced: dict[str, tuple[int, str]]
+
+
+def _here(path: Path, base: Path) -> Path:
+    """``path`` to open in this process: as given when this process works in ``base``
+    (then messages name it as the user did), else taken from ``base``."""
+    if path.is_absolute() or Path.cwd() == base:
+        return path
+    return base / path
+
+
+def _read_logs(exp: Experiment, on_error: str, base: Path) -> _Logs:
+    from robomem.io.knowrob import read_tasks
+    from robomem.io.sightings import read_sightings
+
+    read = []
+    for path in exp.task_logs:
+        here = _here(path, base)
+        read.append(
+            (path, read_tasks(here, on_error=on_error), read_sightings(here, on_error=on_error))
+        )
+    return _Logs(read)
+
+
+def _seconds_text(t: float) -> str:
+    return f"{t:.6f}".rstrip("0").rstrip(".")
+
+
+def _window_tasks(
+    windows: Sequence[tuple[float, float]],
+    context: str | None,
+    motion_logs: Sequence[Path],
+    base: Path,
+) -> list[Task]:
+    """Tasks for time windows of motion logs: of an unknown outcome (nothing says how they
+    ended), with ids unique per source and the same at every ingest:
+    ``<first log's stem>-<hash of the logs' resolved paths>@<start>-<end>``."""
+    from robomem.model import Outcome, Task
+
+    stem = motion_logs[0].name.split(".")[0] or motion_logs[0].name
+    where = "\n".join(str((base / p).resolve()) for p in motion_logs)
+    digest = hashlib.sha256(where.encode("utf-8")).hexdigest()[:8]
+    return [
+        Task(
+            id=f"{stem}-{digest}@{_seconds_text(a)}-{_seconds_text(b)}",
+            type="TimeWindow",
+            context=context,
+            start=a,
+            end=b,
+            outcome=Outcome.unknown(),
+        )
+        for a, b in windows
+    ]
+
+
+def _extract(exp: Experiment, read: _Logs, job: _Job) -> _Extracted:
+    """Round two for one experiment: choose its tasks, read its motion logs, cut out and
+    place the trajectories (the same in-process and on a worker)."""
+    from robomem.extract import attach_objects, extract_trajectories
+    from robomem.io.motion import load_buffer
+    from robomem.timespan import resolve_window
+
+    skipped = SkipCounter()
+    chosen: list[Task] = []
+    seen: list[tuple[SightingLog, dict[str, Task]]] = []
+    for _, log, sightings in read.logs:
+        skipped.merge(log.skipped)
+        chosen += log.select(type=job.type, context=job.context, outcome=job.outcome)
+        skipped.merge(sightings.skipped)
+        seen.append((sightings, log.by_id()))
+    if not job.windows and not chosen:  # nothing to cut: the motion logs need not be read
+        return _Extracted(ExperimentReport(exp.name, 0, 0), [], skipped.as_dict(), {})
+    motion_logs = [_here(p, job.base) for p in exp.motion_logs]
+    buffer, motion_skips = load_buffer(motion_logs, on_error=job.on_error)
+    skipped.merge(motion_skips.as_dict())
+    notes: list[str] = []
+    if job.windows:
+        cut = []
+        files = ", ".join(str(path) for path in exp.motion_logs)
+        named = files if exp.name == LOOSE else exp.name
+        for text, a, b in job.windows:
+            label = f"{named}: {job.option('window')} {text}"
+            win = resolve_window(buffer, job.frame, job.reference, a, b, label=label)
+            if win.clipped:
+                notes.append(win.describe_clipping())
+            cut.append((win.start, win.end))
+        chosen = _window_tasks(cut, job.window_context, exp.motion_logs, job.base)
+    result = extract_trajectories(
+        chosen,
+        buffer,
+        frame=job.frame,
+        reference=job.reference,
+        lookback=job.lookback,
+        rate=job.rate,
+        sources=[str(p) for p in exp.motion_logs],
+        on_error=job.on_error,
+    )
+    skipped.merge(result.skipped)
+    placed, unplaced = attach_objects(result.trajectories, seen, buffer, lookback=job.lookback)
+    report = ExperimentReport(exp.name, len(chosen), len(result.trajectories), tuple(notes))
+    return _Extracted(report, placed, skipped.as_dict(), unplaced)
+
+
+def _extract_and_write(
+    exp: Experiment,
+    read: _Logs,
+    job: _Job,
+    store: Path,
+    name: str,
+    exclude: frozenset[Any],
+) -> tuple[_Extracted, Any]:
+    """Round two on a worker: extract, then write the experiment's own part."""
+    from robomem.io.store import write_named_part
+
+    done = _extract(exp, read, job)
+    written = (
+        write_named_part(_here(store, job.base), done.trajectories, name, exclude=exclude)
+        if done.trajectories
+        else None
+    )
+    done.trajectories = []  # written: not sent back
+    return done, written
+
+
+# ------------------------------------------------------------------------- public
+
+
+def _resolve_context(
+    option: str, wanted: str | None, contexts: Counter[str]
+) -> tuple[str | None, str | None]:
+    """The taskContext to select by: ``wanted`` as the logs spell it, else the one context
+    that matches it ignoring case (with a note saying so); UsageError naming the
+    contexts there are when none, or several, match."""
+    if wanted is None:
+        return None, None
+    if wanted in contexts:
+        return wanted, None
+    folded = sorted(c for c in contexts if c.casefold() == wanted.casefold())
+    if len(folded) == 1:
+        return folded[0], f"{option} {wanted}: using the context {folded[0]} (the logs spell it so)"
+    if folded:
+        raise UsageError(
+            f"{option} {wanted!r} matches {len(folded)} contexts ignoring case "
+            f"({', '.join(folded)}): give one as the logs spell it"
+        )
+    known = ", ".join(f"{c} ({n})" for c, n in sorted(contexts.items())) or "none"
+    raise UsageError(
+        f"{option} {wanted!r}: no task of that context in the task logs; "
+        f"their contexts (tasks): {known}"
+    )
+
+
+def ingest(
+    sources: Sequence[str | Path],
+    *,
+    frame: str,
+    reference: str,
+    output: str | Path,
+    task: str | None = None,
+    type: str | None = None,
+    outcome: Literal["succeeded", "failed"] | None = None,
+    windows: Sequence[str] = (),
+    lookback: float = 1.0,
+    rate: float | None = None,
+    mode: WriteMode = "append",
+    on_error: Literal["raise", "skip"] = "raise",
+    client: Client | None = None,
+    on_experiment: Callable[[ExperimentReport, int, int], None] | None = None,
+    on_note: Callable[[str], None] | None = None,
+    option_names: Mapping[str, str] | None = None,
+) -> IngestReport:
+    """Extract the trajectory of ``frame`` in ``reference`` for each chosen task of the
+    experiments in ``sources`` into the episode store ``output`` (module docstring).
+
+    Parameters
+    ----------
+    sources : sequence of path-like
+        Experiment folders (task logs and motion logs), or files: task logs with the
+        motion logs they go with, or motion logs alone with ``windows``
+        (:func:`robomem.io.experiments.find_experiments`).
+    frame, reference : str
+        The moving frame, and the frame to express it in.
+    output : path-like
+        The episode store folder (created when missing).
+    task : str, optional
+        Only tasks of this taskContext (matched ignoring case when the logs spell it
+        otherwise, which is noted); with ``windows``, the context given to the windows'
+        episodes.
+    type : str, optional
+        Only tasks of this ``rdf:type``.
+    outcome : {"succeeded", "failed"}, optional
+        Only tasks of this outcome.
+    windows : sequence of str
+        ``"START:END"`` seconds (:func:`robomem.timespan.parse_window`), for motion logs
+        without a task log: each window of each experiment becomes an episode.
+    lookback, rate
+        As in :func:`robomem.extract.extract_trajectories`.
+    mode : {"append", "replace", "overwrite", "error"}
+        As in :func:`robomem.io.store.write_episodes`.
+    on_error : {"raise", "skip"}
+        Stop at a bad record, or skip and count it (:attr:`IngestReport.skipped`).
+    client : distributed.Client, optional
+        Run on this Dask cluster (module docstring); None: in this process.
+    on_experiment : callable, optional
+        Called as ``on_experiment(report, done, total)`` as each experiment is
+        extracted (a progress bar).
+    on_note : callable, optional
+        Called with each note as it arises (else they are only in the report).
+    option_names : mapping of str to str, optional
+        How messages name a parameter (the CLI's: ``{"task": "--task", …}``); by
+        default by its name here.
+
+    Returns
+    -------
+    IngestReport
+
+    Raises
+    ------
+    UsageError
+        Bad arguments, a task log with ``windows`` or an experiment with neither, or
+        nothing to write (no task matches, or none could be extracted; the report's
+        reasons are in the message). Nothing is written.
+    RobomemError
+        What the readers and the extraction raise (a bad record with
+        ``on_error="raise"``, frames not in one tree). Nothing is written.
+    """
+    from robomem.timespan import parse_window
+
+    check_on_error(on_error)
+    if mode not in _MODES:
+        raise UsageError(f"mode must be one of {', '.join(map(repr, _MODES))}, got {mode!r}")
+    if outcome is not None and outcome not in _OUTCOMES:
+        raise UsageError(f"outcome must be 'succeeded', 'failed' or None, not {outcome!r}")
+    options = dict(option_names or {})
+
+    def option(name: str) -> str:
+        return options.get(name, name)
+
+    parsed = tuple((text, *parse_window(text)) for text in windows)
+    if parsed and outcome is not None:
+        raise UsageError(
+            f"{option('outcome')} selects tasks of a task log by outcome; episodes cut by "
+            f"{option('window')} have an unknown outcome"
+        )
+    experiments = find_experiments([Path(s) for s in sources])
+    for exp in experiments:
+        if exp.task_logs and parsed:
+            raise UsageError(
+                f"{exp.name}: has a task log; {option('window')} is for motion logs without one"
+            )
+        if not exp.task_logs and not parsed:
+            raise UsageError(
+                f"{exp.name}: no task log (*.owl); give {option('window')} START:END to cut "
+                "the motion log into episodes"
+            )
+    base = Path.cwd()
+    notes: list[str] = []
+
+    def note(text: str) -> None:
+        notes.append(text)
+        if on_note is not None:
+            on_note(text)
+
+    def finish_job(contexts: Counter[str]) -> _Job:
+        context = task
+        if not parsed:
+            context, said = _resolve_context(option("task"), task, contexts)
+            if said is not None:
+                note(said)
+        return _Job(
+            frame=frame,
+            reference=reference,
+            context=None if parsed else context,
+            type=type,
+            outcome=outcome,
+            windows=parsed,
+            window_context=task if parsed else None,
+            lookback=lookback,
+            rate=rate,
+            on_error=on_error,
+            base=base,
+            options=options,
+        )
+
+    store = Path(output)
+    first = (on_error, base)
+    if client is None:
+        return _ingest_here(experiments, store, mode, first, finish_job, on_experiment, notes)
+    return _ingest_on(client, experiments, store, mode, first, finish_job, on_experiment, notes)
+
+
+def _nothing_to_write(
+    store: Path,
+    job: _Job,
+    contexts: tuple[Counter[str], int],
+    rows: Sequence[ExperimentReport],
+    skipped: SkipCounter,
+) -> NothingToWriteError:
+    chosen = sum(r.tasks for r in rows)
+    if chosen == 0:
+        wanted = " ".join(
+            f"{job.option(name)} {value}"
+            for name, value in (("task", job.context), ("type", job.type), ("outcome", job.outcome))
+            if value is not None
+        )
+        why = f"none of the {contexts[1]} tasks of the task logs matches {wanted}"
+    else:
+        why = f"none of the {chosen} tasks chosen could be extracted"
+        if skipped:
+            why += f" ({describe_skips(skipped.as_dict())})"
+    return NothingToWriteError(f"nothing to write to {store}: {why}", rows)
+
+
+def _merge(results: Iterable[_Extracted]) -> tuple[SkipCounter, SkipCounter]:
+    skipped, unplaced = SkipCounter(), SkipCounter()
+    for done in results:
+        skipped.merge(done.skipped)
+        unplaced.merge(done.unplaced)
+    return skipped, unplaced
+
+
+def _ingest_here(
+    experiments: list[Experiment],
+    store: Path,
+    mode: WriteMode,
+    first: tuple[str, Path],
+    finish_job: Callable[[Counter[str]], _Job],
+    on_experiment: Callable[[ExperimentReport, int, int], None] | None,
+    notes: list[str],
+) -> IngestReport:
+    from robomem.io.store import write_episodes
+
+    logs = [_read_logs(exp, *first) for exp in experiments]
+    contexts: Counter[str] = Counter()
+    count = 0
+    for read in logs:
+        found, n = read.contexts()
+        contexts.update(found)
+        count += n
+    job = finish_job(contexts)
+    results = []
+    for k, (exp, read) in enumerate(zip(experiments, logs, strict=True), 1):
+        done = _extract(exp, read, job)
+        results.append(done)
+        if on_experiment is not None:
+            on_experiment(done.report, k, len(experiments))
+    skipped, unplaced = _merge(results)
+    rows = [done.report for done in results]
+    trajectories = [t for done in results for t in done.trajectories]
+    if not trajectories:
+        raise _nothing_to_write(store, job, (contexts, count), rows, skipped)
+    written = write_episodes(store, trajectories, mode=mode)
+    return IngestReport(
+        tuple(rows), written, skipped.as_dict(), unplaced.as_dict(), job.context, tuple(notes)
+    )
+
+
+def _ingest_on(
+    client: Client,
+    experiments: list[Experiment],
+    store: Path,
+    mode: WriteMode,
+    first: tuple[str, Path],
+    finish_job: Callable[[Counter[str]], _Job],
+    on_experiment: Callable[[ExperimentReport, int, int], None] | None,
+    notes: list[str],
+) -> IngestReport:
+    from distributed import as_completed
+
+    from robomem.distributed import on_worker
+    from robomem.io.store import finish_split_write, job_part_names, list_parts, stored_keys
+
+    cluster: Any = client  # distributed's API is untyped
+    created = not store.exists()
+    before = [p.name for p in list_parts(store)] if store.is_dir() and not created else []
+    if mode == "error" and before:
+        raise StoreError(f"{store} already holds {len(before)} part file(s) and mode='error'")
+    names: list[str] = []
+    futures: list[Any] = []
+    finishing = False
+    try:
+        read = [
+            cluster.submit(on_worker, _read_logs, exp, *first, pure=False) for exp in experiments
+        ]
+        futures += read
+        contexts: Counter[str] = Counter()
+        count = 0
+        for found, n in cluster.gather(
+            [cluster.submit(_Logs.contexts, r, pure=False) for r in read]
+        ):
+            contexts.update(found)
+            count += n
+        job = finish_job(contexts)
+        names = job_part_names(store, len(experiments))
+        exclude = stored_keys(store) if mode == "append" and before else frozenset()
+        [shared] = cluster.scatter([exclude], broadcast=True, hash=False)
+        futures.append(shared)
+        absolute = store if store.is_absolute() else job.base / store
+        tasks = [
+            cluster.submit(_extract_and_write, exp, r, job, absolute, name, shared, pure=False)
+            for exp, r, name in zip(experiments, read, names, strict=True)
+        ]
+        futures += tasks
+        got: dict[Any, tuple[_Extracted, Any]] = {}
+        for k, future in enumerate(as_completed(tasks), 1):  # type: ignore[no-untyped-call]
+            got[future.key] = future.result()
+            if on_experiment is not None:
+                on_experiment(got[future.key][0].report, k, len(tasks))
+        results = [got[f.key] for f in tasks]
+        extracted = [done for done, _ in results]
+        skipped, unplaced = _merge(extracted)
+        rows = [done.report for done in extracted]
+        if not any(written for _, written in results):
+            raise _nothing_to_write(store, job, (contexts, count), rows, skipped)
+        finishing = True  # from here a failure leaves both copies, never neither
+        total = finish_split_write(
+            store, names, [written for _, written in results], before=before, mode=mode
+        )
+    except BaseException:
+        if finishing:
+            raise
+        for name in names:  # this job's parts, and any attempt's temporary file
+            (store / name).unlink(missing_ok=True)
+            for temp in store.glob(f".{name}.*.tmp"):
+                temp.unlink(missing_ok=True)
+        if created and store.is_dir():
+            shutil.rmtree(store, ignore_errors=True)
+        raise
+    finally:
+        cluster.cancel(futures)
+    return IngestReport(
+        tuple(rows), total, skipped.as_dict(), unplaced.as_dict(), job.context, tuple(notes)
+    )
