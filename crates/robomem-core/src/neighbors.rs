@@ -51,6 +51,7 @@
 //! ```
 
 use rayon::prelude::*;
+use std::sync::{Mutex, PoisonError};
 
 use crate::bounds::{
     bounding_box, box_bound_soa, clamped_box, lb_improved_with, lb_kim, to_columns, Blocks,
@@ -303,18 +304,28 @@ pub fn eps_rows(
     let reversed: Vec<Series<'_>> = flipped.iter().map(|d| Series::new(d, dim)).collect();
     let longest = series.iter().map(|s| s.len).max().unwrap_or(0);
     let ends = Ends::new(threshold, longest);
+    // One scratch a pool thread, kept for all its rows: rayon calls a `map_init`
+    // initialiser once a job, and here every row is a job, so its buffers (the tails
+    // alone are up to a megabyte a row) would be allocated and freed at every row.
+    let scratch: Vec<Mutex<RowScratch>> = (0..pool.current_num_threads())
+        .map(|_| Mutex::new(RowScratch::default()))
+        .collect();
     Ok(pool.install(|| {
         // Row i holds n − 1 − i pairs: one row per task, so that idle threads steal
         // the short rows at the end.
         rows.into_par_iter()
             .with_max_len(1)
-            .map_init(RowScratch::default, |s, i| {
+            .map(|i| {
                 let sets = Sets {
                     series,
                     reversed: &reversed,
                     summary: &summary,
                 };
-                row_neighbors(&sets, i, cfg, ends, symmetric, isa, s)
+                let k = rayon::current_thread_index().unwrap_or(0) % scratch.len();
+                // Only this thread takes its own lock; a panic in a row leaves buffers
+                // that are cleared before use anyway.
+                let mut s = scratch[k].lock().unwrap_or_else(PoisonError::into_inner);
+                row_neighbors(&sets, i, cfg, ends, symmetric, isa, &mut s)
             })
             .collect()
     }))
