@@ -1,33 +1,45 @@
-"""The ε-graph on Dask distributed workers against the local run (issue 21).
+"""Ingest and the ε-graph on Dask distributed workers against the local run (issue 21).
 
-``robomem.distributed.dtw_neighbors`` on a ``LocalCluster`` of 1 and of 2 worker
-processes (one thread each, loopback), against ``robomem.metrics.dtw_neighbors`` on one
-thread, the same series in the same run: random walks in 3-D of lengths 100–300 as
-``bench_dtw.py`` makes them (``--series``, default 10,000; ``--quick`` 1,000), ``eps``
-the 5th percentile of 2,000 sampled pairs' DTW. Each is timed from the call to the
-graph (the series' scatter to the workers included; the cluster's start not), the best
-of ``--runs``.
-The graphs must be equal bit for bit. The workers start without the
-``MALLOC_TRIM_THRESHOLD_`` that Dask's nannies set (``--keep-trim`` keeps it): with it,
-glibc maps and unmaps the ε-graph's per-row buffers at every row (docs/development.md).
+On a ``LocalCluster`` of 1 and of 2 worker processes (one thread each, loopback),
+against the same work in this process, in the same run:
+
+- **graph**: ``robomem.distributed.dtw_neighbors`` against
+  ``robomem.metrics.dtw_neighbors`` on one thread, on random walks in 3-D of lengths
+  100–300 as ``bench_dtw.py`` makes them (``--series``, default 10,000; ``--quick``
+  1,000), ``eps`` the 5th percentile of 2,000 sampled pairs' DTW. The graphs must be
+  equal bit for bit.
+- **ingest**: ``robomem.ingest.ingest(..., client=)`` against ``ingest(...)`` of
+  ``--experiments`` experiments (default 200; ``--quick`` 40): the bundled simulated
+  ones (``examples/data/sim``) over and over, each under its own folder name (its files
+  symbolic links), so every experiment's episodes are distinct. The stores must hold
+  the same episodes.
+
+Each is timed from the call to its result (the series' scatter to the workers
+included; the cluster's start not), the best of ``--runs``. The workers run with Dask's
+own environment, ``MALLOC_TRIM_THRESHOLD_=65536`` included (``--drop-trim`` removes it,
+to compare: docs/development.md).
 
 Targets: the overhead of going through Dask with 1 worker ≤ 10 % of the local run
 (``t_1 / t_local − 1``), and the parallel efficiency on 2 workers ≥ 0.85
-(``t_1 / (2 · t_2)``). The exit status is 1 when one is missed or the graphs differ.
+(``t_1 / (2 · t_2)``). The exit status is 1 when one is missed or a result differs.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from _common import machine
 from bench_dtw import random_walks
+
+SIM = Path(__file__).resolve().parents[1] / "examples" / "data" / "sim"
 
 TARGET_OVERHEAD = 0.10
 TARGET_EFFICIENCY = 0.85
@@ -52,23 +64,43 @@ def same(a: Any, b: Any) -> bool:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--series", type=int, help="random walks (10,000; --quick 1,000)")
-    parser.add_argument("--quick", action="store_true", help="1,000 series")
-    parser.add_argument("--runs", type=int, default=1, help="timings of each, the best kept")
-    parser.add_argument(
-        "--keep-trim",
-        action="store_true",
-        help="start the workers with Dask's MALLOC_TRIM_THRESHOLD_ (removed by default)",
-    )
-    args = parser.parse_args(argv)
+def clusters(workers: int, drop_trim: bool) -> Any:
+    """A LocalCluster of ``workers`` one-thread processes on loopback, and its client."""
+    import contextlib
+
+    import dask
     from distributed import Client, LocalCluster
 
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
+    if drop_trim:
+        environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    stack = contextlib.ExitStack()
+    stack.enter_context(dask.config.set({"distributed.nanny.pre-spawn-environ": environ}))
+    cluster = stack.enter_context(
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",  # its HTTP server: loopback, any free port
+            silence_logs=40,
+        )
+    )
+    client = stack.enter_context(Client(cluster))
+    return stack, client, environ
+
+
+def targets(t_local: float, times: dict[int, float]) -> bool:
+    overhead = times[1] / t_local - 1.0
+    efficiency = times[1] / (2.0 * times[2])
+    print(f"  overhead of Dask at 1 worker: {100 * overhead:+.1f} % (target ≤ +10 %)")
+    print(f"  parallel efficiency at 2 workers: {efficiency:.3f} (target ≥ 0.85)")
+    return overhead <= TARGET_OVERHEAD and efficiency >= TARGET_EFFICIENCY
+
+
+def bench_graph(args: argparse.Namespace) -> bool:
     from robomem import distributed, metrics
 
-    for key, value in machine().items():
-        print(f"{key}: {value}")
     series = random_walks(1, args.series or (1_000 if args.quick else 10_000), 100, 300)
     rng = np.random.default_rng(2)
     first = rng.integers(0, len(series), SAMPLE_PAIRS)
@@ -84,27 +116,13 @@ def main(argv: list[str] | None = None) -> int:
         f"best of {args.runs}"
     )
     t_local, here = best_of(args.runs, lambda: metrics.dtw_neighbors(series, eps, n_jobs=1))
-    print(f"local, 1 thread             {t_local:9.2f} s   edges {here.nnz:,}")
+    print(f"  local, 1 thread               {t_local:9.2f} s   edges {here.nnz:,}")
     times, ok = {}, True
-    import dask
-
-    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
-    if not args.keep_trim:
-        environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    print("worker environment:", environ)
     for workers in (1, 2):
-        with (
-            dask.config.set({"distributed.nanny.pre-spawn-environ": environ}),
-            LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                silence_logs=40,
-            ) as cluster,
-            Client(cluster) as client,
-        ):
+        stack, client, environ = clusters(workers, args.drop_trim)
+        with stack:
+            if workers == 1:
+                print("  worker environment:", environ)
             t, there = best_of(
                 args.runs, lambda c=client: distributed.dtw_neighbors(series, eps, client=c)
             )
@@ -112,14 +130,99 @@ def main(argv: list[str] | None = None) -> int:
         equal = same(here, there)
         ok &= equal
         print(
-            f"Dask, {workers} worker{'s' if workers > 1 else ' '} (1 thread) {t:9.2f} s   "
+            f"  Dask, {workers} worker{'s' if workers > 1 else ' '} (1 thread) {t:9.2f} s   "
             f"{'the same graph' if equal else 'A DIFFERENT GRAPH'}"
         )
-    overhead = times[1] / t_local - 1.0
-    efficiency = times[1] / (2.0 * times[2])
-    print(f"overhead of Dask at 1 worker: {100 * overhead:+.1f} % (target ≤ +10 %)")
-    print(f"parallel efficiency at 2 workers: {efficiency:.3f} (target ≥ 0.85)")
-    ok &= overhead <= TARGET_OVERHEAD and efficiency >= TARGET_EFFICIENCY
+    return targets(t_local, times) and ok
+
+
+def experiments(folder: Path, count: int) -> list[Path]:
+    """``count`` experiment folders: the bundled ones in turn, under names of their own."""
+    bundled = sorted(p for p in SIM.iterdir() if p.is_dir() and (p / "task_log.owl").exists())
+    made = []
+    for k in range(count):
+        run = folder / f"run-{k:04d}"
+        run.mkdir(parents=True)
+        for child in bundled[k % len(bundled)].iterdir():
+            (run / child.name).symlink_to(child)
+        made.append(run)
+    return made
+
+
+def same_store(a: Path, b: Path) -> bool:
+    from robomem.io.store import read_episodes
+
+    here, there = read_episodes(a), read_episodes(b)
+    return len(here) == len(there) and all(
+        x.meta == y.meta and x.positions.tobytes() == y.positions.tobytes()
+        for x, y in zip(here, there, strict=True)
+    )
+
+
+def bench_ingest(args: argparse.Namespace) -> bool:
+    from robomem.ingest import ingest
+
+    count = args.experiments or (40 if args.quick else 200)
+    options = {"task": "GRASP", "frame": "panda_hand", "reference": "panda_link0"}
+    with tempfile.TemporaryDirectory(prefix="bench-dask-") as tmp:
+        root = Path(tmp)
+        runs = experiments(root / "runs", count)
+        print(f"ingest of {count} experiments (the bundled ones in turn), best of {args.runs}")
+        stores = iter(range(10_000))
+
+        def fresh() -> Path:
+            return root / f"store-{next(stores)}"
+
+        def local() -> Any:
+            out = fresh()
+            return out, ingest(runs, **options, output=out)
+
+        t_local, (first, report) = best_of(args.runs, local)
+        print(
+            f"  local                         {t_local:9.2f} s   "
+            f"{report.written.stored:,} episodes, {len(report.written)} part"
+        )
+        times, ok = {}, True
+        for workers in (1, 2):
+            stack, client, _ = clusters(workers, args.drop_trim)
+            with stack:
+
+                def on_dask(c: Any = client) -> Any:
+                    out = fresh()
+                    return out, ingest(runs, **options, output=out, client=c)
+
+                t, (there, got) = best_of(args.runs, on_dask)
+            times[workers] = t
+            equal = same_store(first, there)
+            ok &= equal
+            print(
+                f"  Dask, {workers} worker{'s' if workers > 1 else ' '} (1 thread) {t:9.2f} s   "
+                f"{len(got.written)} parts, "
+                f"{'the same episodes' if equal else 'OTHER EPISODES'}"
+            )
+    return targets(t_local, times) and ok
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", choices=["graph", "ingest"], help="one of the two benches")
+    parser.add_argument("--series", type=int, help="random walks (10,000; --quick 1,000)")
+    parser.add_argument("--experiments", type=int, help="experiments (200; --quick 40)")
+    parser.add_argument("--quick", action="store_true", help="1,000 series, 40 experiments")
+    parser.add_argument("--runs", type=int, default=1, help="timings of each, the best kept")
+    parser.add_argument(
+        "--drop-trim",
+        action="store_true",
+        help="start the workers without Dask's MALLOC_TRIM_THRESHOLD_",
+    )
+    args = parser.parse_args(argv)
+    for key, value in machine().items():
+        print(f"{key}: {value}")
+    ok = True
+    if args.only in (None, "ingest"):
+        ok &= bench_ingest(args)
+    if args.only in (None, "graph"):
+        ok &= bench_graph(args)
     print("targets met" if ok else "a target was missed")
     return 0 if ok else 1
 
