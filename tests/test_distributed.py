@@ -254,6 +254,19 @@ def test_ingest_errors_on_workers_are_the_local_ones(client: Any, tmp_path: Path
     assert str(remote.value) == str(local.value)
     assert "task_log.owl" in str(remote.value)
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()  # nothing left
+    # a bad motion log, found in the second round, into a store that holds episodes
+    ingest(EXPERIMENTS[:1], **GRASPS, output=tmp_path / "c")
+    before = sorted(p.name for p in (tmp_path / "c").iterdir())
+    (bad / "task_log.owl").unlink()
+    (bad / "task_log.owl").symlink_to(EXPERIMENTS[1] / "task_log.owl")
+    (bad / "tf.json").unlink()
+    (bad / "tf.json").write_text('[{"transforms": 3}]', encoding="utf-8")
+    with pytest.raises(FormatError) as local:
+        ingest([*EXPERIMENTS[2:], bad], **GRASPS, output=tmp_path / "c")
+    with pytest.raises(FormatError) as remote:
+        ingest([*EXPERIMENTS[2:], bad], **GRASPS, output=tmp_path / "c", client=client)
+    assert str(remote.value) == str(local.value) and "tf.json" in str(remote.value)
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == before  # as it was
 
 
 def test_ingest_with_a_worker_killed_writes_each_part_once(client: Any, tmp_path: Path) -> None:
@@ -273,7 +286,7 @@ def test_ingest_with_a_worker_killed_writes_each_part_once(client: Any, tmp_path
     assert same_episodes(tmp_path / "here", tmp_path / "there") == here.written.stored
     parts = sorted(p.name for p in (tmp_path / "there").iterdir() if p.suffix == ".parquet")
     assert len(parts) == 12 and [p.name for p in there.written] == parts
-    assert not [p for p in (tmp_path / "there").iterdir() if p.name.endswith(".tmp")]
+    assert not [p for p in (tmp_path / "there").iterdir() if p.name.startswith(".")]
     kill.wait()
 
 

@@ -15,15 +15,16 @@ experiment, in two rounds. First every experiment's task logs are read on the wo
 and only their taskContexts come back (``task`` is matched against all of them, as
 locally); then each experiment is extracted where its logs were read and written as
 its own part of the store, under a name the client chose before the round
-(:func:`robomem.io.store.job_part_names`). A task whose worker dies is run again by the
-scheduler: it writes the same part name, which :func:`os.replace` puts in place of any
-earlier attempt's, so no part is ever there twice. Once every experiment is in, the
-client removes repeats across parts and applies ``mode`` to the parts that were there
-before (:func:`robomem.io.store.finish_split_write`). The episodes read back are those
-of the local run, in the same order (parts sort by the experiments' order), and the
-report is the same. The workers must see the files at the paths the client names
-(a shared filesystem); relative paths are taken from the client's working folder.
-If the job fails, the parts it wrote are removed; a store the job created is removed.
+(:func:`robomem.io.store.job_part_names`), staged as a hidden file that readers ignore.
+A task whose worker dies is run again by the scheduler: it writes the same staged name,
+which :func:`os.replace` puts in place of any earlier attempt's, so no part is ever
+there twice. Once every experiment is in, the client puts the parts in place, removes
+repeats across them and applies ``mode`` to the parts that were there before
+(:func:`robomem.io.store.finish_split_write`). The episodes read back are those of the
+local run, in the same order (parts sort by the experiments' order), and the report is
+the same. The workers must see the files at the paths the client names (a shared
+filesystem); relative paths are taken from the client's working folder. If the job
+fails, what it staged is removed (and a store it created): readers never saw any of it.
 """
 
 from __future__ import annotations
@@ -537,7 +538,13 @@ def _ingest_on(
     from distributed import as_completed
 
     from robomem.distributed import on_worker
-    from robomem.io.store import finish_split_write, job_part_names, list_parts, stored_keys
+    from robomem.io.store import (
+        discard_split_write,
+        finish_split_write,
+        job_part_names,
+        list_parts,
+        stored_keys,
+    )
 
     cluster: Any = client  # distributed's API is untyped
     created = not store.exists()
@@ -566,10 +573,16 @@ def _ingest_on(
         futures.append(shared)
         absolute = store if store.is_absolute() else job.base / store
         tasks = [
-            cluster.submit(_extract_and_write, exp, r, job, absolute, name, shared, pure=False)
+            cluster.submit(
+                on_worker, _extract_and_write, exp, r, job, absolute, name, shared, pure=False
+            )
             for exp, r, name in zip(experiments, read, names, strict=True)
         ]
         futures += tasks
+        # Each experiment's logs are released once its extraction is done (the scheduler
+        # keeps what it needs to read them again if a worker dies before that).
+        futures = [f for f in futures if f not in read]
+        del read
         got: dict[Any, tuple[_Extracted, Any]] = {}
         for k, future in enumerate(as_completed(tasks), 1):  # type: ignore[no-untyped-call]
             got[future.key] = future.result()
@@ -588,10 +601,7 @@ def _ingest_on(
     except BaseException:
         if finishing:
             raise
-        for name in names:  # this job's parts, and any attempt's temporary file
-            (store / name).unlink(missing_ok=True)
-            for temp in store.glob(f".{name}.*.tmp"):
-                temp.unlink(missing_ok=True)
+        discard_split_write(store, names)  # what this job staged: readers never saw it
         if created and store.is_dir():
             shutil.rmtree(store, ignore_errors=True)
         raise

@@ -735,10 +735,13 @@ def split_write(folder: Path, chunks: list[list[Trajectory]], mode: str) -> stor
     parts = store.job_part_names(folder, len(chunks))
     exclude = store.stored_keys(folder) if mode == "append" else frozenset()
     results = []
+    seen_before = len(read_episodes(folder)) if before else 0
     for k, (name, chunk) in enumerate(zip(parts, chunks, strict=True)):
         results.append(store.write_named_part(folder, chunk, name, exclude=exclude))
         if k == 0:  # the retry writes the same part again, in its place
             results[0] = store.write_named_part(folder, chunk, name, exclude=exclude)
+    assert [p.name for p in list_parts(folder)] == before  # staged: not read yet
+    assert len(read_episodes(folder)) == seen_before
     return store.finish_split_write(folder, parts, results, before=before, mode=mode)
 
 
@@ -769,7 +772,18 @@ def test_a_split_write_stores_what_one_write_stores(tmp_path: Path, mode: str) -
 
     assert content(split) == content(one)
     assert len(got) == 2  # the two chunks with episodes, each once
-    assert not [p for p in split.iterdir() if p.name.endswith(".tmp")]
+    assert not [p for p in split.iterdir() if p.name.startswith(".")]  # nothing staged left
+
+
+def test_a_discarded_split_write_leaves_the_store_as_it_was(tmp_path: Path) -> None:
+    write_episodes(tmp_path, [episode("a", "x")])
+    before = sorted(p.name for p in tmp_path.iterdir())
+    names = store.job_part_names(tmp_path, 2)
+    store.write_named_part(tmp_path, [episode("b", "x")], names[0])
+    (tmp_path / f"..{names[1]}.staged.1234abcd.tmp").write_bytes(b"half")  # a killed attempt
+    store.discard_split_write(tmp_path, names)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    assert [t.meta["task_id"] for t in read_episodes(tmp_path)] == ["a"]
 
 
 def test_split_part_names_sort_after_the_store_and_are_checked(tmp_path: Path) -> None:

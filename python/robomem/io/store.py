@@ -678,10 +678,16 @@ def write_episodes(
 # ------------------------------------------------- one write split over several tasks
 #
 # robomem.ingest's distributed ingest: the client opens the store and names the parts
-# (job_part_names), each task writes its own (write_named_part), and the client then
-# removes repeats across parts and applies the mode to the parts that were there before
-# (finish_split_write). A retried task writes the same name again: os.replace puts
-# its part in place of the earlier attempt's, so a part is never there twice.
+# (job_part_names); each task writes its own, staged under a hidden name that readers
+# ignore (write_named_part); once every task is in, the client puts the parts in place,
+# removes repeats across them and applies the mode to the parts that were there before
+# (finish_split_write). A retried task writes the same staged name again: os.replace
+# puts its file in place of the earlier attempt's, so a part is never there twice. A job
+# that fails removes what it staged (discard_split_write); readers never saw any of it.
+
+
+def _staged(name: str) -> str:
+    return f".{name}.staged"
 
 
 def job_part_names(path: str | os.PathLike[str], count: int) -> list[str]:
@@ -723,12 +729,13 @@ def write_named_part(
     *,
     exclude: Collection[_Key] = frozenset(),
 ) -> tuple[Written, list[_Key | None]]:
-    """Write ``trajectories`` as the part ``name`` of an existing store, replacing a part
-    of that name (a retried task's earlier attempt).
+    """Stage ``trajectories`` as the part ``name`` of an existing store (a hidden file
+    that :func:`finish_split_write` puts in place), replacing what a retried task's
+    earlier attempt staged.
 
     Repeats within ``trajectories`` are written once and episodes in ``exclude`` not at
-    all, both counted as by :func:`write_episodes`. Returns what was written and the
-    identity of each row written, in order.
+    all, both counted as by :func:`write_episodes`. Returns what was written (the staged
+    file) and the identity of each row written, in order.
     """
     if not _PART_RE.match(name):
         raise UsageError(f"{name!r} is not a part file name of an episode store")
@@ -751,7 +758,7 @@ def write_named_part(
     written: list[Path] = []
     try:
         if batches:
-            written.append(_atomic_write(folder, name, lambda h: _write_part(h, batches)))
+            written.append(_atomic_write(folder, _staged(name), lambda h: _write_part(h, batches)))
     except (OSError, pa.ArrowException) as exc:
         raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
     done = Written(
@@ -771,11 +778,12 @@ def finish_split_write(
     before: Sequence[str],
     mode: WriteMode,
 ) -> Written:
-    """After every task of a split write: the repeats across its parts removed (the
-    first kept, in the order of ``names``), then ``mode`` applied to the parts ``before``
-    it (``"replace"``: their copies of the episodes written removed; ``"overwrite"``:
-    they are removed), and the attempts' temporary files cleared. ``results[k]`` is
-    what :func:`write_named_part` returned for ``names[k]`` (None: nothing was written).
+    """After every task of a split write: its staged parts put in place (in the order of
+    ``names``), the repeats across them removed (the first kept), then ``mode`` applied
+    to the parts ``before`` it (``"replace"``: their copies of the episodes written
+    removed; ``"overwrite"``: they are removed), and the attempts' temporary files
+    cleared. ``results[k]`` is what :func:`write_named_part` returned for ``names[k]``
+    (None: nothing was written).
     """
     folder = Path(path)
     seen: set[_Key] = set()
@@ -784,7 +792,11 @@ def finish_split_write(
     stored = points = replaced = 0
     try:
         for name, result in zip(names, results, strict=True):
-            for temp in folder.glob(f".{name}.*.tmp"):
+            if result is not None and result[0]:
+                os.replace(folder / _staged(name), folder / name)  # noqa: PTH105
+        _fsync_dir(folder)
+        for name, result in zip(names, results, strict=True):
+            for temp in folder.glob(f".{_staged(name)}.*.tmp"):
                 temp.unlink(missing_ok=True)
             if result is None:
                 continue
@@ -832,6 +844,19 @@ def finish_split_write(
         skipped={reason: (int(n), str(first)) for reason, (n, first) in sorted(skipped.items())},
         replaced=replaced,
     )
+
+
+def discard_split_write(path: str | os.PathLike[str], names: Sequence[str]) -> None:
+    """Remove what a failed split write staged (and its attempts' temporary files); the
+    store is as it was before the job. A task still running when this is called may
+    stage its file afterwards: hidden, it is never read, and the next call removes it."""
+    folder = Path(path)
+    if not folder.is_dir():
+        return
+    for name in names:
+        (folder / _staged(name)).unlink(missing_ok=True)
+        for temp in folder.glob(f".{_staged(name)}.*.tmp"):
+            temp.unlink(missing_ok=True)
 
 
 def list_parts(path: str | os.PathLike[str]) -> list[Path]:
