@@ -239,6 +239,39 @@ def test_ingest_on_workers_writes_the_episodes_of_the_local_run(
     assert again_here.written.replaced == here.written.stored  # replace did replace
 
 
+def test_a_context_spelt_otherwise_in_some_logs_is_resolved_as_locally(
+    client: Any, tmp_path: Path
+) -> None:
+    from robomem.ingest import ingest
+
+    runs = []  # the first spells GRASP "Grasp"; the others as the bundled logs do
+    for k, source in enumerate(EXPERIMENTS[:3]):
+        run = tmp_path / f"run-{k}"
+        run.mkdir()
+        text = (source / "task_log.owl").read_text(encoding="utf-8")
+        if k == 0:
+            text = text.replace('string">GRASP<', 'string">Grasp<')
+        (run / "task_log.owl").write_text(text, encoding="utf-8")
+        (run / "tf.json.gz").symlink_to(source / "tf.json.gz")
+        runs.append(run)
+    for wanted, first in (("GRASP", 0), ("grasp", None), ("Grasp", 8)):
+        out = tmp_path / f"{wanted}-here"
+        if first is None:  # two spellings match ignoring case: an error either way
+            with pytest.raises(UsageError, match="matches 2 contexts") as local:
+                ingest(runs, **{**GRASPS, "task": wanted}, output=out)
+            with pytest.raises(UsageError) as remote:
+                ingest(runs, **{**GRASPS, "task": wanted}, output=out, client=client)
+            assert str(remote.value) == str(local.value)
+            assert not out.exists()
+            continue
+        here = ingest(runs, **{**GRASPS, "task": wanted}, output=out)
+        there = ingest(runs, **{**GRASPS, "task": wanted}, output=tmp_path / wanted, client=client)
+        assert there.experiments == here.experiments and there.context == wanted
+        assert here.experiments[0].tasks == first  # "Grasp" only in the first
+        assert same_episodes(out, tmp_path / wanted) == here.written.stored
+        assert not [p for p in (tmp_path / wanted).iterdir() if p.name.startswith(".")]
+
+
 def test_ingest_errors_on_workers_are_the_local_ones(client: Any, tmp_path: Path) -> None:
     from robomem.errors import FormatError
     from robomem.ingest import ingest

@@ -11,15 +11,17 @@ its object's pose (:func:`robomem.extract.attach_objects`), and writes the traje
 into the episode store (:func:`robomem.io.store.write_episodes`).
 
 **On a Dask cluster** (``client=``, the ``dask`` extra): the same work, one task an
-experiment, in two rounds. First every experiment's task logs are read on the workers
-and only their taskContexts come back (``task`` is matched against all of them, as
-locally); then each experiment is extracted where its logs were read and written as
-its own part of the store, under a name the client chose before the round
+experiment. Each task reads the experiment's task logs, chooses its tasks (the
+taskContext ``task`` resolved from its own logs), extracts them and writes them as the
+experiment's own part of the store, under a name the client chose before
 (:func:`robomem.io.store.job_part_names`), staged as a hidden file that readers ignore.
-A task whose worker dies is run again by the scheduler: it writes the same staged name,
-which :func:`os.replace` puts in place of any earlier attempt's, so no part is ever
-there twice. Once every experiment is in, the client puts the parts in place, removes
-repeats across them and applies ``mode`` to the parts that were there before
+``task`` is matched against the contexts of all the logs, as locally, once every task is
+in; an experiment whose own logs resolved it otherwise (a context spelt in several ways
+across experiments) is run again with the common one, into the same part. A task whose
+worker dies is run again by the scheduler: it writes the same staged name, which
+:func:`os.replace` puts in place of any earlier attempt's, so no part is ever there
+twice. Once every experiment is in, the client puts the parts in place, removes repeats
+across them and applies ``mode`` to the parts that were there before
 (:func:`robomem.io.store.finish_split_write`). The episodes read back are those of the
 local run, in the same order (parts sort by the experiments' order), and the report is
 the same. The workers must see the files at the paths the client names (a shared
@@ -33,7 +35,7 @@ import hashlib
 import shutil
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -125,12 +127,12 @@ class NothingToWriteError(UsageError):
         self.experiments = tuple(experiments)
 
 
-# ------------------------------------------------------------------ the two rounds
+# ------------------------------------------------------------------ the work
 
 
 @dataclass
 class _Logs:
-    """An experiment's task logs, read (round one)."""
+    """An experiment's task logs, read."""
 
     logs: list[tuple[Path, TaskLog, SightingLog]]
 
@@ -141,11 +143,12 @@ class _Logs:
 
 @dataclass(frozen=True)
 class _Job:
-    """What every experiment is extracted with (round two)."""
+    """What every experiment is extracted with."""
 
     frame: str
     reference: str
-    context: str | None
+    context: str | None  # the taskContext to select by (as given, until resolved)
+    resolved: bool  # context is the one of all the logs (else: resolve per experiment)
     type: str | None
     outcome: str | None
     windows: tuple[tuple[str, TimeSpec, TimeSpec], ...]
@@ -163,7 +166,7 @@ class _Job:
 
 @dataclass
 class _Extracted:
-    """An experiment extracted (round two): its report row, trajectories and counts."""
+    """An experiment extracted: its report row, trajectories and counts."""
 
     report: ExperimentReport
     trajectories: list[Trajectory]
@@ -224,7 +227,7 @@ def _window_tasks(
 
 
 def _extract(exp: Experiment, read: _Logs, job: _Job) -> _Extracted:
-    """Round two for one experiment: choose its tasks, read its motion logs, cut out and
+    """One experiment, its logs read: choose its tasks, read its motion logs, cut out and
     place the trajectories (the same in-process and on a worker)."""
     from robomem.extract import attach_objects, extract_trajectories
     from robomem.io.motion import load_buffer
@@ -271,25 +274,41 @@ def _extract(exp: Experiment, read: _Logs, job: _Job) -> _Extracted:
     return _Extracted(report, placed, skipped.as_dict(), unplaced)
 
 
-def _extract_and_write(
-    exp: Experiment,
-    read: _Logs,
-    job: _Job,
-    store: Path,
-    name: str,
-    exclude: frozenset[Any],
-) -> tuple[_Extracted, Any]:
-    """Round two on a worker: extract, then write the experiment's own part."""
+def _context_here(wanted: str | None, contexts: Counter[str]) -> str | None:
+    """The taskContext one experiment's logs resolve ``wanted`` to, as
+    :func:`_resolve_context` does for all of them (``wanted`` itself when none or several
+    of its contexts match it ignoring case: then it selects nothing here)."""
+    if wanted is None or wanted in contexts:
+        return wanted
+    folded = [c for c in contexts if c.casefold() == wanted.casefold()]
+    return folded[0] if len(folded) == 1 else wanted
+
+
+@dataclass
+class _Sent:
+    """What a worker sends back for one experiment: all but its trajectories."""
+
+    extracted: _Extracted
+    written: Any  # write_named_part's answer
+    context: str | None  # the taskContext it selected by
+    contexts: Counter[str]
+    tasks: int
+
+
+def _ingest_one(
+    exp: Experiment, job: _Job, store: Path, name: str, exclude: frozenset[Any]
+) -> _Sent:
+    """One experiment on a worker: its logs read, its taskContext resolved from them
+    (unless the job's is), extracted, and staged as its own part."""
     from robomem.io.store import write_named_part
 
-    done = _extract(exp, read, job)
-    written = (
-        write_named_part(_here(store, job.base), done.trajectories, name, exclude=exclude)
-        if done.trajectories
-        else None
-    )
+    read = _read_logs(exp, job.on_error, job.base)
+    contexts, count = read.contexts()
+    context = job.context if job.resolved else _context_here(job.context, contexts)
+    done = _extract(exp, read, replace(job, context=context))
+    written = write_named_part(_here(store, job.base), done.trajectories, name, exclude=exclude)
     done.trajectories = []  # written: not sent back
-    return done, written
+    return _Sent(done, written, context, contexts, count)
 
 
 # ------------------------------------------------------------------------- public
@@ -431,32 +450,34 @@ def ingest(
         if on_note is not None:
             on_note(text)
 
-    def finish_job(contexts: Counter[str]) -> _Job:
-        context = task
-        if not parsed:
-            context, said = _resolve_context(option("task"), task, contexts)
-            if said is not None:
-                note(said)
-        return _Job(
-            frame=frame,
-            reference=reference,
-            context=None if parsed else context,
-            type=type,
-            outcome=outcome,
-            windows=parsed,
-            window_context=task if parsed else None,
-            lookback=lookback,
-            rate=rate,
-            on_error=on_error,
-            base=base,
-            options=options,
-        )
+    def resolve(job: _Job, contexts: Counter[str]) -> _Job:
+        """The job with its taskContext resolved from the logs' ``contexts``."""
+        if job.resolved:
+            return job
+        context, said = _resolve_context(option("task"), job.context, contexts)
+        if said is not None:
+            note(said)
+        return replace(job, context=context, resolved=True)
 
+    job = _Job(
+        frame=frame,
+        reference=reference,
+        context=None if parsed else task,
+        resolved=bool(parsed) or task is None,
+        type=type,
+        outcome=outcome,
+        windows=parsed,
+        window_context=task if parsed else None,
+        lookback=lookback,
+        rate=rate,
+        on_error=on_error,
+        base=base,
+        options=options,
+    )
     store = Path(output)
-    first = (on_error, base)
     if client is None:
-        return _ingest_here(experiments, store, mode, first, finish_job, on_experiment, notes)
-    return _ingest_on(client, experiments, store, mode, first, finish_job, on_experiment, notes)
+        return _ingest_here(experiments, store, mode, job, resolve, on_experiment, notes)
+    return _ingest_on(client, experiments, store, mode, job, resolve, on_experiment, notes)
 
 
 def _nothing_to_write(
@@ -493,21 +514,21 @@ def _ingest_here(
     experiments: list[Experiment],
     store: Path,
     mode: WriteMode,
-    first: tuple[str, Path],
-    finish_job: Callable[[Counter[str]], _Job],
+    job: _Job,
+    resolve: Callable[[_Job, Counter[str]], _Job],
     on_experiment: Callable[[ExperimentReport, int, int], None] | None,
     notes: list[str],
 ) -> IngestReport:
     from robomem.io.store import write_episodes
 
-    logs = [_read_logs(exp, *first) for exp in experiments]
+    logs = [_read_logs(exp, job.on_error, job.base) for exp in experiments]
     contexts: Counter[str] = Counter()
     count = 0
     for read in logs:
         found, n = read.contexts()
         contexts.update(found)
         count += n
-    job = finish_job(contexts)
+    job = resolve(job, contexts)
     results = []
     for k, (exp, read) in enumerate(zip(experiments, logs, strict=True), 1):
         done = _extract(exp, read, job)
@@ -530,11 +551,15 @@ def _ingest_on(
     experiments: list[Experiment],
     store: Path,
     mode: WriteMode,
-    first: tuple[str, Path],
-    finish_job: Callable[[Counter[str]], _Job],
+    job: _Job,
+    resolve: Callable[[_Job, Counter[str]], _Job],
     on_experiment: Callable[[ExperimentReport, int, int], None] | None,
     notes: list[str],
 ) -> IngestReport:
+    """:func:`ingest` on Dask: one task an experiment (module docstring). Each resolves
+    the taskContext from its own logs; the few experiments where that differs from the
+    resolution over all the logs (a context spelt in several ways) are run again with it,
+    into the same part."""
     from distributed import as_completed
 
     from robomem.distributed import on_worker
@@ -551,52 +576,58 @@ def _ingest_on(
     before = [p.name for p in list_parts(store)] if store.is_dir() and not created else []
     if mode == "error" and before:
         raise StoreError(f"{store} already holds {len(before)} part file(s) and mode='error'")
-    names: list[str] = []
+    names = job_part_names(store, len(experiments))
     futures: list[Any] = []
     finishing = False
     try:
-        read = [
-            cluster.submit(on_worker, _read_logs, exp, *first, pure=False) for exp in experiments
-        ]
-        futures += read
-        contexts: Counter[str] = Counter()
-        count = 0
-        for found, n in cluster.gather(
-            [cluster.submit(_Logs.contexts, r, pure=False) for r in read]
-        ):
-            contexts.update(found)
-            count += n
-        job = finish_job(contexts)
-        names = job_part_names(store, len(experiments))
         exclude = stored_keys(store) if mode == "append" and before else frozenset()
         [shared] = cluster.scatter([exclude], broadcast=True, hash=False)
         futures.append(shared)
         absolute = store if store.is_absolute() else job.base / store
-        tasks = [
-            cluster.submit(
-                on_worker, _extract_and_write, exp, r, job, absolute, name, shared, pure=False
+
+        def run(k: int, with_job: _Job) -> Any:
+            return cluster.submit(
+                on_worker,
+                _ingest_one,
+                experiments[k],
+                with_job,
+                absolute,
+                names[k],
+                shared,
+                pure=False,
             )
-            for exp, r, name in zip(experiments, read, names, strict=True)
-        ]
+
+        tasks = {run(k, job): k for k in range(len(experiments))}
         futures += tasks
-        # Each experiment's logs are released once its extraction is done (the scheduler
-        # keeps what it needs to read them again if a worker dies before that).
-        futures = [f for f in futures if f not in read]
-        del read
-        got: dict[Any, tuple[_Extracted, Any]] = {}
-        for k, future in enumerate(as_completed(tasks), 1):  # type: ignore[no-untyped-call]
-            got[future.key] = future.result()
+        sent: dict[int, _Sent] = {}
+        for done, future in enumerate(as_completed(tasks), 1):  # type: ignore[no-untyped-call]
+            k = tasks[future]
+            sent[k] = future.result()
             if on_experiment is not None:
-                on_experiment(got[future.key][0].report, k, len(tasks))
-        results = [got[f.key] for f in tasks]
-        extracted = [done for done, _ in results]
+                on_experiment(sent[k].extracted.report, done, len(tasks))
+        contexts: Counter[str] = Counter()
+        for one in sent.values():
+            contexts.update(one.contexts)
+        resolved = resolve(job, contexts)
+        again = [
+            k
+            for k, one in sent.items()
+            if one.context != resolved.context
+            and (one.context in one.contexts or resolved.context in one.contexts)
+        ]
+        reruns = [run(k, resolved) for k in again]
+        futures += reruns
+        sent.update(zip(again, cluster.gather(reruns), strict=True))
+        results = [sent[k] for k in range(len(experiments))]
+        extracted = [one.extracted for one in results]
         skipped, unplaced = _merge(extracted)
         rows = [done.report for done in extracted]
-        if not any(written for _, written in results):
-            raise _nothing_to_write(store, job, (contexts, count), rows, skipped)
+        if not any(row.extracted for row in rows):
+            count = sum(one.tasks for one in results)
+            raise _nothing_to_write(store, resolved, (contexts, count), rows, skipped)
         finishing = True  # from here a failure leaves both copies, never neither
         total = finish_split_write(
-            store, names, [written for _, written in results], before=before, mode=mode
+            store, names, [one.written for one in results], before=before, mode=mode
         )
     except BaseException:
         if finishing:
@@ -608,5 +639,5 @@ def _ingest_on(
     finally:
         cluster.cancel(futures)
     return IngestReport(
-        tuple(rows), total, skipped.as_dict(), unplaced.as_dict(), job.context, tuple(notes)
+        tuple(rows), total, skipped.as_dict(), unplaced.as_dict(), resolved.context, tuple(notes)
     )

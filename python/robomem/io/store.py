@@ -759,6 +759,8 @@ def write_named_part(
     try:
         if batches:
             written.append(_atomic_write(folder, _staged(name), lambda h: _write_part(h, batches)))
+        else:  # nothing (any longer): what an earlier attempt staged is not put in place
+            (folder / _staged(name)).unlink(missing_ok=True)
     except (OSError, pa.ArrowException) as exc:
         raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
     done = Written(
