@@ -203,9 +203,41 @@ def bench_ingest(args: argparse.Namespace) -> bool:
     return targets(t_local, times) and ok
 
 
+def _noop(x: int) -> int:
+    return x
+
+
+def bench_overhead(args: argparse.Namespace) -> bool:
+    """Dask's own costs, for the cost model of docs/benchmarks.md: a task's round trip
+    (no-op tasks on 1 and 2 workers) and the broadcast of the series to every worker."""
+    print("Dask's own costs (for the cost model)")
+    for workers in (1, 2):
+        stack, client, _ = clusters(workers, args.drop_trim)
+        with stack:
+            client.gather(client.map(_noop, range(200), pure=False))  # warm
+            count = 2_000
+            t0 = time.perf_counter()
+            client.gather(client.map(_noop, range(count), pure=False))
+            t = time.perf_counter() - t0
+            print(f"  {workers} worker(s): {1e3 * t / count:.3f} ms a no-op task ({count:,} tasks)")
+            series = random_walks(3, 2_000, 100, 300)
+            size = sum(x.nbytes for x in series)
+            t0 = time.perf_counter()
+            [shared] = client.scatter([series], broadcast=True, hash=False)
+            t = time.perf_counter() - t0
+            client.cancel([shared])
+            print(
+                f"  {workers} worker(s): broadcast of {size / 1e6:.1f} MB of series in "
+                f"{t:.2f} s ({size / 1e6 / t:.0f} MB/s to each)"
+            )
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", choices=["graph", "ingest"], help="one of the two benches")
+    parser.add_argument(
+        "--only", choices=["graph", "ingest", "overhead"], help="one of the benches"
+    )
     parser.add_argument("--series", type=int, help="random walks (10,000; --quick 1,000)")
     parser.add_argument("--experiments", type=int, help="experiments (200; --quick 40)")
     parser.add_argument("--quick", action="store_true", help="1,000 series, 40 experiments")
@@ -223,6 +255,8 @@ def main(argv: list[str] | None = None) -> int:
         ok &= bench_ingest(args)
     if args.only in (None, "graph"):
         ok &= bench_graph(args)
+    if args.only in (None, "overhead"):
+        ok &= bench_overhead(args)
     print("targets met" if ok else "a target was missed")
     return 0 if ok else 1
 

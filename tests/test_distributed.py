@@ -459,3 +459,8 @@ def test_connect_says_what_is_wrong() -> None:
         pass
     with pytest.raises(UsageError, match="workers must be an integer"), connect(workers=0):
         pass
+    with (
+        pytest.raises(UsageError, match=r"cannot reach the Dask scheduler at tcp://127.0.0.1:1"),
+        connect(scheduler="tcp://127.0.0.1:1"),  # nothing listens there (10 s)
+    ):
+        pass
