@@ -24,6 +24,7 @@ use rayon::prelude::*;
 
 use crate::dtw::{dtw_cost, DtwConfig, Series};
 use crate::dtw_lanes::{self, Isa, Scratch};
+use crate::Error;
 
 /// One lane group: the pairs `(i, j, swapped)` it holds (`swapped`: `y_j` is the longer
 /// series and goes in the first slot).
@@ -82,29 +83,133 @@ pub fn cdist_with_isa(
     isa: Isa,
 ) -> Vec<f64> {
     check(x, y, cfg);
-    let (n, m) = (x.len(), y.map_or(x.len(), <[_]>::len));
     let ys = y.unwrap_or(x);
     let (groups, rest) = plan(x, y, isa.lanes());
     let band = cfg.band;
     let weights = cfg.weights.as_deref();
     let compute = |scratch: &mut Scratch, g: &Group| -> Vec<f64> {
-        let (a, b): (Vec<Series<'_>>, Vec<Series<'_>>) = g
-            .iter()
-            .map(|&(i, j, swapped)| {
-                if swapped {
-                    (ys[j], x[i])
-                } else {
-                    (x[i], ys[j])
-                }
-            })
-            .unzip();
+        let (a, b) = oriented(x, ys, g);
         let mut out = vec![0.0; g.len()];
         dtw_lanes::run(isa, &a, &b, band, weights, scratch, &mut out);
         out
     };
     let scalar = |&(i, j, _): &(usize, usize, bool)| dtw_cost(x[i], ys[j], cfg, f64::INFINITY);
-    let (lane_costs, rest_costs): (Vec<Vec<f64>>, Vec<f64>) = if threads == 1 {
-        let mut scratch = Scratch::new();
+    let (lane_costs, rest_costs) = costs(&groups, &rest, threads, compute, scalar);
+    assemble(x, y, cfg, &groups, &lane_costs, &rest, &rest_costs)
+}
+
+/// [`cdist`] in single precision ([`crate::dtw_lanes::run_f32`]): `isa.lanes_f32()`
+/// pairs per group (16 with AVX-512, 8 with AVX2), the last pairs in one partial group
+/// rather than the scalar kernel, so that every entry is computed the same way. The
+/// costs are returned as `f64` (the `f32` cost converted exactly, then its square root
+/// in `f64` unless `cfg.squared`), within the bound of the module docs of
+/// [`crate::dtw_lanes`] of the exact ones.
+///
+/// # Errors
+/// [`Error::InvalidArgument`] if a value of `x` or `y` is beyond `f32`'s range
+/// (`|v| > 3.4e38`), or if a pair's cost overflows it (then no result is returned, rather
+/// than `+∞` for a finite distance).
+///
+/// # Panics
+/// As [`cdist`], and if a series has 2²⁴ points or more.
+pub fn cdist_f32(
+    x: &[Series<'_>],
+    y: Option<&[Series<'_>]>,
+    cfg: &DtwConfig,
+    threads: usize,
+) -> Result<Vec<f64>, Error> {
+    cdist_f32_with_isa(x, y, cfg, threads, Isa::detect())
+}
+
+/// [`cdist_f32`] with a given lane kernel, to compare them (benchmarks and tests).
+///
+/// # Errors
+/// As [`cdist_f32`].
+///
+/// # Panics
+/// As [`cdist_f32`], and if `isa` is not available on this CPU.
+pub fn cdist_f32_with_isa(
+    x: &[Series<'_>],
+    y: Option<&[Series<'_>]>,
+    cfg: &DtwConfig,
+    threads: usize,
+    isa: Isa,
+) -> Result<Vec<f64>, Error> {
+    check(x, y, cfg);
+    for (what, set) in [("X", x), ("Y", y.unwrap_or(&[]))] {
+        for (k, s) in set.iter().enumerate() {
+            if let Some(at) = s
+                .data
+                .iter()
+                .position(|v| v.is_nan() || v.abs() > f32::MAX as f64)
+            {
+                return Err(Error::InvalidArgument(format!(
+                    "{what}[{k}]: value {:e} at point {} is beyond single precision \
+                     (|v| <= {:e}); use precision \"f64\"",
+                    s.data[at],
+                    at / s.dim,
+                    f32::MAX
+                )));
+            }
+        }
+    }
+    let ys = y.unwrap_or(x);
+    let (mut groups, rest) = plan(x, y, isa.lanes_f32());
+    if !rest.is_empty() {
+        groups.push(rest);
+    }
+    let band = cfg.band;
+    let weights = cfg.weights.as_deref();
+    let compute = |scratch: &mut Scratch<f32>, g: &Group| -> Vec<f64> {
+        let (a, b) = oriented(x, ys, g);
+        let mut out = vec![0.0; g.len()];
+        dtw_lanes::run_f32(isa, &a, &b, band, weights, scratch, &mut out);
+        out.into_iter().map(f64::from).collect()
+    };
+    let (lane_costs, _) = costs(&groups, &[], threads, compute, |_| 0.0);
+    let pairs = groups.iter().flatten().zip(lane_costs.iter().flatten());
+    let overflow = pairs
+        .filter(|(_, c)| !c.is_finite())
+        .map(|(&(i, j, _), _)| (i, j));
+    if let Some((i, j)) = overflow.min() {
+        return Err(Error::InvalidArgument(format!(
+            "the DTW cost of X[{i}] and {}[{j}] overflows single precision \
+             (> {:e}); use precision \"f64\"",
+            if y.is_some() { "Y" } else { "X" },
+            f32::MAX
+        )));
+    }
+    Ok(assemble(x, y, cfg, &groups, &lane_costs, &[], &[]))
+}
+
+/// The pairs of group `g` as the lane kernels take them, the longer series first.
+fn oriented<'a>(
+    x: &[Series<'a>],
+    ys: &[Series<'a>],
+    g: &Group,
+) -> (Vec<Series<'a>>, Vec<Series<'a>>) {
+    g.iter()
+        .map(|&(i, j, swapped)| {
+            if swapped {
+                (ys[j], x[i])
+            } else {
+                (x[i], ys[j])
+            }
+        })
+        .unzip()
+}
+
+/// The accumulated costs of the groups (by `compute`, with one scratch per worker) and
+/// of the pairs left (by `scalar`), on `threads` workers.
+fn costs<S: Default + Send>(
+    groups: &[Group],
+    rest: &[(usize, usize, bool)],
+    threads: usize,
+    compute: impl Fn(&mut S, &Group) -> Vec<f64> + Sync + Send,
+    scalar: impl Fn(&(usize, usize, bool)) -> f64 + Sync + Send,
+) -> (Vec<Vec<f64>>, Vec<f64>) {
+    if threads == 1 {
+        let mut scratch = S::default();
         (
             groups.iter().map(|g| compute(&mut scratch, g)).collect(),
             rest.iter().map(scalar).collect(),
@@ -116,14 +221,27 @@ pub fn cdist_with_isa(
             .expect("a rayon thread pool");
         pool.install(|| {
             (
-                groups.par_iter().map_init(Scratch::new, compute).collect(),
+                groups.par_iter().map_init(S::default, compute).collect(),
                 rest.par_iter().map(scalar).collect(),
             )
         })
-    };
+    }
+}
+
+/// The row-major matrix of the distances of the costs (mirrored when `y` is `None`).
+fn assemble(
+    x: &[Series<'_>],
+    y: Option<&[Series<'_>]>,
+    cfg: &DtwConfig,
+    groups: &[Group],
+    lane_costs: &[Vec<f64>],
+    rest: &[(usize, usize, bool)],
+    rest_costs: &[f64],
+) -> Vec<f64> {
+    let (n, m) = (x.len(), y.map_or(x.len(), <[_]>::len));
     let mut out = vec![0.0; n * m];
     let pairs = groups.iter().flatten().zip(lane_costs.iter().flatten());
-    for (&(i, j, _), &c) in pairs.chain(rest.iter().zip(&rest_costs)) {
+    for (&(i, j, _), &c) in pairs.chain(rest.iter().zip(rest_costs)) {
         let v = cfg.finish(c);
         out[i * m + j] = v;
         if y.is_none() {
@@ -328,8 +446,140 @@ mod tests {
         assert!(cdist(&x, Some(&[]), &cfg, 1).is_empty());
     }
 
+    fn gamma(k: usize, u: f64) -> f64 {
+        let k = k as f64;
+        k * u / (1.0 - k * u)
+    }
+
+    /// The bound of the `dtw_lanes` module docs on `|D_f32 − D_f64|` for a pair of
+    /// lengths `n`, `m` in `d` dimensions, largest `|x_k|` `s`, weights summing to `w`,
+    /// from the `f64` cost: the exact cost is at most `d64 / (1 − γ64)`, and the `f64`
+    /// kernel's own error `γ64·D` is added. A relative 1e-12 covers evaluating it in `f64`.
+    fn f32_bound(n: usize, m: usize, d: usize, s: f64, w: f64, d64: f64) -> f64 {
+        let k = n + m + d + 2;
+        let (g32, g64) = (gamma(k, 2f64.powi(-24)), gamma(k, 2f64.powi(-53)));
+        let exact = d64 / (1.0 - g64);
+        let e = 2.0 * 2f64.powi(-24) * s * (w * (n + m - 1) as f64).sqrt();
+        (g32 * exact + (1.0 + g32) * e * (2.0 * exact.sqrt() + e) + g64 * exact) * (1.0 + 1e-12)
+    }
+
+    /// The single-precision matrix against the exact one, on random walks of varied
+    /// lengths (1–70), dimensions, scales and offsets (1e3 and −5e4 with small motions,
+    /// where rounding the inputs costs the most), with and without bands and weights:
+    /// every entry within the a-priori bound, squared or not. Prints how far below it.
+    #[test]
+    fn f32_matrix_is_within_the_error_bound() {
+        let mut ratios = Vec::new();
+        for isa in [Isa::Baseline, Isa::Avx2, Isa::Avx512] {
+            if !isa.available() {
+                continue;
+            }
+            let mut case = 0u64;
+            for d in [1, 3, 7] {
+                for (scale, offset) in [
+                    (1.0, 0.0),
+                    (1e-3, 0.0),
+                    (1e3, 0.0),
+                    (1.0, 1e3),
+                    (0.01, -5e4),
+                ] {
+                    for band in [None, Some(0), Some(4)] {
+                        for weights in [None, Some((0..d).map(|k| 0.2 + k as f64).collect())] {
+                            case += 1;
+                            let count = 9 + (case as usize * 7) % 15;
+                            let raw: Vec<Vec<f64>> = data(count, case, 1, 70, d)
+                                .into_iter()
+                                .map(|v| v.into_iter().map(|x| x * scale + offset).collect())
+                                .collect();
+                            let x: Vec<Series> = raw.iter().map(|v| Series::new(v, d)).collect();
+                            let cfg = DtwConfig {
+                                band,
+                                weights: weights.clone(),
+                                squared: true,
+                            };
+                            let wsum = weights.as_ref().map_or(d as f64, |w| w.iter().sum());
+                            let got =
+                                cdist_f32_with_isa(&x, None, &cfg, 1, isa).expect("no overflow");
+                            let dist = DtwConfig {
+                                squared: false,
+                                ..cfg.clone()
+                            };
+                            let got_dist =
+                                cdist_f32_with_isa(&x, None, &dist, 2, isa).expect("no overflow");
+                            let n = x.len();
+                            for i in 0..n {
+                                assert_eq!(got[i * n + i], 0.0);
+                                for j in i + 1..n {
+                                    let exact = dtw_cost(x[i], x[j], &cfg, f64::INFINITY);
+                                    let s = raw[i]
+                                        .iter()
+                                        .chain(&raw[j])
+                                        .fold(0.0f64, |a, &v| a.max(v.abs()));
+                                    let bound = f32_bound(x[i].len, x[j].len, d, s, wsum, exact);
+                                    let err = (got[i * n + j] - exact).abs();
+                                    let what = format!(
+                                        "{isa:?} d={d} scale {scale} offset {offset} {band:?} \
+                                         {weights:?} ({i}, {j}): {} vs {exact}",
+                                        got[i * n + j]
+                                    );
+                                    assert!(
+                                        err <= bound,
+                                        "{what}: error {err:e} > bound {bound:e}"
+                                    );
+                                    assert_eq!(got[j * n + i], got[i * n + j]);
+                                    // The distance: within min(√B, B/√D), and the rounding of
+                                    // the square root.
+                                    let e_dist = (got_dist[i * n + j] - exact.sqrt()).abs();
+                                    let b_dist = bound.sqrt().min(bound / exact.sqrt())
+                                        + 2f64.powi(-52) * exact.sqrt();
+                                    assert!(e_dist <= b_dist, "{what}: distance {e_dist:e}");
+                                    ratios.push(err / bound);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        ratios.sort_by(f64::total_cmp);
+        let q = |p: f64| ratios[((ratios.len() - 1) as f64 * p) as usize];
+        println!(
+            "f32 error / bound over {} pairs: median {:.2e}, 90th percentile {:.2e}, max {:.2e}",
+            ratios.len(),
+            q(0.5),
+            q(0.9),
+            q(1.0)
+        );
+        assert!(q(1.0) > 0.0, "single precision did round somewhere");
+    }
+
+    /// Inputs beyond `f32`'s range, and costs that overflow it, are errors naming the
+    /// series or the pair, never a silent `+∞`; the same series are finite in `f64`.
+    #[test]
+    fn f32_overflow_is_an_error() {
+        let cfg = DtwConfig::new().squared(true);
+        let (a, b, c) = ([0.0, 1.0], [1e39, 2.0], [1e20, 1e20]);
+        let ok = [Series::new(&a, 1)];
+        let err = cdist_f32(&ok, Some(&[Series::new(&b, 1)]), &cfg, 1).unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("Y[0]") && msg.contains("point 0"), "{msg}");
+        let x = [Series::new(&a, 1), Series::new(&c, 1)];
+        let err = cdist_f32(&x, None, &cfg, 1).unwrap_err().to_string();
+        assert!(
+            err.contains("X[0] and X[1]") && err.contains("overflows"),
+            "{err}"
+        );
+        assert!(cdist(&x, None, &cfg, 1)[1].is_finite());
+        // Large but representable: fine.
+        let big = [1e17, -1e17];
+        let x = [Series::new(&a, 1), Series::new(&big, 1)];
+        let got = cdist_f32(&x, None, &cfg, 1).expect("no overflow");
+        let want = cdist(&x, None, &cfg, 1);
+        assert!((got[1] - want[1]).abs() <= 1e-6 * want[1]);
+    }
+
     /// `cargo test --release -p robomem-core -- --ignored --nocapture`: cells per second
-    /// of each kernel on the benchmark's shape (300 random walks in 3-D, lengths
+    /// of each kernel (f64, then f32 on one thread) on the benchmark's shape (300 random walks in 3-D, lengths
     /// 150–300).
     #[test]
     #[ignore]
@@ -364,6 +614,21 @@ mod tests {
                     got[1]
                 );
             }
+            let s = plan_stats(&x, None, isa.lanes_f32());
+            println!("{isa:?} f32: {s:?}");
+            let cpu = thread_cpu_seconds();
+            let start = std::time::Instant::now();
+            let got = cdist_f32_with_isa(&x, None, &cfg, 1, isa).expect("no overflow");
+            let t = start.elapsed().as_secs_f64();
+            let c = thread_cpu_seconds() - cpu;
+            println!(
+                "{isa:?} f32 L={} threads=1: {t:.3} s, {:.3e} cells/s (per CPU second of this \
+                 thread: {:.3e}) ({})",
+                isa.lanes_f32(),
+                cells / t,
+                cells / c,
+                got[1]
+            );
         }
         let cpu = thread_cpu_seconds();
         let mut acc = 0.0;
@@ -378,6 +643,39 @@ mod tests {
             .map(|(i, j)| (x[i].len * x[j].len) as f64)
             .sum();
         println!("scalar: {:.3e} cells per CPU second ({acc})", sc / t);
+    }
+
+    /// `cargo test --release -p robomem-core -- --ignored --nocapture f32_speedup`: the
+    /// best kernel of this CPU in f64 and in f32 on the benchmark's shape, one thread,
+    /// alternated 5 times, best of each (CPU time of this thread).
+    #[test]
+    #[ignore]
+    fn f32_speedup() {
+        let d = 3;
+        let raw = data(300, 7, 150, 300, d);
+        let x: Vec<Series> = raw.iter().map(|v| Series::new(v, d)).collect();
+        let cfg = DtwConfig::new();
+        let cells: f64 = (0..x.len())
+            .flat_map(|i| (i + 1..x.len()).map(move |j| (i, j)))
+            .map(|(i, j)| (x[i].len * x[j].len) as f64)
+            .sum();
+        let isa = Isa::detect();
+        let (mut t64, mut t32) = (f64::INFINITY, f64::INFINITY);
+        for _ in 0..5 {
+            let cpu = thread_cpu_seconds();
+            let a = cdist_with_isa(&x, None, &cfg, 1, isa);
+            t64 = t64.min(thread_cpu_seconds() - cpu);
+            let cpu = thread_cpu_seconds();
+            let b = cdist_f32_with_isa(&x, None, &cfg, 1, isa).expect("no overflow");
+            t32 = t32.min(thread_cpu_seconds() - cpu);
+            assert!((a[1] - b[1]).abs() < 1e-3 * a[1]);
+        }
+        println!(
+            "{isa:?}: f64 {:.3e} cells/s, f32 {:.3e} cells/s, ratio {:.2}",
+            cells / t64,
+            cells / t32,
+            t64 / t32
+        );
     }
 
     /// CPU time of the calling thread (Linux `/proc/thread-self/schedstat`), else 0.

@@ -21,9 +21,58 @@
 //! keeps cells outside lane `k`'s own band infinite, exactly as in the scalar kernel.
 //! When all lanes have the same lengths the mask is not needed and not computed.
 //!
+//! **Single precision, opt-in.** [`run_f32`] runs the same kernel on `f32` elements
+//! ([`Element`]; the kernel is generic over it and with `f64` compiles to what it was):
+//! 16 lanes per AVX-512 register, 8 per AVX2 one, so twice the cells per instruction.
+//! Each input value and weight is rounded to `f32` once, when gathered into a group's
+//! buffers, and everything after runs in `f32`, with the operations above in the same
+//! order (accumulation included: that is what makes it fast). Its error against the
+//! exact cost `D` (of the `f64` inputs, in real arithmetic) is bounded a priori. With
+//! `u = 2⁻²⁴`, `γ_k = k·u / (1 − k·u)`, a pair of lengths `n` and `m` in `d` dimensions,
+//! `S` the largest `|x_k|` of the two series, `W = Σ_k w_k` (`d` without weights),
+//! `N = n + m − 1` (the most cells on a warping path) and `E = 2·u·S·√(W·N)`:
+//!
+//! ```text
+//! |D_f32 − D| ≤ γ_{n+m+d+2}·D + (1 + γ_{n+m+d+2})·E·(2·√D + E)
+//! ```
+//!
+//! provided nothing overflows `f32` (`|x| ≤ 3.4e38`; [`crate::cdist::cdist_f32`] reports
+//! an overflow as an error) and no intermediate is subnormal (nonzero but below
+//! 1.2e-38). The first term is relative; the second is what rounding the inputs costs:
+//! it grows with the offset `S`, not with the motion, so series far from the origin
+//! (coordinates of 1e3 moving by 1) lose the most. The `f64` kernel's own error is
+//! `γ_{n+m+d+2}·D` with `u = 2⁻⁵³` (its inputs are exact), so `|D_f32 − D_f64|` is within
+//! the sum of the two. The distance `√D` moves by at most `min(√B, B / √D)` for a bound
+//! `B` of the cost. Derivation, in the standard model `fl(x ∘ y) = (x ∘ y)(1 + ε)`,
+//! `|ε| ≤ u` (Higham, *Accuracy and Stability of Numerical Algorithms*, ch. 3):
+//! 1. *Inputs and difference.* `x̂ = x(1 + ε)`, so the computed difference `t` of
+//!    `a − b = δ` has `|t − δ| ≤ u(|a| + |b|)(1 + u) + u|δ| ≤ A + u|δ|`, `A = 2uS(1 + u)`;
+//!    then `|t² − δ²| ≤ |t − δ|(2|δ| + |t − δ|) ≤ A² + 2A(1 + u)|δ| + u(2 + u)δ²`.
+//! 2. *Square and weight.* `q = fl(t·t)`, or `fl(fl(ŵ·t)·t)` with `ŵ = fl(w)`:
+//!    `q = w·t²·(1 + θ)`, `|θ| ≤ γ₃`.
+//! 3. *Sum over the dimensions.* `d` non-negative terms summed left to right are within
+//!    `γ_{d−1}` of their exact sum. With Cauchy–Schwarz, `Σ_k w_k|δ_k| ≤ √(W·c)`, the
+//!    computed local cost `ĉ` of a cell of exact cost `c` has
+//!    `|ĉ − c| ≤ γ_{d+4}·c + β·√c + α`, `β = 2E(1 + γ_{d+4})/√N`, `α = E²(1 + γ_{d+4})/N`.
+//! 4. *The minimum over paths.* For any `μ > 0`, `√c ≤ (c/μ + μ)/2`, so `ĉ` is within
+//!    `ρ·c + ν` of `c` (`ρ = γ_{d+4} + β/(2μ)`, `ν = α + βμ/2`) and the computed costs
+//!    of a path `P` of at most `N` cells sum to within `ρ·C_P + N·ν` of its exact cost
+//!    `C_P`. Both limits are increasing in `C_P`, so `L`, the least sum of computed
+//!    costs over the paths, is within `ρ·D + N·ν` of `D`, the least exact one; with
+//!    `μ = √(D/N)`, `|L − D| ≤ γ_{d+4}·D + (1 + γ_{d+4})·E·(2√D + E)`.
+//! 5. *Accumulation.* `D̂(i, j) = fl(ĉ + min(…))`, the minimum exact, so by induction
+//!    over the cells `(1 − u)^(i+j)·L(i, j) ≤ D̂(i, j) ≤ (1 + u)^(i+j)·L(i, j)`, and
+//!    `|D̂ − L| ≤ γ_{n+m−2}·L`. With `(1 + γ_a)(1 + γ_b) ≤ 1 + γ_{a+b}`, steps 4 and 5
+//!    give the bound.
+//!
+//! The bound adds every rounding at its worst; observed errors are typically 100 to 200
+//! times below it (median error / bound 0.004 on the benchmark's walks, 0.01 on the
+//! tests' short series with offsets), and the largest seen was 0.36 of it (series of a
+//! few points, where the input rounding dominates). See `docs/benchmarks.md`.
+//!
 //! **Vectorisation and `unsafe`.** The kernel is written once, generically over the
 //! lane count `L` (`[f64; L]` arrays and plain loops, which LLVM turns into vector
-//! instructions), and compiled three times: as is (the baseline target, SSE2 on x86-64,
+//! instructions) and the element type, and compiled three times: as is (the baseline target, SSE2 on x86-64,
 //! NEON on aarch64), and inlined into `#[target_feature(enable = "avx2")]` and
 //! `#[target_feature(enable = "avx512f")]` wrappers, chosen at run time with
 //! `is_x86_feature_detected!`. Since Rust 1.86 a `#[target_feature]` function is a safe
@@ -32,7 +81,7 @@
 //! library nor a dependency-free idiom offers a fully safe run-time dispatch (the
 //! `multiversion` crate hides the same `unsafe` in its macro expansion). So this module,
 //! and only this module, allows `unsafe_code` (the workspace denies it); the calls to
-//! the AVX2 and AVX-512 wrappers in the dispatching functions ([`run`],
+//! the AVX2 and AVX-512 wrappers in the dispatching functions ([`run`], [`run_f32`],
 //! [`run_abandoning`], [`run_stream`], [`paths`] and the box bound's) are the only
 //! `unsafe` blocks, each right after the run-time check that makes it sound. The module
 //! also compiles [`crate::bounds::box_bound_soa`]'s body for each instruction set, for
@@ -50,6 +99,71 @@ pub const LANES_AVX512: usize = 8;
 pub const LANES_AVX2: usize = 8;
 /// Lanes of the baseline kernel (SSE2 on x86-64, NEON on aarch64).
 pub const LANES_BASELINE: usize = 4;
+/// Lanes of the AVX-512 kernel in single precision ([`run_f32`]): one 16 × f32 register
+/// per step, the same instructions per step as [`LANES_AVX512`] f64 lanes.
+pub const LANES_F32_AVX512: usize = 16;
+/// Lanes of the AVX2 kernel in single precision: one 8 × f32 register per step.
+pub const LANES_F32_AVX2: usize = 8;
+/// Lanes of the baseline kernel in single precision: two 4 × f32 registers per step
+/// (as the f64 AVX2 kernel, two independent dependency chains).
+pub const LANES_F32_BASELINE: usize = 8;
+
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for f64 {}
+    impl Sealed for f32 {}
+}
+
+/// The element type of the lanes, `f64` (exact, the default) or `f32` ([`run_f32`]):
+/// the kernel is written once over it, and with `f64` it is the same code as before it
+/// was generic. Implemented for those two types only.
+pub trait Element:
+    sealed::Sealed
+    + Copy
+    + Default
+    + PartialOrd
+    + std::fmt::Debug
+    + Send
+    + Sync
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+{
+    /// 0.
+    const ZERO: Self;
+    /// +∞.
+    const INFINITY: Self;
+    /// `v` rounded to the nearest element (`±∞` beyond the largest finite one).
+    fn from_f64(v: f64) -> Self;
+    /// `v` rounded to the nearest element (exact below 2⁵³ for `f64`, 2²⁴ for `f32`).
+    fn from_usize(v: usize) -> Self;
+}
+
+impl Element for f64 {
+    const ZERO: Self = 0.0;
+    const INFINITY: Self = f64::INFINITY;
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn from_usize(v: usize) -> Self {
+        v as f64
+    }
+}
+
+impl Element for f32 {
+    const ZERO: Self = 0.0;
+    const INFINITY: Self = f32::INFINITY;
+    #[inline(always)]
+    fn from_f64(v: f64) -> Self {
+        v as f32
+    }
+    #[inline(always)]
+    fn from_usize(v: usize) -> Self {
+        v as f32
+    }
+}
 
 /// Which compiled form of the lane kernel [`run`] uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -98,17 +212,28 @@ impl Isa {
             Isa::Avx512 => LANES_AVX512,
         }
     }
+
+    /// Pairs per lane group of the single-precision kernel [`run_f32`].
+    pub fn lanes_f32(self) -> usize {
+        match self {
+            Isa::Baseline => LANES_F32_BASELINE,
+            Isa::Avx2 => LANES_F32_AVX2,
+            Isa::Avx512 => LANES_F32_AVX512,
+        }
+    }
 }
 
-/// Reusable buffers of one worker: the interleaved series and the DP row.
+/// Reusable buffers of one worker: the interleaved series, the weights and the DP row,
+/// of elements `T` (`f64`, or `f32` for [`run_f32`]).
 #[derive(Debug, Default)]
-pub struct Scratch {
-    a: Vec<f64>,
-    b: Vec<f64>,
-    row: Vec<f64>,
+pub struct Scratch<T = f64> {
+    a: Vec<T>,
+    b: Vec<T>,
+    row: Vec<T>,
+    w: Vec<T>,
 }
 
-impl Scratch {
+impl<T: Element> Scratch<T> {
     /// Empty buffers; they grow to the largest group seen.
     pub fn new() -> Self {
         Self::default()
@@ -133,13 +258,54 @@ pub fn run(
 ) {
     assert!(isa.available(), "{isa:?} is not available on this CPU");
     match isa {
-        Isa::Baseline => group::<LANES_BASELINE, false>(a, b, band, weights, None, scratch, out),
+        Isa::Baseline => {
+            group::<f64, LANES_BASELINE, false>(a, b, band, weights, None, scratch, out)
+        }
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         // SAFETY: `isa.available()` checked above that the CPU supports AVX2.
         Isa::Avx2 => unsafe { x86::avx2(a, b, band, weights, scratch, out) },
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         // SAFETY: `isa.available()` checked above that the CPU supports AVX-512F.
         Isa::Avx512 => unsafe { x86::avx512(a, b, band, weights, scratch, out) },
+        #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
+        _ => unreachable!("only the baseline kernel exists on this target"),
+    }
+}
+
+/// [`run`] in single precision, `isa.lanes_f32()` pairs at a time: every input value
+/// and weight is rounded to `f32` once, when gathered into the group's buffers, and the
+/// whole recurrence (differences, squares, the sum over dimensions, the accumulation)
+/// runs in `f32` with the operations of [`run`]. `out[k]` is that `f32` cost, within the
+/// bound of the module docs of the exact one; `+∞` where an intermediate overflowed
+/// `f32` (the caller decides what that means: [`crate::cdist::cdist_f32`] reports it).
+///
+/// # Panics
+/// As [`run`] with `isa.lanes_f32()`, and if a series has 2²⁴ points or more (the band
+/// limits are compared as `f32`).
+pub fn run_f32(
+    isa: Isa,
+    a: &[Series<'_>],
+    b: &[Series<'_>],
+    band: Option<usize>,
+    weights: Option<&[f64]>,
+    scratch: &mut Scratch<f32>,
+    out: &mut [f32],
+) {
+    assert!(isa.available(), "{isa:?} is not available on this CPU");
+    assert!(
+        a.iter().chain(b).all(|s| s.len < 1 << 24),
+        "series of 2^24 points or more are not supported in f32"
+    );
+    match isa {
+        Isa::Baseline => {
+            group::<f32, LANES_F32_BASELINE, false>(a, b, band, weights, None, scratch, out)
+        }
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX2.
+        Isa::Avx2 => unsafe { x86::avx2_f32(a, b, band, weights, scratch, out) },
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        // SAFETY: `isa.available()` checked above that the CPU supports AVX-512F.
+        Isa::Avx512 => unsafe { x86::avx512_f32(a, b, band, weights, scratch, out) },
         #[cfg(not(any(target_arch = "x86", target_arch = "x86_64")))]
         _ => unreachable!("only the baseline kernel exists on this target"),
     }
@@ -193,7 +359,7 @@ pub fn run_abandoning(
     }
     let cut = Some(cut);
     match isa {
-        Isa::Baseline => group::<LANES_BASELINE, true>(a, b, band, weights, cut, scratch, out),
+        Isa::Baseline => group::<f64, LANES_BASELINE, true>(a, b, band, weights, cut, scratch, out),
         #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
         // SAFETY: `isa.available()` checked above that the CPU supports AVX2.
         Isa::Avx2 => unsafe { x86::avx2_abandoning(a, b, band, weights, cut, scratch, out) },
@@ -424,7 +590,7 @@ fn path_group<const L: usize>(
 mod x86 {
     use super::{
         box_bound_any, group, path_group, stream_dispatch, Cutoff, Pair, Scratch, LANES_AVX2,
-        LANES_AVX512,
+        LANES_AVX512, LANES_F32_AVX2, LANES_F32_AVX512,
     };
     use crate::dtw::Series;
 
@@ -460,7 +626,7 @@ mod x86 {
         scratch: &mut Scratch,
         out: &mut [f64],
     ) {
-        group::<LANES_AVX2, false>(a, b, band, weights, None, scratch, out);
+        group::<f64, LANES_AVX2, false>(a, b, band, weights, None, scratch, out);
     }
 
     /// The abandoning kernel compiled for AVX2.
@@ -474,7 +640,7 @@ mod x86 {
         scratch: &mut Scratch,
         out: &mut [f64],
     ) {
-        group::<LANES_AVX2, true>(a, b, band, weights, cut, scratch, out);
+        group::<f64, LANES_AVX2, true>(a, b, band, weights, cut, scratch, out);
     }
 
     /// The abandoning kernel compiled for AVX-512F.
@@ -488,7 +654,7 @@ mod x86 {
         scratch: &mut Scratch,
         out: &mut [f64],
     ) {
-        group::<LANES_AVX512, true>(a, b, band, weights, cut, scratch, out);
+        group::<f64, LANES_AVX512, true>(a, b, band, weights, cut, scratch, out);
     }
 
     /// The column box bound compiled for AVX2.
@@ -545,6 +711,32 @@ mod x86 {
         stream_dispatch::<LANES_AVX512>(pairs, weights, cutoff, scratch, out);
     }
 
+    /// The single-precision kernel compiled for AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn avx2_f32(
+        a: &[Series<'_>],
+        b: &[Series<'_>],
+        band: Option<usize>,
+        weights: Option<&[f64]>,
+        scratch: &mut Scratch<f32>,
+        out: &mut [f32],
+    ) {
+        group::<f32, LANES_F32_AVX2, false>(a, b, band, weights, None, scratch, out);
+    }
+
+    /// The single-precision kernel compiled for AVX-512F.
+    #[target_feature(enable = "avx512f")]
+    pub(super) fn avx512_f32(
+        a: &[Series<'_>],
+        b: &[Series<'_>],
+        band: Option<usize>,
+        weights: Option<&[f64]>,
+        scratch: &mut Scratch<f32>,
+        out: &mut [f32],
+    ) {
+        group::<f32, LANES_F32_AVX512, false>(a, b, band, weights, None, scratch, out);
+    }
+
     /// The generic kernel compiled for AVX-512F.
     #[target_feature(enable = "avx512f")]
     pub(super) fn avx512(
@@ -555,21 +747,21 @@ mod x86 {
         scratch: &mut Scratch,
         out: &mut [f64],
     ) {
-        group::<LANES_AVX512, false>(a, b, band, weights, None, scratch, out);
+        group::<f64, LANES_AVX512, false>(a, b, band, weights, None, scratch, out);
     }
 }
 
 /// Gather a group into `scratch` and dispatch on the dimension, weights and mask, so that
 /// each combination gets its own straight-line inner loop.
 #[inline(always)]
-fn group<const L: usize, const AB: bool>(
+fn group<T: Element, const L: usize, const AB: bool>(
     a: &[Series<'_>],
     b: &[Series<'_>],
     band: Option<usize>,
     weights: Option<&[f64]>,
     cut: Option<Cutoff<'_>>,
-    scratch: &mut Scratch,
-    out: &mut [f64],
+    scratch: &mut Scratch<T>,
+    out: &mut [T],
 ) {
     let count = a.len();
     assert_eq!(count, b.len(), "as many left as right series");
@@ -596,15 +788,15 @@ fn group<const L: usize, const AB: bool>(
     }
     let n = ns.iter().copied().max().unwrap_or(1);
     let m = ms.iter().copied().max().unwrap_or(1);
-    interleave::<L>(a, n, dim, 0.0, &mut scratch.a);
+    interleave::<T, L>(a, n, dim, T::ZERO, &mut scratch.a);
     // Abandoning takes each lane's row minimum over the whole swept row: infinite points
     // past the end of b_k make the cells beyond lane k's own rectangle infinite (a_k's
     // padding stays 0, so no ∞ − ∞), and they never reach the lane's own cells.
-    interleave::<L>(
+    interleave::<T, L>(
         b,
         m,
         dim,
-        if AB { f64::INFINITY } else { 0.0 },
+        if AB { T::INFINITY } else { T::ZERO },
         &mut scratch.b,
     );
     // Lanes that still have rows to sweep; unused lanes never run.
@@ -627,24 +819,28 @@ fn group<const L: usize, const AB: bool>(
     };
     let uniform = ns.iter().all(|&x| x == ns[0]) && ms.iter().all(|&x| x == ms[0]);
     let mask = band.is_some() && !uniform;
-    let w = weights.unwrap_or(&[]);
-    let mut res = [0.0f64; L];
+    scratch.w.clear();
+    scratch
+        .w
+        .extend(weights.unwrap_or(&[]).iter().map(|&v| T::from_f64(v)));
+    let w = &scratch.w[..];
+    let mut res = [T::ZERO; L];
     let sa = &scratch.a;
     let sb = &scratch.b;
     let row = &mut scratch.row;
     macro_rules! go {
         ($d:literal) => {
             match (weights.is_some(), mask) {
-                (false, false) => sweep::<L, $d, false, false, AB>(
+                (false, false) => sweep::<T, L, $d, false, false, AB>(
                     sa, sb, dim, &ns, &ms, band, w, &ab, row, &mut res,
                 ),
-                (false, true) => sweep::<L, $d, false, true, AB>(
+                (false, true) => sweep::<T, L, $d, false, true, AB>(
                     sa, sb, dim, &ns, &ms, band, w, &ab, row, &mut res,
                 ),
-                (true, false) => sweep::<L, $d, true, false, AB>(
+                (true, false) => sweep::<T, L, $d, true, false, AB>(
                     sa, sb, dim, &ns, &ms, band, w, &ab, row, &mut res,
                 ),
-                (true, true) => sweep::<L, $d, true, true, AB>(
+                (true, true) => sweep::<T, L, $d, true, true, AB>(
                     sa, sb, dim, &ns, &ms, band, w, &ab, row, &mut res,
                 ),
             }
@@ -661,21 +857,23 @@ fn group<const L: usize, const AB: bool>(
 
 /// `[point][dim][lane]` of up to `L` series over `len` points; lanes past a series' end,
 /// and lanes past the last series, hold `pad` (never read into a lane's own result).
+/// Each value is rounded to `T` here, once per group, never per cell.
 #[inline(always)]
-fn interleave<const L: usize>(
+fn interleave<T: Element, const L: usize>(
     series: &[Series<'_>],
     len: usize,
     dim: usize,
-    pad: f64,
-    buf: &mut Vec<f64>,
+    pad: T,
+    buf: &mut Vec<T>,
 ) {
     buf.clear();
     buf.resize(len * dim * L, pad);
+    // Value `q = p·dim + d` of lane `k` goes to `q·L + k`, through chunks: indexing the
+    // `Vec` reloaded its pointer after every store (13 % of the f32 kernel's time on the
+    // benchmark), and a strided iterator became AVX-512 scatters, slower still.
     for (k, s) in series.iter().enumerate() {
-        for (p, point) in s.data.chunks_exact(dim).enumerate() {
-            for (d, &v) in point.iter().enumerate() {
-                buf[(p * dim + d) * L + k] = v;
-            }
+        for (slots, &v) in buf.chunks_exact_mut(L).zip(s.data) {
+            slots[k] = T::from_f64(v);
         }
     }
 }
@@ -683,8 +881,8 @@ fn interleave<const L: usize>(
 /// `a < b ? a : b`: the same value as `f64::min` on non-NaN operands, and a single
 /// `minpd` on x86 (`f64::min`'s NaN rules cost a compare and a blend more).
 #[inline(always)]
-fn min<const L: usize>(a: [f64; L], b: [f64; L]) -> [f64; L] {
-    let mut r = [0.0; L];
+fn min<T: Element, const L: usize>(a: [T; L], b: [T; L]) -> [T; L] {
+    let mut r = [T::ZERO; L];
     for k in 0..L {
         r[k] = if a[k] < b[k] { a[k] } else { b[k] };
     }
@@ -695,38 +893,45 @@ fn min<const L: usize>(a: [f64; L], b: [f64; L]) -> [f64; L] {
 /// [`crate::dtw::local_cost`] does (left to right; `(w·δ)·δ` with weights). `ai` holds
 /// the row's point, one `[f64; L]` per dimension; `bj` the column's, `[dim][lane]`.
 #[inline(always)]
-fn cost<const L: usize, const W: bool>(ai: &[[f64; L]], bj: &[f64], w: &[f64]) -> [f64; L] {
-    let mut c = [0.0; L];
+fn cost<T: Element, const L: usize, const W: bool>(ai: &[[T; L]], bj: &[T], w: &[T]) -> [T; L] {
+    let mut c = [T::ZERO; L];
     for (d, (x, y)) in ai.iter().zip(bj.chunks_exact(L)).enumerate() {
+        // The terms first, then their sum: written as one loop, LLVM's SLP vectoriser
+        // (rustc 1.95) assembled the 16 f32 lanes from scalar pieces and shuffles,
+        // slower than the 8 f64 ones (the f64 code is the same either way).
+        let mut t = [T::ZERO; L];
         for k in 0..L {
             let delta = x[k] - y[k];
-            let t = if W {
+            t[k] = if W {
                 w[d] * delta * delta
             } else {
                 delta * delta
             };
-            c[k] = if d == 0 { t } else { c[k] + t };
+        }
+        for k in 0..L {
+            c[k] = if d == 0 { t[k] } else { c[k] + t[k] };
         }
     }
     c
 }
 
-/// The per-lane band limits of row `i`, as `f64` for a branch-free compare; lanes whose
+/// The per-lane band limits of row `i`, as `T` for a branch-free compare (exact below
+/// 2²⁴ in `f32`, which [`run_f32`] checks); lanes whose
 /// rows are over accept everything (their result is already read).
 #[inline(always)]
-fn lane_limits<const L: usize>(
+fn lane_limits<T: Element, const L: usize>(
     i: usize,
     ns: &[usize; L],
     ms: &[usize; L],
     r: Option<usize>,
-) -> ([f64; L], [f64; L]) {
-    let mut lo = [0.0; L];
-    let mut hi = [f64::INFINITY; L];
+) -> ([T; L], [T; L]) {
+    let mut lo = [T::ZERO; L];
+    let mut hi = [T::INFINITY; L];
     for k in 0..L {
         if i < ns[k] {
             let (l, h) = band_limits(i, ns[k], ms[k], r);
-            lo[k] = l as f64;
-            hi[k] = h as f64;
+            lo[k] = T::from_usize(l);
+            hi[k] = T::from_usize(h);
         }
     }
     (lo, hi)
@@ -747,20 +952,27 @@ struct Abandon<'t, const L: usize> {
 /// row is kept in place: `row[j]` holds `D(i−1, j)` until cell `(i, j)` overwrites it.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool, const AB: bool>(
-    a: &[f64],
-    b: &[f64],
+fn sweep<
+    T: Element,
+    const L: usize,
+    const D: usize,
+    const W: bool,
+    const MASK: bool,
+    const AB: bool,
+>(
+    a: &[T],
+    b: &[T],
     dim: usize,
     ns: &[usize; L],
     ms: &[usize; L],
     band: Option<usize>,
-    w: &[f64],
+    w: &[T],
     ab: &Abandon<'_, L>,
-    row: &mut Vec<f64>,
-    res: &mut [f64; L],
+    row: &mut Vec<T>,
+    res: &mut [T; L],
 ) {
     if AB {
-        return sweep_pruned::<L, D, W, MASK>(a, b, dim, ns, ms, band, w, ab, row, res);
+        return sweep_pruned::<T, L, D, W, MASK>(a, b, dim, ns, ms, band, w, ab, row, res);
     }
     let dims = if D == 0 { dim } else { D };
     let stride = dims * L;
@@ -770,9 +982,13 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool, const 
     // (lo = max(0, i − s), hi = min(m − 1, i + t)), which the in-place row relies on.
     let (s, t) = union_band(n, m, ns, ms, band);
     row.clear();
-    row.resize(m * L, f64::INFINITY);
-    let inf = [f64::INFINITY; L];
-    let mut ai = vec![[0.0; L]; dims];
+    row.resize(m * L, T::INFINITY);
+    let inf = [T::INFINITY; L];
+    // The row's point on the stack for a known dimension, so that it stays in registers
+    // (on the heap, LLVM reloaded it at every cell of the 16 f32 lanes).
+    let mut ai_stack = [[T::ZERO; L]; D];
+    let mut ai_heap = vec![[T::ZERO; L]; if D == 0 { dims } else { 0 }];
+    let ai: &mut [[T; L]] = if D == 0 { &mut ai_heap } else { &mut ai_stack };
     let mut prev_lo = 0;
     for i in 0..n {
         let (lo, hi) = (i.saturating_sub(s), (i + t).min(m - 1));
@@ -788,22 +1004,22 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool, const 
             (inf, inf)
         };
         // D(i−1, lo−1) before the cells left of this row's band become infinite.
-        let diag: [f64; L] = if i > 0 && lo > 0 {
+        let diag: [T; L] = if i > 0 && lo > 0 {
             row[(lo - 1) * L..lo * L].try_into().expect("L values")
         } else {
             inf
         };
-        row[prev_lo * L..lo * L].fill(f64::INFINITY);
+        row[prev_lo * L..lo * L].fill(T::INFINITY);
         prev_lo = lo;
         let cols = b[lo * stride..(hi + 1) * stride].chunks_exact(stride);
         let cells = row[lo * L..(hi + 1) * L].chunks_exact_mut(L);
         if i == 0 {
             // No row above: D(0, 0) = c(0, 0), then D(0, j) = c(0, j) + D(0, j − 1),
             // which is the scalar kernel's min(∞, left, ∞) = left bit for bit.
-            let mut left = [0.0; L];
+            let mut left = [T::ZERO; L];
             for (j, (bj, cell)) in (lo..).zip(cols.zip(cells)) {
-                let c = cost::<L, W>(&ai, bj, w);
-                let mut d = [0.0; L];
+                let c = cost::<T, L, W>(ai, bj, w);
+                let mut d = [T::ZERO; L];
                 for k in 0..L {
                     d[k] = c[k] + left[k];
                 }
@@ -817,12 +1033,12 @@ fn sweep<const L: usize, const D: usize, const W: bool, const MASK: bool, const 
             let mut diag = diag;
             let mut left = inf;
             for (j, (bj, cell)) in (lo..).zip(cols.zip(cells)) {
-                let c = cost::<L, W>(&ai, bj, w);
-                let up: [f64; L] = (&*cell).try_into().expect("L values");
+                let c = cost::<T, L, W>(ai, bj, w);
+                let up: [T; L] = (&*cell).try_into().expect("L values");
                 // min(up, diag) does not wait for `left`: the loop-carried chain is one
                 // min and one add.
                 let best = min(min(up, diag), left);
-                let mut d = [0.0; L];
+                let mut d = [T::ZERO; L];
                 for k in 0..L {
                     d[k] = c[k] + best[k];
                 }
@@ -876,20 +1092,20 @@ fn union_band<const L: usize>(
 /// kernel's operations), masked to lane `k`'s own band with `MASK`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn step<const L: usize, const W: bool, const MASK: bool>(
-    ai: &[[f64; L]],
-    bj: &[f64],
-    w: &[f64],
-    up: [f64; L],
-    diag: [f64; L],
-    left: [f64; L],
+fn step<T: Element, const L: usize, const W: bool, const MASK: bool>(
+    ai: &[[T; L]],
+    bj: &[T],
+    w: &[T],
+    up: [T; L],
+    diag: [T; L],
+    left: [T; L],
     j: usize,
-    llo: &[f64; L],
-    lhi: &[f64; L],
-) -> [f64; L] {
-    let c = cost::<L, W>(ai, bj, w);
+    llo: &[T; L],
+    lhi: &[T; L],
+) -> [T; L] {
+    let c = cost::<T, L, W>(ai, bj, w);
     let best = min(min(up, diag), left);
-    let mut d = [0.0; L];
+    let mut d = [T::ZERO; L];
     for k in 0..L {
         d[k] = c[k] + best[k];
     }
@@ -908,17 +1124,17 @@ fn step<const L: usize, const W: bool, const MASK: bool>(
 /// `row[j]` holds `D(i, j)` for every `j` after row `i` (`+∞` where not swept).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn sweep_pruned<const L: usize, const D: usize, const W: bool, const MASK: bool>(
-    a: &[f64],
-    b: &[f64],
+fn sweep_pruned<T: Element, const L: usize, const D: usize, const W: bool, const MASK: bool>(
+    a: &[T],
+    b: &[T],
     dim: usize,
     ns: &[usize; L],
     ms: &[usize; L],
     band: Option<usize>,
-    w: &[f64],
+    w: &[T],
     ab: &Abandon<'_, L>,
-    row: &mut Vec<f64>,
-    res: &mut [f64; L],
+    row: &mut Vec<T>,
+    res: &mut [T; L],
 ) {
     let dims = if D == 0 { dim } else { D };
     let stride = dims * L;
@@ -926,10 +1142,10 @@ fn sweep_pruned<const L: usize, const D: usize, const W: bool, const MASK: bool>
     let m = b.len() / stride;
     let (s, t) = union_band(n, m, ns, ms, band);
     row.clear();
-    row.resize(m * L, f64::INFINITY);
-    let inf = [f64::INFINITY; L];
-    let cutoff = ab.cutoff;
-    let mut ai = vec![[0.0; L]; dims];
+    row.resize(m * L, T::INFINITY);
+    let inf = [T::INFINITY; L];
+    let cutoff = T::from_f64(ab.cutoff);
+    let mut ai = vec![[T::ZERO; L]; dims];
     let mut live = ab.live;
     let mut n_end = n;
     let mut m_end = m;
@@ -954,27 +1170,27 @@ fn sweep_pruned<const L: usize, const D: usize, const W: bool, const MASK: bool>
         } else {
             (inf, inf)
         };
-        let mut next = [0.0; L];
+        let mut next = [T::ZERO; L];
         for k in 0..L {
             next[k] = if live[k] {
-                ab.tails[k][i + 1]
+                T::from_f64(ab.tails[k][i + 1])
             } else {
-                f64::INFINITY
+                T::INFINITY
             };
         }
         // D(i−1, lo−1) before the cells left of this row's sweep become infinite; the
         // virtual D(−1, −1) = 0 makes D(0, 0) = c(0, 0) + 0 = c(0, 0).
-        let mut diag: [f64; L] = if i == 0 {
-            [0.0; L]
+        let mut diag: [T; L] = if i == 0 {
+            [T::ZERO; L]
         } else if lo > 0 {
             row[(lo - 1) * L..lo * L].try_into().expect("L values")
         } else {
             inf
         };
-        row[(prev_lo * L).min(m * L)..(lo * L).min(m * L)].fill(f64::INFINITY);
+        row[(prev_lo * L).min(m * L)..(lo * L).min(m * L)].fill(T::INFINITY);
         prev_lo = lo;
         let run: [bool; L] = live;
-        let alive = |d: &[f64]| any_live(d, &run, &next, cutoff);
+        let alive = |d: &[T]| any_live(d, &run, &next, cutoff);
         let mut row_min = inf;
         let mut left = inf;
         let mut stop = lo;
@@ -983,8 +1199,8 @@ fn sweep_pruned<const L: usize, const D: usize, const W: bool, const MASK: bool>
             let cols = b[lo * stride..(main_hi + 1) * stride].chunks_exact(stride);
             let cells = row[lo * L..(main_hi + 1) * L].chunks_exact_mut(L);
             for (j, (bj, cell)) in (lo..).zip(cols.zip(cells)) {
-                let up: [f64; L] = (&*cell).try_into().expect("L values");
-                let d = step::<L, W, MASK>(&ai, bj, w, up, diag, left, j, &llo, &lhi);
+                let up: [T; L] = (&*cell).try_into().expect("L values");
+                let d = step::<T, L, W, MASK>(&ai, bj, w, up, diag, left, j, &llo, &lhi);
                 cell.copy_from_slice(&d);
                 row_min = min(row_min, d);
                 diag = up;
@@ -998,8 +1214,8 @@ fn sweep_pruned<const L: usize, const D: usize, const W: bool, const MASK: bool>
                 let j = stop;
                 let bj = &b[j * stride..(j + 1) * stride];
                 let cell = &mut row[j * L..(j + 1) * L];
-                let up: [f64; L] = (&*cell).try_into().expect("L values");
-                let d = step::<L, W, MASK>(&ai, bj, w, up, diag, left, j, &llo, &lhi);
+                let up: [T; L] = (&*cell).try_into().expect("L values");
+                let d = step::<T, L, W, MASK>(&ai, bj, w, up, diag, left, j, &llo, &lhi);
                 cell.copy_from_slice(&d);
                 row_min = min(row_min, d);
                 going = alive(&d);
@@ -1010,7 +1226,7 @@ fn sweep_pruned<const L: usize, const D: usize, const W: bool, const MASK: bool>
         }
         // Columns this row did not sweep are +∞ (those past `prev_stop` already are).
         if stop < prev_stop {
-            row[stop * L..prev_stop * L].fill(f64::INFINITY);
+            row[stop * L..prev_stop * L].fill(T::INFINITY);
         }
         prev_stop = stop;
         let mut changed = false;
@@ -1020,7 +1236,7 @@ fn sweep_pruned<const L: usize, const D: usize, const W: bool, const MASK: bool>
             }
             // The scalar kernel's test: no live cell in this row.
             if row_min[k] + next[k] > cutoff {
-                res[k] = f64::INFINITY;
+                res[k] = T::INFINITY;
                 live[k] = false;
                 changed = true;
             } else if ns[k] == i + 1 {
@@ -1219,7 +1435,7 @@ fn stream<const L: usize, const D: usize, const W: bool>(
             let cells = row[lo * L..(main_hi + 1) * L].chunks_exact_mut(L);
             for (j, (bj, cell)) in (lo..).zip(cols.zip(cells)) {
                 let up: [f64; L] = (&*cell).try_into().expect("L values");
-                let d = step::<L, W, false>(&ai, bj, w, up, diag, left, j, &no_lo, &no_hi);
+                let d = step::<f64, L, W, false>(&ai, bj, w, up, diag, left, j, &no_lo, &no_hi);
                 cell.copy_from_slice(&d);
                 row_min = min(row_min, d);
                 diag = up;
@@ -1233,7 +1449,7 @@ fn stream<const L: usize, const D: usize, const W: bool>(
                 let bj = &b[j * stride..(j + 1) * stride];
                 let cell = &mut row[j * L..(j + 1) * L];
                 let up: [f64; L] = (&*cell).try_into().expect("L values");
-                let d = step::<L, W, false>(&ai, bj, w, up, diag, left, j, &no_lo, &no_hi);
+                let d = step::<f64, L, W, false>(&ai, bj, w, up, diag, left, j, &no_lo, &no_hi);
                 cell.copy_from_slice(&d);
                 row_min = min(row_min, d);
                 going = alive(&d);
@@ -1302,7 +1518,12 @@ fn stream<const L: usize, const D: usize, const W: bool>(
 
 /// Whether cell `d` is live (`d[k] + next[k] ≤ cutoff`) in some lane `k` of `run`.
 #[inline(always)]
-fn any_live<const L: usize>(d: &[f64], run: &[bool; L], next: &[f64; L], cutoff: f64) -> bool {
+fn any_live<T: Element, const L: usize>(
+    d: &[T],
+    run: &[bool; L],
+    next: &[T; L],
+    cutoff: T,
+) -> bool {
     let mut any = false;
     for k in 0..L {
         any |= run[k] & (d[k] + next[k] <= cutoff);
@@ -1311,11 +1532,11 @@ fn any_live<const L: usize>(d: &[f64], run: &[bool; L], next: &[f64; L], cutoff:
 }
 /// Cells outside lane `k`'s own band `lo[k] ..= hi[k]` become infinite.
 #[inline(always)]
-fn mask<const L: usize>(d: &mut [f64; L], j: usize, lo: &[f64; L], hi: &[f64; L]) {
-    let jf = j as f64;
+fn mask<T: Element, const L: usize>(d: &mut [T; L], j: usize, lo: &[T; L], hi: &[T; L]) {
+    let jf = T::from_usize(j);
     for k in 0..L {
         let inside = jf >= lo[k] && jf <= hi[k];
-        d[k] = if inside { d[k] } else { f64::INFINITY };
+        d[k] = if inside { d[k] } else { T::INFINITY };
     }
 }
 
@@ -1632,6 +1853,160 @@ mod tests {
                 assert!(abandoned > 0);
             }
         }
+    }
+
+    /// A naive single-precision DTW over the full matrix, with the kernel's operations:
+    /// the inputs and weights rounded to `f32`, `(w·t)·t` summed left to right, then
+    /// `c + min(up, left, diag)`.
+    fn naive_f32(a: Series<'_>, b: Series<'_>, band: Option<usize>, w: Option<&[f64]>) -> f32 {
+        let (n, m, d) = (a.len, b.len, a.dim);
+        let mut acc = vec![f32::INFINITY; n * m];
+        for i in 0..n {
+            let (lo, hi) = band_limits(i, n, m, band);
+            for j in lo..=hi {
+                let mut c = 0.0f32;
+                for k in 0..d {
+                    let t = a.point(i)[k] as f32 - b.point(j)[k] as f32;
+                    let q = match w {
+                        None => t * t,
+                        Some(w) => w[k] as f32 * t * t,
+                    };
+                    c = if k == 0 { q } else { c + q };
+                }
+                let at = |i: usize, j: usize| acc[i * m + j];
+                let prev = match (i, j) {
+                    (0, 0) => 0.0,
+                    (0, _) => at(0, j - 1),
+                    (_, 0) => at(i - 1, 0),
+                    _ => at(i - 1, j).min(at(i, j - 1)).min(at(i - 1, j - 1)),
+                };
+                acc[i * m + j] = c + prev;
+            }
+        }
+        acc[n * m - 1]
+    }
+
+    /// The single-precision lanes are the naive `f32` recurrence bit for bit, on every
+    /// instruction set, with full and partial groups of unequal lengths, bands (masked
+    /// per lane) and weights.
+    #[test]
+    fn f32_lanes_equal_a_naive_f32_recurrence() {
+        let mut differs = 0;
+        for isa in [Isa::Baseline, Isa::Avx2, Isa::Avx512] {
+            if !isa.available() {
+                continue;
+            }
+            let lanes = isa.lanes_f32();
+            for dim in [1, 2, 3, 5] {
+                for band in [None, Some(0), Some(2), Some(50)] {
+                    for weights in [None, Some((0..dim).map(|k| 0.3 + k as f64).collect())] {
+                        let w: Option<&[f64]> = weights.as_deref();
+                        for (seed, count) in [(1u64, lanes), (2, lanes / 2 + 1), (3, 1)] {
+                            let len = |k: usize, salt: usize| 1 + (k * 17 + salt * 5) % 31;
+                            let da: Vec<Vec<f64>> = (0..count)
+                                .map(|k| random(seed * 100 + k as u64, len(k, 0), dim))
+                                .collect();
+                            let db: Vec<Vec<f64>> = (0..count)
+                                .map(|k| random(seed * 100 + 50 + k as u64, len(k, 3), dim))
+                                .collect();
+                            let sa: Vec<Series> = da.iter().map(|v| Series::new(v, dim)).collect();
+                            let sb: Vec<Series> = db.iter().map(|v| Series::new(v, dim)).collect();
+                            let mut out = vec![0.0f32; count];
+                            let mut scratch = Scratch::new();
+                            run_f32(isa, &sa, &sb, band, w, &mut scratch, &mut out);
+                            let cfg = DtwConfig {
+                                band,
+                                weights: weights.clone(),
+                                squared: true,
+                            };
+                            for k in 0..count {
+                                let want = naive_f32(sa[k], sb[k], band, w);
+                                assert_eq!(
+                                    out[k].to_bits(),
+                                    want.to_bits(),
+                                    "{isa:?} d={dim} {band:?} {weights:?} lane {k}: {} vs {want}",
+                                    out[k]
+                                );
+                                let exact = dtw_cost(sa[k], sb[k], &cfg, f64::INFINITY);
+                                differs += usize::from(f64::from(out[k]) != exact);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // Single precision did round: the comparison is not of f64 with itself.
+        assert!(differs > 0);
+    }
+
+    /// `cargo test --release -p robomem-core -- --ignored --nocapture lane_kernel_f32`:
+    /// the best kernel of this CPU on 16 pairs of random walks in 3-D, 225 × 225 points
+    /// each, in f64 (two groups of 8) and in f32 (one group of 16), the gather included;
+    /// best of 5 runs of 40 repeats each, alternated (CPU time of this thread).
+    #[test]
+    #[ignore]
+    fn lane_kernel_f32_speedup() {
+        let (dim, len, pairs) = (3, 225, 16);
+        let da: Vec<Vec<f64>> = (0..pairs).map(|k| random(k as u64 + 1, len, dim)).collect();
+        let db: Vec<Vec<f64>> = (0..pairs)
+            .map(|k| random(k as u64 + 99, len, dim))
+            .collect();
+        let sa: Vec<Series> = da.iter().map(|v| Series::new(v, dim)).collect();
+        let sb: Vec<Series> = db.iter().map(|v| Series::new(v, dim)).collect();
+        let isa = Isa::detect();
+        let cpu = || {
+            std::fs::read_to_string("/proc/thread-self/schedstat")
+                .ok()
+                .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+                .map_or(0.0, |ns| ns * 1e-9)
+        };
+        let (mut s64, mut s32) = (Scratch::new(), Scratch::new());
+        let (mut o64, mut o32) = (vec![0.0f64; pairs], vec![0.0f32; pairs]);
+        let (mut t64, mut t32) = (f64::INFINITY, f64::INFINITY);
+        let (l64, l32) = (isa.lanes(), isa.lanes_f32());
+        for _ in 0..5 {
+            let t = cpu();
+            for _ in 0..40 {
+                for g in (0..pairs).step_by(l64) {
+                    let r = g..(g + l64).min(pairs);
+                    run(
+                        isa,
+                        &sa[r.clone()],
+                        &sb[r.clone()],
+                        None,
+                        None,
+                        &mut s64,
+                        &mut o64[r],
+                    );
+                }
+            }
+            t64 = t64.min(cpu() - t);
+            let t = cpu();
+            for _ in 0..40 {
+                for g in (0..pairs).step_by(l32) {
+                    let r = g..(g + l32).min(pairs);
+                    run_f32(
+                        isa,
+                        &sa[r.clone()],
+                        &sb[r.clone()],
+                        None,
+                        None,
+                        &mut s32,
+                        &mut o32[r],
+                    );
+                }
+            }
+            t32 = t32.min(cpu() - t);
+        }
+        let cells = (40 * pairs * len * len) as f64;
+        println!(
+            "{isa:?} lane kernel: f64 {:.3e} cells/s, f32 {:.3e} cells/s, ratio {:.2} ({} {})",
+            cells / t64,
+            cells / t32,
+            t64 / t32,
+            o64[0],
+            o32[0]
+        );
     }
 
     #[test]
