@@ -131,6 +131,7 @@ def cdist_dtw(
     weights: list[float] | None = None,
     squared: bool = False,
     threads: int = 0,
+    precision: str = "f64",
 ) -> npt.NDArray[np.float64]: ...
 def cdist_dtw_scalar(
     xs: list[npt.NDArray[np.float64]],

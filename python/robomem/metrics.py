@@ -30,6 +30,25 @@ must be finite; all series of a call must have the same ``d``.
 
 The kernels are in Rust (``robomem._core``) and release the GIL; ``cdist_dtw`` and
 ``dtw_neighbors`` run on ``n_jobs`` threads (``None`` or ``-1``: one per core).
+
+Precision
+---------
+Everything is exact float64 unless ``cdist_dtw(..., precision="f32")`` is asked for:
+then the lane kernels run in single precision (16 pairs per AVX-512 register, 8 per
+AVX2 one), each input value rounded to float32 once and the whole recurrence, the
+accumulation included, in float32. The error of a squared cost ``D`` of series of
+lengths ``n`` and ``m`` in ``d`` dimensions is bounded a priori, with ``u = 2**-24``,
+``γ = k·u / (1 − k·u)`` for ``k = n + m + d + 2``, ``S`` the largest absolute coordinate
+of the two series, ``W`` the sum of the weights (``d`` without) and
+``E = 2·u·S·sqrt(W·(n + m − 1))``:
+
+.. math:: |D_{f32} - D| \le \gamma D + (1 + \gamma) E (2 \sqrt{D} + E)
+
+(no value above 3.4e38, none subnormal; derivation in ``robomem_core::dtw_lanes``).
+The first term is relative; the second comes from rounding the inputs and grows with
+``S``, so series far from the origin (coordinates of 1e3 moving by 1) lose the most.
+The distance ``sqrt(D)`` moves by at most ``min(sqrt(B), B / sqrt(D))`` for a bound
+``B`` of the cost. Observed errors are typically about 100 times below the bound.
 """
 
 from __future__ import annotations
@@ -193,6 +212,16 @@ def _graph_options(
     }
 
 
+PRECISIONS = ("f64", "f32")
+"""The accepted values of ``cdist_dtw``'s ``precision``."""
+
+
+def _precision(precision: str) -> str:
+    if not isinstance(precision, str) or precision not in PRECISIONS:
+        raise UsageError(f"precision must be 'f64' or 'f32', not {precision!r}")
+    return precision
+
+
 def _threads(n_jobs: int | None) -> int:
     if n_jobs is None or (not isinstance(n_jobs, bool) and n_jobs == -1):
         return 0
@@ -317,6 +346,7 @@ def cdist_dtw(
     weights: npt.ArrayLike | None = None,
     squared: bool = False,
     n_jobs: int | None = None,
+    precision: Literal["f64", "f32"] = "f64",
 ) -> FloatArray:
     """The matrix of DTW distances between two collections of series.
 
@@ -335,11 +365,27 @@ def cdist_dtw(
         As in :func:`dtw`.
     n_jobs : int, optional
         Threads; None or -1 for one per core.
+    precision : {"f64", "f32"}, default "f64"
+        ``"f64"``: exact, equal to :func:`dtw` bit for bit. ``"f32"``: the
+        single-precision lane kernels, about twice the cells per second on AVX-512 and
+        AVX2, within the a-priori bound of the module docs (section *Precision*) of the
+        exact value: for a squared cost ``D`` of series of lengths ``n`` and ``m``,
+        ``|D_f32 − D| ≤ γ·D + (1 + γ)·E·(2·sqrt(D) + E)`` with ``u = 2**-24``,
+        ``γ = k·u / (1 − k·u)``, ``k = n + m + d + 2``, ``E = 2·u·S·sqrt(W·(n + m − 1))``,
+        ``S`` the largest absolute coordinate of the two series and ``W`` the sum of the
+        weights (``d`` without). The result is float64 either way.
 
     Returns
     -------
     ndarray of shape (n, m)
         ``dtw(X[i], Y[j])`` at ``[i, j]``; ``m = n`` when ``Y`` is None.
+
+    Raises
+    ------
+    UsageError
+        For bad series, weights, radius or ``n_jobs``, an unknown ``precision``, and
+        with ``precision="f32"`` a value beyond float32's range (``|v| > 3.4e38``) or a
+        cost that overflows it (an error rather than an infinite distance).
 
     Examples
     --------
@@ -361,6 +407,7 @@ def cdist_dtw(
         weights=_weights(weights, d),
         squared=squared,
         threads=_threads(n_jobs),
+        precision=_precision(precision),
     )
 
 

@@ -176,6 +176,25 @@ fn matrix(
     Ok(robomem_core::cdist::cdist(x, y, cfg, threads))
 }
 
+/// The full matrix in single precision (robomem_core::cdist::cdist_f32).
+fn matrix_f32(
+    x: &[Series<'_>],
+    y: Option<&[Series<'_>]>,
+    cfg: &DtwConfig,
+    threads: usize,
+) -> Result<Vec<f64>, Error> {
+    let sets = [("X", x), ("Y", y.unwrap_or(&[]))];
+    for (what, set) in sets {
+        if let Some(k) = set.iter().position(|s| s.len >= 1 << 24) {
+            return Err(Error::InvalidArgument(format!(
+                "{what}[{k}]: {} points; precision \"f32\" takes series of fewer than 2^24",
+                set[k].len
+            )));
+        }
+    }
+    robomem_core::cdist::cdist_f32(x, y, cfg, threads)
+}
+
 #[allow(clippy::too_many_arguments)]
 fn cdist_with<'py>(
     py: Python<'py>,
@@ -206,9 +225,11 @@ fn cdist_with<'py>(
 }
 
 /// The matrix of DTW distances (see robomem.metrics.cdist_dtw); `threads = 0` for one
-/// per core.
+/// per core; `precision` "f64" (exact, the default) or "f32" (the single-precision lane
+/// kernels, within the bound of robomem_core::dtw_lanes; float64 results either way).
 #[pyfunction]
-#[pyo3(signature = (xs, ys = None, *, band = None, weights = None, squared = false, threads = 0))]
+#[pyo3(signature = (xs, ys = None, *, band = None, weights = None, squared = false, threads = 0, precision = "f64"))]
+#[allow(clippy::too_many_arguments)]
 pub fn cdist_dtw<'py>(
     py: Python<'py>,
     xs: Vec<Array<'py>>,
@@ -217,8 +238,19 @@ pub fn cdist_dtw<'py>(
     weights: Option<Vec<f64>>,
     squared: bool,
     threads: usize,
+    precision: &str,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    cdist_with(py, xs, ys, band, weights, squared, threads, matrix)
+    let kernel: MatrixKernel = match precision {
+        "f64" => matrix,
+        "f32" => matrix_f32,
+        other => {
+            return Err(Error::InvalidArgument(format!(
+                "precision must be \"f64\" or \"f32\", not {other:?}"
+            )))
+            .py()
+        }
+    };
+    cdist_with(py, xs, ys, band, weights, squared, threads, kernel)
 }
 
 /// cdist_dtw by the scalar kernel alone, to check the lane kernels against.
