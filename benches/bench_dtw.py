@@ -23,10 +23,19 @@ percentile of their pairwise distances (estimated from a random sample of pairs)
 each the best of the same number of timings (this virtual machine's speed drifts by
 10–15 % between runs of half a minute, more than the margins here).
 
-Targets (from the issue): ≥ 1.5e9 cells/s on one core; ≥ 10× dtaidistance; ≥ 25×
-tslearn; two threads ≥ 1.8× one; the ε-graph ≥ 5× faster than the full matrix. The
-exit status is 1 when one is missed. ``--quick``: fewer series (100 for the matrix,
-400 for the ε-graph), one timing each.
+Precision (issue 21): ``cdist_dtw(X, n_jobs=1)`` in f64 against
+``precision="f32"`` on the same series in the same run, alternated, best of the same
+number of timings: the matrix's 300 walks and a held-out draw of 300 more
+(``default_rng(3)``, the same distribution). It prints both rates, their ratio, which
+kernel ran (``Isa::detect``'s rule on the CPU's flags) and the largest observed error of
+the squared costs against the a-priori bound of ``robomem.metrics`` (section
+*Precision*), and how far below the bound the errors typically are.
+
+Targets (from the issues): ≥ 1.5e9 cells/s on one core; ≥ 10× dtaidistance; ≥ 25×
+tslearn; two threads ≥ 1.8× one; the ε-graph ≥ 5× faster than the full matrix; f32
+≥ 1.8× f64 on one thread. The exit status is 1 when one is missed. ``--quick``: fewer
+series (100 for the matrix and the precision section, 400 for the ε-graph), one timing
+each. ``--precision-only``: the precision section alone.
 """
 
 from __future__ import annotations
@@ -36,6 +45,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -57,6 +67,8 @@ TARGET_DTAIDISTANCE = 10.0
 TARGET_TSLEARN = 25.0
 TARGET_THREADS = 1.8
 TARGET_GRAPH = 5.0
+TARGET_F32 = 1.8
+HELD_OUT_SEED = 3
 
 
 def random_walks(seed: int, count: int, low: int, high: int) -> list[FloatArray]:
@@ -199,10 +211,91 @@ def graph_bench(count: int, repeats: int, failures: list[str]) -> None:
     )
 
 
+def isa_name() -> str:
+    """The lane kernel ``Isa::detect`` picks, by the same rule on /proc/cpuinfo's flags."""
+    try:
+        with Path("/proc/cpuinfo").open() as f:
+            flags = next(
+                (line.split(":", 1)[1].split() for line in f if line.startswith("flags")), []
+            )
+    except OSError:
+        return "unknown (no /proc/cpuinfo)"
+    if "avx512f" in flags:
+        return "AVX-512 (16 f32 / 8 f64 lanes)"
+    if "avx2" in flags:
+        return "AVX2 (8 f32 / 8 f64 lanes)"
+    return "baseline (8 f32 / 4 f64 lanes)"
+
+
+def f32_bounds(series: Sequence[FloatArray], exact: FloatArray) -> FloatArray:
+    """The a-priori bound on ``|D_f32 − D_f64|`` of every pair (no weights), from the
+    f64 squared costs ``exact``: robomem.metrics' formula with ``D ≤ D_f64 / (1 − γ64)``,
+    plus the f64 kernel's own ``γ64·D``."""
+    lengths = np.array([len(s) for s in series], dtype=np.float64)
+    scale = np.array([np.abs(s).max() for s in series])
+    d = series[0].shape[1]
+    n, m = lengths[:, None], lengths[None, :]
+    k = n + m + d + 2
+    g32 = k * 2.0**-24 / (1 - k * 2.0**-24)
+    g64 = k * 2.0**-53 / (1 - k * 2.0**-53)
+    big = exact / (1 - g64)
+    e = 2 * 2.0**-24 * np.maximum(scale[:, None], scale[None, :]) * np.sqrt(d * (n + m - 1))
+    bounds: FloatArray = g32 * big + (1 + g32) * e * (2 * np.sqrt(big) + e) + g64 * big
+    return bounds
+
+
+def precision_bench(count: int, repeats: int, failures: list[str]) -> None:
+    from robomem.metrics import cdist_dtw
+
+    print(f"\nprecision: cdist_dtw(X, n_jobs=1), f64 against precision='f32'; kernel {isa_name()}")
+    header = (
+        f"{'series':<26} {'f64 cells/s':>12} {'f32 cells/s':>12} {'ratio':>6} {'max err/bound':>14}"
+    )
+    print(header)
+    print("-" * len(header))
+    for name, series in (
+        ("the matrix's walks", random_walks(0, MATRIX_SERIES, 150, 300)[:count]),
+        ("held out (default_rng(3))", random_walks(HELD_OUT_SEED, MATRIX_SERIES, 150, 300)[:count]),
+    ):
+        cells = pair_cells(series)
+        cdist_dtw(series[:8], n_jobs=1, precision="f32")
+        t64 = t32 = float("inf")
+        for _ in range(max(1, repeats)):  # alternated, so that drift hits both alike
+            t64 = min(t64, best_of(1, lambda s=series: cdist_dtw(s, n_jobs=1))[0])
+            t32 = min(t32, best_of(1, lambda s=series: cdist_dtw(s, n_jobs=1, precision="f32"))[0])
+        exact = cdist_dtw(series, n_jobs=1, squared=True)
+        single = cdist_dtw(series, n_jobs=1, squared=True, precision="f32")
+        off = ~np.eye(len(series), dtype=bool)
+        bounds = f32_bounds(series, exact)[off]
+        errors = np.abs(single - exact)[off]
+        ratio = errors / bounds
+        within = bool(np.all(errors <= bounds))
+        print(
+            f"{name:<26} {cells / t64:>12.3e} {cells / t32:>12.3e} {t64 / t32:>5.2f}x "
+            f"{ratio.max():>14.3g}"
+        )
+        print(
+            f"  {count} series, {cells:.4g} cells; f64 {t64:.3f} s, f32 {t32:.3f} s; "
+            f"max |D_f32 - D_f64| {errors.max():.3g} (relative {np.max(errors / exact[off]):.2e}); "
+            f"error/bound median {np.median(ratio):.2e}, max {ratio.max():.2e}; "
+            f"{'all within the bound' if within else 'BOUND EXCEEDED'}"
+        )
+        if not within:
+            failures.append(f"f32 error beyond the bound on {name}")
+        print(
+            f"  target f32 ≥ {TARGET_F32:g}x f64: "
+            f"{check(f'f32 on {name}', t64 / t32, TARGET_F32, failures)}"
+        )
+    print(f"load average after: {os.getloadavg()[0]:.2f} (2 CPUs)")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer series, one timing each")
     parser.add_argument("--repeats", type=int, default=None, help="best of N timings")
+    parser.add_argument(
+        "--precision-only", action="store_true", help="only the f32 against f64 section"
+    )
     args = parser.parse_args(argv)
 
     all_cpus = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else {0}
@@ -224,10 +317,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"one core: {pinning}; best of {repeats}")
 
     failures: list[str] = []
-    matrix_bench(
-        QUICK_MATRIX_SERIES if args.quick else MATRIX_SERIES, repeats, all_cpus, pinned, failures
-    )
-    graph_bench(QUICK_GRAPH_SERIES if args.quick else GRAPH_SERIES, repeats, failures)
+    matrix_count = QUICK_MATRIX_SERIES if args.quick else MATRIX_SERIES
+    print(f"load average before: {os.getloadavg()[0]:.2f} (2 CPUs)")
+    if not args.precision_only:
+        matrix_bench(matrix_count, repeats, all_cpus, pinned, failures)
+        graph_bench(QUICK_GRAPH_SERIES if args.quick else GRAPH_SERIES, repeats, failures)
+    precision_bench(matrix_count, repeats, failures)
     if failures:
         print("\nmissed: " + "; ".join(failures))
         return 1
