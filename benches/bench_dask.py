@@ -64,29 +64,26 @@ def same(a: Any, b: Any) -> bool:
     )
 
 
-def clusters(workers: int, drop_trim: bool) -> Any:
-    """A LocalCluster of ``workers`` one-thread processes on loopback, and its client."""
+def clusters(workers: int, args: argparse.Namespace) -> Any:
+    """``robomem.distributed.connect(workers=...)``: the local cluster ``--workers`` makes
+    (one-thread processes on loopback), and its client; with ``--drop-trim`` and
+    ``--profile`` applied to the workers' configuration."""
     import contextlib
 
     import dask
-    from distributed import Client, LocalCluster
+    import distributed  # noqa: F401  (loads its part of dask.config)
+
+    from robomem.distributed import connect
 
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
-    if drop_trim:
+    if args.drop_trim:
         environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    config: dict[str, Any] = {"distributed.nanny.pre-spawn-environ": environ}
+    if args.profile is not None:
+        config["distributed.worker.profile.enabled"] = args.profile == "on"
     stack = contextlib.ExitStack()
-    stack.enter_context(dask.config.set({"distributed.nanny.pre-spawn-environ": environ}))
-    cluster = stack.enter_context(
-        LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address="127.0.0.1:0",  # its HTTP server: loopback, any free port
-            silence_logs=40,
-        )
-    )
-    client = stack.enter_context(Client(cluster))
+    stack.enter_context(dask.config.set(config))
+    client = stack.enter_context(connect(workers=workers))
     return stack, client, environ
 
 
@@ -119,7 +116,7 @@ def bench_graph(args: argparse.Namespace) -> bool:
     print(f"  local, 1 thread               {t_local:9.2f} s   edges {here.nnz:,}")
     times, ok = {}, True
     for workers in (1, 2):
-        stack, client, environ = clusters(workers, args.drop_trim)
+        stack, client, environ = clusters(workers, args)
         with stack:
             if workers == 1:
                 print("  worker environment:", environ)
@@ -184,7 +181,7 @@ def bench_ingest(args: argparse.Namespace) -> bool:
         )
         times, ok = {}, True
         for workers in (1, 2):
-            stack, client, _ = clusters(workers, args.drop_trim)
+            stack, client, _ = clusters(workers, args)
             with stack:
 
                 def on_dask(c: Any = client) -> Any:
@@ -212,7 +209,7 @@ def bench_overhead(args: argparse.Namespace) -> bool:
     (no-op tasks on 1 and 2 workers) and the broadcast of the series to every worker."""
     print("Dask's own costs (for the cost model)")
     for workers in (1, 2):
-        stack, client, _ = clusters(workers, args.drop_trim)
+        stack, client, _ = clusters(workers, args)
         with stack:
             client.gather(client.map(_noop, range(200), pure=False))  # warm
             count = 2_000
@@ -246,6 +243,11 @@ def main(argv: list[str] | None = None) -> int:
         "--drop-trim",
         action="store_true",
         help="start the workers without Dask's MALLOC_TRIM_THRESHOLD_",
+    )
+    parser.add_argument(
+        "--profile",
+        choices=["on", "off"],
+        help="Dask's statistical profiler in the workers (default: as connect() sets it)",
     )
     args = parser.parse_args(argv)
     for key, value in machine().items():
