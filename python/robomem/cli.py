@@ -165,30 +165,14 @@ def _undo_on_failure(*paths: Path | None, inside: Path | None = None) -> Iterato
 def _resolve_context(option: str, wanted: str | None, tasks: Sequence[Task]) -> str | None:
     """The taskContext to select by: ``wanted`` as the logs spell it, else the one context
     that matches it ignoring case (said on stderr); UsageError naming the contexts there
-    are when none, or several, match."""
-    if wanted is None:
-        return None
+    are when none, or several, match (:func:`robomem.ingest.resolve_context`)."""
+    from robomem.ingest import resolve_context
+
     contexts = Counter(t.context for t in tasks if t.context is not None)
-    if wanted in contexts:
-        return wanted
-    folded = sorted(c for c in contexts if c.casefold() == wanted.casefold())
-    if len(folded) == 1:
-        _err.print(
-            f"{option} {wanted}: using the context {folded[0]} (the logs spell it so)",
-            markup=False,
-            highlight=False,
-        )
-        return folded[0]
-    if folded:
-        raise UsageError(
-            f"{option} {wanted!r} matches {len(folded)} contexts ignoring case "
-            f"({', '.join(folded)}): give one as the logs spell it"
-        )
-    known = ", ".join(f"{c} ({n})" for c, n in sorted(contexts.items())) or "none"
-    raise UsageError(
-        f"{option} {wanted!r}: no task of that context in the task logs; "
-        f"their contexts (tasks): {known}"
-    )
+    context, said = resolve_context(option, wanted, contexts)
+    if said is not None:
+        _err.print(said, markup=False, highlight=False)
+    return context
 
 
 # --- tasks -------------------------------------------------------------------------------

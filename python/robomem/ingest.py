@@ -52,7 +52,7 @@ if TYPE_CHECKING:
     from robomem.model import Task, Trajectory
     from robomem.timespan import TimeSpec
 
-__all__ = ["ExperimentReport", "IngestReport", "NothingToWriteError", "ingest"]
+__all__ = ["ExperimentReport", "IngestReport", "NothingToWriteError", "ingest", "resolve_context"]
 
 WriteMode = Literal["append", "replace", "overwrite", "error"]
 _MODES = ("append", "replace", "overwrite", "error")
@@ -276,7 +276,7 @@ def _extract(exp: Experiment, read: _Logs, job: _Job) -> _Extracted:
 
 def _context_here(wanted: str | None, contexts: Counter[str]) -> str | None:
     """The taskContext one experiment's logs resolve ``wanted`` to, as
-    :func:`_resolve_context` does for all of them (``wanted`` itself when none or several
+    :func:`resolve_context` does for all of them (``wanted`` itself when none or several
     of its contexts match it ignoring case: then it selects nothing here)."""
     if wanted is None or wanted in contexts:
         return wanted
@@ -314,12 +314,18 @@ def _ingest_one(
 # ------------------------------------------------------------------------- public
 
 
-def _resolve_context(
+def resolve_context(
     option: str, wanted: str | None, contexts: Counter[str]
 ) -> tuple[str | None, str | None]:
-    """The taskContext to select by: ``wanted`` as the logs spell it, else the one context
-    that matches it ignoring case (with a note saying so); UsageError naming the
-    contexts there are when none, or several, match."""
+    """The taskContext to select by among the logs' ``contexts`` (context → tasks):
+    ``wanted`` as the logs spell it, else the one context that matches it ignoring case,
+    with a note saying so (else None); UsageError naming the contexts there are when
+    none, or several, match. ``option`` is how messages name the parameter.
+
+    >>> from collections import Counter
+    >>> resolve_context("--task", "grasp", Counter({"GRASP": 8, "NAVIGATE": 8}))
+    ('GRASP', '--task grasp: using the context GRASP (the logs spell it so)')
+    """
     if wanted is None:
         return None, None
     if wanted in contexts:
@@ -454,7 +460,7 @@ def ingest(
         """The job with its taskContext resolved from the logs' ``contexts``."""
         if job.resolved:
             return job
-        context, said = _resolve_context(option("task"), job.context, contexts)
+        context, said = resolve_context(option("task"), job.context, contexts)
         if said is not None:
             note(said)
         return replace(job, context=context, resolved=True)
