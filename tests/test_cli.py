@@ -510,3 +510,31 @@ def test_ros_serve_without_rospy_says_how_to_get_it(tmp_path: Path) -> None:
     assert result.exit_code == 1
     said = " ".join((result.stderr or result.output).split())
     assert "robomem ros needs rospy" in said and "--system-site-packages" in said
+
+
+def test_ingest_and_learn_without_a_scheduler_never_import_dask(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    script = f"""
+import sys
+from robomem.cli import main
+for argv in (
+    ["ingest", {str(BUNDLED)!r}, "--task", "GRASP", *{PR2!r}, "-o", {str(tmp_path / "e")!r}],
+    ["learn", {str(tmp_path / "e")!r}, "--kb", {str(tmp_path / "kb.sqlite")!r}],
+):
+    sys.argv = ["robomem", *argv]
+    try:
+        main()
+    except SystemExit as exit:
+        assert not exit.code, exit.code
+loaded = sorted(m for m in sys.modules if m.split(".")[0] in ("dask", "distributed"))
+assert not loaded, loaded
+assert "robomem.distributed" not in sys.modules
+print("no dask")
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300, check=False
+    )
+    assert done.returncode == 0, done.stderr
+    assert "no dask" in done.stdout and "stored motion" in done.stdout
