@@ -15,13 +15,18 @@ against the same work in this process, in the same run:
   the same episodes.
 
 Each is timed from the call to its result (the series' scatter to the workers
-included; the cluster's start not), the best of ``--runs``. The workers run with Dask's
-own environment, ``MALLOC_TRIM_THRESHOLD_=65536`` included (``--drop-trim`` removes it,
-to compare: docs/development.md).
+included; the cluster's start not). The timings are paired in ``--runs`` rounds, as
+this VM drifts by 10–15 % over minutes: each round times the local run (no cluster
+alive), then starts a cluster of 1 worker, warms it on a little of the work (its
+imports), times it and closes it, then the same with 2 workers. Each round's overhead
+and efficiency are printed, then their median and range over the rounds. The workers
+run with Dask's own environment, ``MALLOC_TRIM_THRESHOLD_=65536`` included
+(``--drop-trim`` removes it, to compare: docs/development.md).
 
-Targets: the overhead of going through Dask with 1 worker ≤ 10 % of the local run
-(``t_1 / t_local − 1``), and the parallel efficiency on 2 workers ≥ 0.85
-(``t_1 / (2 · t_2)``). The exit status is 1 when one is missed or a result differs.
+Targets, on the medians over the rounds: the overhead of going through Dask with
+1 worker ≤ 10 % of the local run (``t_1 / t_local − 1``), and the parallel efficiency
+on 2 workers ≥ 0.85 (``t_1 / (2 · t_2)``). The exit status is 1 when one is missed or
+a result differs.
 """
 
 from __future__ import annotations
@@ -47,13 +52,62 @@ SAMPLE_PAIRS = 2_000
 PERCENTILE = 5.0
 
 
-def best_of(runs: int, work: Callable[[], Any]) -> tuple[float, Any]:
-    best, out = float("inf"), None
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        out = work()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
+def timed(work: Callable[[], Any]) -> tuple[float, Any]:
+    t0 = time.perf_counter()
+    out = work()
+    return time.perf_counter() - t0, out
+
+
+def rounds(
+    args: argparse.Namespace,
+    local: Callable[[], Any],
+    on_dask: Callable[[Any], Any],
+    warm: Callable[[Any], Any],
+    equal: Callable[[Any, Any], bool],
+    describe: Callable[[Any], str],
+) -> bool:
+    """``--runs`` paired rounds (module docstring): the local run, then 1 worker, then
+    2, each on a cluster of its own started for it and warmed by ``warm(client)``
+    (``warm(None)`` warms this process once, before the first round).
+    ``equal(local result, Dask result)`` must hold in every run. True when the medians
+    meet both targets and every result was equal."""
+    overheads, efficiencies, ok = [], [], True
+    warm(None)
+    for k in range(args.runs):
+        t_local, here = timed(local)
+        print(f"  round {k + 1}: local {t_local:8.2f} s   {describe(here)}")
+        times = {}
+        for workers in (1, 2):
+            stack, client, environ = clusters(workers, args)
+            with stack:
+                if k == 0 and workers == 1:
+                    print("    worker environment:", environ)
+                warm(client)
+                times[workers], there = timed(lambda c=client: on_dask(c))
+            same_result = equal(here, there)
+            ok &= same_result
+            print(
+                f"    Dask, {workers} worker{'s' if workers > 1 else ' '} (1 thread) "
+                f"{times[workers]:8.2f} s   {describe(there)}, "
+                f"{'the same result' if same_result else 'A DIFFERENT RESULT'}"
+            )
+        overheads.append(times[1] / t_local - 1.0)
+        efficiencies.append(times[1] / (2.0 * times[2]))
+        print(
+            f"    overhead at 1 worker {100 * overheads[-1]:+.1f} %, "
+            f"efficiency at 2 workers {efficiencies[-1]:.3f}"
+        )
+    overhead, efficiency = float(np.median(overheads)), float(np.median(efficiencies))
+    print(
+        f"  overhead of Dask at 1 worker: median {100 * overhead:+.1f} % "
+        f"(range {100 * min(overheads):+.1f} … {100 * max(overheads):+.1f} % over "
+        f"{args.runs} round{'s' if args.runs > 1 else ''}; target ≤ +10 %)"
+    )
+    print(
+        f"  parallel efficiency at 2 workers: median {efficiency:.3f} "
+        f"(range {min(efficiencies):.3f} … {max(efficiencies):.3f}; target ≥ 0.85)"
+    )
+    return overhead <= TARGET_OVERHEAD and efficiency >= TARGET_EFFICIENCY and ok
 
 
 def same(a: Any, b: Any) -> bool:
@@ -87,14 +141,6 @@ def clusters(workers: int, args: argparse.Namespace) -> Any:
     return stack, client, environ
 
 
-def targets(t_local: float, times: dict[int, float]) -> bool:
-    overhead = times[1] / t_local - 1.0
-    efficiency = times[1] / (2.0 * times[2])
-    print(f"  overhead of Dask at 1 worker: {100 * overhead:+.1f} % (target ≤ +10 %)")
-    print(f"  parallel efficiency at 2 workers: {efficiency:.3f} (target ≥ 0.85)")
-    return overhead <= TARGET_OVERHEAD and efficiency >= TARGET_EFFICIENCY
-
-
 def bench_graph(args: argparse.Namespace) -> bool:
     from robomem import distributed, metrics
 
@@ -110,27 +156,20 @@ def bench_graph(args: argparse.Namespace) -> bool:
     )
     print(
         f"ε-graph of {len(series):,} random walks (3-D, lengths 100–300), eps {eps:.4g}, "
-        f"best of {args.runs}"
+        f"{args.runs} paired round{'s' if args.runs > 1 else ''}"
     )
-    t_local, here = best_of(args.runs, lambda: metrics.dtw_neighbors(series, eps, n_jobs=1))
-    print(f"  local, 1 thread               {t_local:9.2f} s   edges {here.nnz:,}")
-    times, ok = {}, True
-    for workers in (1, 2):
-        stack, client, environ = clusters(workers, args)
-        with stack:
-            if workers == 1:
-                print("  worker environment:", environ)
-            t, there = best_of(
-                args.runs, lambda c=client: distributed.dtw_neighbors(series, eps, client=c)
-            )
-        times[workers] = t
-        equal = same(here, there)
-        ok &= equal
-        print(
-            f"  Dask, {workers} worker{'s' if workers > 1 else ' '} (1 thread) {t:9.2f} s   "
-            f"{'the same graph' if equal else 'A DIFFERENT GRAPH'}"
-        )
-    return targets(t_local, times) and ok
+    return rounds(
+        args,
+        lambda: metrics.dtw_neighbors(series, eps, n_jobs=1),
+        lambda client: distributed.dtw_neighbors(series, eps, client=client),
+        lambda client: (
+            metrics.dtw_neighbors(series[:50], eps, n_jobs=1)
+            if client is None
+            else distributed.dtw_neighbors(series[:50], eps, client=client)
+        ),
+        same,
+        lambda graph: f"edges {graph.nnz:,}",
+    )
 
 
 def experiments(folder: Path, count: int) -> list[Path]:
@@ -164,40 +203,30 @@ def bench_ingest(args: argparse.Namespace) -> bool:
     with tempfile.TemporaryDirectory(prefix="bench-dask-") as tmp:
         root = Path(tmp)
         runs = experiments(root / "runs", count)
-        print(f"ingest of {count} experiments (the bundled ones in turn), best of {args.runs}")
+        print(
+            f"ingest of {count} experiments (the bundled ones in turn), "
+            f"{args.runs} paired round{'s' if args.runs > 1 else ''}"
+        )
         stores = iter(range(10_000))
 
         def fresh() -> Path:
             return root / f"store-{next(stores)}"
 
-        def local() -> Any:
+        def run(client: Any = None, some: list[Path] = runs) -> Any:
             out = fresh()
-            return out, ingest(runs, **options, output=out)
+            return out, ingest(some, **options, output=out, client=client)
 
-        t_local, (first, report) = best_of(args.runs, local)
-        print(
-            f"  local                         {t_local:9.2f} s   "
-            f"{report.written.stored:,} episodes, {len(report.written)} part"
+        return rounds(
+            args,
+            run,
+            run,
+            lambda client: run(client, runs[:4]),
+            lambda a, b: same_store(a[0], b[0]),
+            lambda done: (
+                f"{done[1].written.stored:,} episodes, {len(done[1].written)} "
+                f"part{'s' if len(done[1].written) != 1 else ''}"
+            ),
         )
-        times, ok = {}, True
-        for workers in (1, 2):
-            stack, client, _ = clusters(workers, args)
-            with stack:
-
-                def on_dask(c: Any = client) -> Any:
-                    out = fresh()
-                    return out, ingest(runs, **options, output=out, client=c)
-
-                t, (there, got) = best_of(args.runs, on_dask)
-            times[workers] = t
-            equal = same_store(first, there)
-            ok &= equal
-            print(
-                f"  Dask, {workers} worker{'s' if workers > 1 else ' '} (1 thread) {t:9.2f} s   "
-                f"{len(got.written)} parts, "
-                f"{'the same episodes' if equal else 'OTHER EPISODES'}"
-            )
-    return targets(t_local, times) and ok
 
 
 def _noop(x: int) -> int:
@@ -238,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--series", type=int, help="random walks (10,000; --quick 1,000)")
     parser.add_argument("--experiments", type=int, help="experiments (200; --quick 40)")
     parser.add_argument("--quick", action="store_true", help="1,000 series, 40 experiments")
-    parser.add_argument("--runs", type=int, default=1, help="timings of each, the best kept")
+    parser.add_argument("--runs", type=int, default=1, help="paired rounds (module docstring)")
     parser.add_argument(
         "--drop-trim",
         action="store_true",
