@@ -62,6 +62,18 @@ def best_of(repeats: int, run: Callable[[], T]) -> tuple[float, T]:
     return best, result
 
 
+def steal_seconds() -> float | None:
+    """CPU seconds the hypervisor has taken from this VM since boot, summed over its
+    CPUs (the ``steal`` column of ``/proc/stat``); None where there is no such file."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+    except OSError:
+        return None
+    if fields[0] != "cpu" or len(fields) < 9:
+        return None
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+
+
 def vm_rss_bytes() -> int:
     """Resident set size of this process now, from /proc/self/status (0 if unknown)."""
     try:

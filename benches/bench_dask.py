@@ -19,7 +19,11 @@ included; the cluster's start not). The timings are paired in ``--runs`` rounds,
 this VM drifts by 10–15 % over minutes: each round times the local run (no cluster
 alive), then starts a cluster of 1 worker, warms it on a little of the work (its
 imports), times it and closes it, then the same with 2 workers. Each round's overhead
-and efficiency are printed, then their median and range over the rounds. The workers
+and efficiency are printed, then their median and range over the rounds. Each run's
+steal is printed too (the CPU time the hypervisor gave to other guests meanwhile, from
+``/proc/stat``): on this VM it varies from nothing to a third of the run, and the
+overhead at 1 worker follows it (docs/benchmarks.md); the rounds in which no run lost
+more than ``QUIET_STEAL`` are listed apart, for information only. The workers
 run with Dask's own environment, ``MALLOC_TRIM_THRESHOLD_=65536`` included
 (``--drop-trim`` removes it, to compare: docs/development.md).
 
@@ -41,21 +45,33 @@ from typing import Any
 
 import numpy as np
 
-from _common import machine
+from _common import machine, steal_seconds
 from bench_dtw import random_walks
 
 SIM = Path(__file__).resolve().parents[1] / "examples" / "data" / "sim"
 
 TARGET_OVERHEAD = 0.10
 TARGET_EFFICIENCY = 0.85
+QUIET_STEAL = 1.0  # CPU-s: a round whose runs lost less to the hypervisor is "quiet"
 SAMPLE_PAIRS = 2_000
 PERCENTILE = 5.0
 
 
+STOLEN: list[float] = []  # the steal of each timed run, in order
+
+
 def timed(work: Callable[[], Any]) -> tuple[float, Any]:
-    t0 = time.perf_counter()
+    """``(seconds, work())``; the CPU seconds the hypervisor stole meanwhile go to STOLEN."""
+    s0, t0 = steal_seconds(), time.perf_counter()
     out = work()
-    return time.perf_counter() - t0, out
+    seconds, s1 = time.perf_counter() - t0, steal_seconds()
+    STOLEN.append(s1 - s0 if s0 is not None and s1 is not None else float("nan"))
+    return seconds, out
+
+
+def stolen() -> str:
+    """The last timed run's steal, as printed."""
+    return f"steal {STOLEN[-1]:5.2f} CPU-s"
 
 
 def rounds(
@@ -71,11 +87,11 @@ def rounds(
     (``warm(None)`` warms this process once, before the first round).
     ``equal(local result, Dask result)`` must hold in every run. True when the medians
     meet both targets and every result was equal."""
-    overheads, efficiencies, ok = [], [], True
+    overheads, efficiencies, steals, ok = [], [], [], True
     warm(None)
     for k in range(args.runs):
         t_local, here = timed(local)
-        print(f"  round {k + 1}: local {t_local:8.2f} s   {describe(here)}")
+        print(f"  round {k + 1}: local {t_local:8.2f} s   {stolen()}   {describe(here)}")
         times = {}
         for workers in (1, 2):
             stack, client, environ = clusters(workers, args)
@@ -88,11 +104,12 @@ def rounds(
             ok &= same_result
             print(
                 f"    Dask, {workers} worker{'s' if workers > 1 else ' '} (1 thread) "
-                f"{times[workers]:8.2f} s   {describe(there)}, "
+                f"{times[workers]:8.2f} s   {stolen()}   {describe(there)}, "
                 f"{'the same result' if same_result else 'A DIFFERENT RESULT'}"
             )
         overheads.append(times[1] / t_local - 1.0)
         efficiencies.append(times[1] / (2.0 * times[2]))
+        steals.append(max(STOLEN[-3:]))
         print(
             f"    overhead at 1 worker {100 * overheads[-1]:+.1f} %, "
             f"efficiency at 2 workers {efficiencies[-1]:.3f}"
@@ -107,6 +124,14 @@ def rounds(
         f"  parallel efficiency at 2 workers: median {efficiency:.3f} "
         f"(range {min(efficiencies):.3f} … {max(efficiencies):.3f}; target ≥ 0.85)"
     )
+    quiet = [k for k, s in enumerate(steals) if s <= QUIET_STEAL]
+    if quiet and len(quiet) < len(steals):
+        print(
+            f"  in the {len(quiet)} round{'s' if len(quiet) > 1 else ''} where no run lost "
+            f"more than {QUIET_STEAL:g} CPU-s to the hypervisor: overhead "
+            f"{', '.join(f'{100 * overheads[k]:+.1f} %' for k in quiet)}, efficiency "
+            f"{', '.join(f'{efficiencies[k]:.3f}' for k in quiet)} (not what is judged)"
+        )
     return overhead <= TARGET_OVERHEAD and efficiency >= TARGET_EFFICIENCY and ok
 
 
