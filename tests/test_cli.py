@@ -538,3 +538,76 @@ print("no dask")
     )
     assert done.returncode == 0, done.stderr
     assert "no dask" in done.stdout and "stored motion" in done.stdout
+
+
+def _without_failure_individuals(folder: Path) -> Path:
+    """The bundled experiment with its task log's failure individuals removed, as the
+    PR2 dough-rolling logs of the public collection were written: the tasks name
+    failures (``caughtFailure``, ``eventFailure``) that the file never defines."""
+    text = (BUNDLED / "task_log.owl").read_text(encoding="utf-8")
+    head, rest = text.split("    <!-- Failure Individuals -->", 1)
+    tail = rest[rest.index("    <!-- Timepoint Individuals -->") :]
+    folder.mkdir()
+    (folder / "task_log.owl").write_text(head + tail, encoding="utf-8")
+    (folder / "tf.json.gz").symlink_to(BUNDLED / "tf.json.gz")
+    return folder
+
+
+def test_logs_naming_undefined_failures_read_by_default(tmp_path):
+    run_ = _without_failure_individuals(tmp_path / "run")
+    log = run_ / "task_log.owl"
+    # the oracle: the whole log, whose failures are all ManipulationPoseUnreachable
+    whole = [
+        json.loads(x) for x in run("tasks", BUNDLED / "task_log.owl", "--json").stdout.splitlines()
+    ]
+    result = run("tasks", log, "--json")
+    assert result.exit_code == 0, result.output
+    rows = [json.loads(x) for x in result.stdout.splitlines()]
+    assert len(rows) == len(whole) > 0
+    for got, want in zip(rows, whole, strict=True):
+        assert (got["id"], got["outcome"], got["start"], got["end"]) == (
+            want["id"],
+            want["outcome"],
+            want["start"],
+            want["end"],
+        )
+        assert set(want["failures"]) <= {"ManipulationPoseUnreachable"}
+        assert got["failures"] == (["unknown"] if want["failures"] else [])
+    assert sum(r["outcome"] == "failed" for r in rows) > 0
+    assert said(result.stderr) == (
+        "read 4 things the logs leave out as unknown: 4 failures without a class in this "
+        "file (read as class 'unknown') (first at line 631 (PerformOnProcessModule_Qk5KbDXx): "
+        "PerformOnProcessModule_Qk5KbDXx_failure_0)"
+    )
+
+    strict = run("tasks", log, "--strict")
+    assert strict.exit_code == 1
+    assert "failure 'PerformOnProcessModule_Qk5KbDXx_failure_0' is not defined" in said(
+        strict.output
+    )
+    skipped = run("tasks", log, "--strict", "--on-error", "skip", "--json")
+    assert skipped.exit_code == 0, skipped.output
+    assert "undefined failure" in said(skipped.stderr)
+    assert len(skipped.stdout.splitlines()) < len(rows)
+
+    outcomes = run("outcomes", log, "--json")
+    assert outcomes.exit_code == 0, outcomes.output
+    assert "4 failures without a class" in said(outcomes.stderr)
+    assert run("outcomes", log, "--strict").exit_code == 1
+    assert run("outcomes", log, "--strict", "--on-error", "skip").exit_code == 0
+
+    out = tmp_path / "episodes"
+    ingest = ["--task", "GRASP", "--frame", "r_wrist_roll_link", "--reference", "base_link"]
+    result = run("ingest", run_, *ingest, "-o", out)
+    assert result.exit_code == 0, result.output
+    assert "4 failures without a class" in said(result.stderr)
+    assert f"{log}, line 631" in said(result.stderr)
+    reference = run("ingest", BUNDLED, *ingest, "-o", tmp_path / "reference")
+    assert reference.exit_code == 0, reference.output
+    got = {e.meta["task_id"]: e for e in read_episodes(out)}
+    want = {e.meta["task_id"]: e for e in read_episodes(tmp_path / "reference")}
+    assert sorted(got) == sorted(want) and len(got) == 9
+    for key, episode in got.items():
+        assert episode.meta["outcome"] == want[key].meta["outcome"]
+        assert episode.meta["escaped"] == ["unknown"] * len(want[key].meta["escaped"])
+        assert np.array_equal(episode.positions, want[key].positions)

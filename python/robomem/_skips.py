@@ -10,7 +10,13 @@ from collections.abc import Iterable, Mapping
 
 from robomem.errors import UsageError
 
-__all__ = ["ON_ERROR_CHOICES", "SkipCounter", "check_on_error", "describe_skips"]
+__all__ = [
+    "ON_ERROR_CHOICES",
+    "SkipCounter",
+    "check_on_error",
+    "describe_incomplete",
+    "describe_skips",
+]
 
 ON_ERROR_CHOICES = ("raise", "skip")
 
@@ -59,18 +65,38 @@ class SkipCounter:
         return f"SkipCounter({self.as_dict()!r})"
 
 
-def describe_skips(reports: SkipReport | Iterable[SkipReport]) -> str:
-    """One human sentence: ``skipped 3 records: 2 malformed JSON (first at …), …``."""
+def _counted(reports: SkipReport | Iterable[SkipReport]) -> SkipCounter:
     counter = SkipCounter()
     if isinstance(reports, Mapping):
         counter.merge(reports)
     else:
         for report in reports:
             counter.merge(report)
+    return counter
+
+
+def _parts(counter: SkipCounter) -> str:
+    return "; ".join(
+        f"{count} {reason} (first at {loc})" for reason, (count, loc) in counter.as_dict().items()
+    )
+
+
+def describe_skips(reports: SkipReport | Iterable[SkipReport]) -> str:
+    """One human sentence: ``skipped 3 records: 2 malformed JSON (first at …), …``."""
+    counter = _counted(reports)
     if not counter:
         return "skipped no records"
-    parts = [
-        f"{count} {reason} (first at {loc})" for reason, (count, loc) in counter.as_dict().items()
-    ]
     noun = "record" if counter.total == 1 else "records"
-    return f"skipped {counter.total} {noun}: " + "; ".join(parts)
+    return f"skipped {counter.total} {noun}: {_parts(counter)}"
+
+
+def describe_incomplete(reports: SkipReport | Iterable[SkipReport]) -> str:
+    """What a reader took as unknown, as one sentence (the same shape as a skip report):
+    ``read 5 things the log leaves out as unknown: 5 failures without a class … (first
+    at …)``."""
+    counter = _counted(reports)
+    if not counter:
+        return "read nothing as unknown"
+    noun = "thing" if counter.total == 1 else "things"
+    verb = "leaves" if counter.total == 1 else "leave"
+    return f"read {counter.total} {noun} the logs {verb} out as unknown: {_parts(counter)}"

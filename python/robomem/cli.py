@@ -24,12 +24,13 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from robomem._skips import describe_skips
+from robomem._skips import describe_incomplete, describe_skips
 from robomem.errors import RobomemError, SourceNotFoundError, UsageError
 
 # A command imports what it needs in its body: numpy, scipy, pyarrow and the readers
 # take over a second to import, which --help and --version should not wait for.
 if TYPE_CHECKING:
+    from robomem.io.knowrob import TaskLog
     from robomem.model import Task
 
 __all__ = ["Experiment", "app", "find_experiments", "main"]
@@ -195,6 +196,12 @@ def _task_record(task: Task) -> dict[str, Any]:
     }
 
 
+_STRICT_HELP = (
+    "Treat what a task log leaves out (a failure without a class, a task without a type "
+    "or an end) as a bad record, instead of reading it as unknown."
+)
+
+
 @app.command()
 def tasks(
     log: Annotated[Path, typer.Argument(help="A KnowRob/CRAM task log (cram_log.owl).")],
@@ -205,16 +212,19 @@ def tasks(
     on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad tasks.")] = (
         OnErrorChoice.raise_
     ),
+    strict: Annotated[bool, typer.Option(help=_STRICT_HELP)] = False,
 ) -> None:
     """List the tasks of a task log, one a line.
 
     Columns: id, type, context, start, end (seconds), outcome, failure classes, parent.
+    What the log leaves out (a failure it names but never defines, a task that never
+    ended) is read as unknown and counted on stderr; ``--strict`` stops at it instead.
     """
 
     def body() -> None:
         from robomem.io.knowrob import read_tasks
 
-        result = read_tasks(log, on_error=on_error.value)
+        result = read_tasks(log, on_error=on_error.value, strict=strict)
         spelled = _resolve_context("--context", context, result.tasks)
         chosen = result.select(
             type=type_, context=spelled, outcome=outcome.value if outcome else None
@@ -240,10 +250,18 @@ def tasks(
             ]
             header = ["id", "type", "context", "start", "end", "outcome", "failures", "parent"]
             _print_columns(header, rows)
-        if result.skipped:
-            _err.print(describe_skips(result.skipped), highlight=False)
+        _report_log(result)
 
     _run(body)
+
+
+def _report_log(log: TaskLog, name: str | None = None) -> None:
+    """What reading a task log skipped, and what it read as unknown, on stderr."""
+    said = f"{name}: " if name else ""
+    if log.skipped:
+        _err.print(said + describe_skips(log.skipped), markup=False, highlight=False)
+    if log.incomplete:
+        _err.print(said + describe_incomplete(log.incomplete), markup=False, highlight=False)
 
 
 def _no_task_matches(
@@ -431,6 +449,11 @@ def info(
                 _err.print(
                     f"{path}: {describe_skips(described.skipped)}", markup=False, highlight=False
                 )
+            incomplete = getattr(described, "incomplete", None)
+            if incomplete:
+                _err.print(
+                    f"{path}: {describe_incomplete(incomplete)}", markup=False, highlight=False
+                )
 
     _run(body)
 
@@ -548,6 +571,7 @@ def ingest(
     on_error: Annotated[OnErrorChoice, typer.Option(help="Stop at, or skip, bad records.")] = (
         OnErrorChoice.raise_
     ),
+    strict: Annotated[bool, typer.Option(help=_STRICT_HELP)] = False,
     scheduler: Annotated[str | None, typer.Option(help=_SCHEDULER_HELP)] = None,
     workers: Annotated[int | None, typer.Option(help=_WORKERS_HELP, min=1)] = None,
 ) -> None:
@@ -582,6 +606,7 @@ def ingest(
                     rate=rate,
                     mode=mode.value,
                     on_error=on_error.value,
+                    strict=strict,
                     client=client,
                     on_experiment=advance,
                     on_note=note,
@@ -608,6 +633,8 @@ def ingest(
         _out.print(line, markup=False)
         if report.skipped:
             _err.print(describe_skips(report.skipped), highlight=False)
+        if report.incomplete:
+            _err.print(describe_incomplete(report.incomplete), markup=False, highlight=False)
         if report.unplaced:
             parts = [f"{n} {why} (first at {at})" for why, (n, at) in report.unplaced.items()]
             total = sum(n for n, _ in report.unplaced.values())
@@ -1595,6 +1622,10 @@ def outcomes_command(
     ] = 5,
     folds: Annotated[int, typer.Option(help="Cross-validation folds.", min=2)] = 5,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of text.")] = False,
+    on_error: Annotated[
+        OnErrorChoice, typer.Option(help="Stop at, or skip, bad tasks in the task logs.")
+    ] = OnErrorChoice.raise_,
+    strict: Annotated[bool, typer.Option(help=_STRICT_HELP)] = False,
 ) -> None:
     """Outcomes of the remembered tasks: groups, motion clusters, a success model.
 
@@ -1634,7 +1665,9 @@ def outcomes_command(
             )
         items: list[Task | Trajectory] = []
         for log_path in logs:
-            items += read_tasks(log_path).tasks
+            read = read_tasks(log_path, on_error=on_error.value, strict=strict)
+            _report_log(read, str(log_path))
+            items += read.tasks
         episodes: list[Trajectory] = []
         for store in stores:
             episodes += read_episodes(store)

@@ -104,6 +104,10 @@ class IngestReport:
     unplaced : dict of str to (int, str)
         Objects seen whose pose the motion logs cannot place: reason → (count, first
         task id); those trajectories have no object.
+    incomplete : dict of str to (int, str)
+        What the task logs leave out and was read as unknown (a failure without a
+        class, a task that never ended: :mod:`robomem.io.knowrob`), kind → (count,
+        first file and location); empty with ``strict=True``.
     context : str or None
         The taskContext chosen by, as the logs spell it.
     notes : tuple of str
@@ -116,6 +120,7 @@ class IngestReport:
     unplaced: dict[str, tuple[int, str]] = field(default_factory=dict)
     context: str | None = None
     notes: tuple[str, ...] = ()
+    incomplete: dict[str, tuple[int, str]] = field(default_factory=dict)
 
 
 class NothingToWriteError(UsageError):
@@ -156,6 +161,7 @@ class _Job:
     lookback: float
     rate: float | None
     on_error: str
+    strict: bool  # what a task log leaves out is a bad record (else read as unknown)
     base: Path  # the client's working folder: relative paths are taken from it
     options: dict[str, str]
 
@@ -172,6 +178,7 @@ class _Extracted:
     trajectories: list[Trajectory]
     skipped: dict[str, tuple[int, str]]
     unplaced: dict[str, tuple[int, str]]
+    incomplete: dict[str, tuple[int, str]]
 
 
 def _here(path: Path, base: Path) -> Path:
@@ -182,16 +189,15 @@ def _here(path: Path, base: Path) -> Path:
     return base / path
 
 
-def _read_logs(exp: Experiment, on_error: str, base: Path) -> _Logs:
+def _read_logs(exp: Experiment, job: _Job) -> _Logs:
     from robomem.io.knowrob import read_tasks
     from robomem.io.sightings import read_sightings
 
     read = []
     for path in exp.task_logs:
-        here = _here(path, base)
-        read.append(
-            (path, read_tasks(here, on_error=on_error), read_sightings(here, on_error=on_error))
-        )
+        here = _here(path, job.base)
+        tasks = read_tasks(here, on_error=job.on_error, strict=job.strict)
+        read.append((path, tasks, read_sightings(here, on_error=job.on_error)))
     return _Logs(read)
 
 
@@ -233,16 +239,19 @@ def _extract(exp: Experiment, read: _Logs, job: _Job) -> _Extracted:
     from robomem.io.motion import load_buffer
     from robomem.timespan import resolve_window
 
-    skipped = SkipCounter()
+    skipped, incomplete = SkipCounter(), SkipCounter()
     chosen: list[Task] = []
     seen: list[tuple[SightingLog, dict[str, Task]]] = []
-    for _, log, sightings in read.logs:
+    for path, log, sightings in read.logs:
         skipped.merge(log.skipped)
+        for kind, (count, where) in log.incomplete.items():
+            incomplete.add(kind, f"{path}, {where}", count)
         chosen += log.select(type=job.type, context=job.context, outcome=job.outcome)
         skipped.merge(sightings.skipped)
         seen.append((sightings, log.by_id()))
     if not job.windows and not chosen:  # nothing to cut: the motion logs need not be read
-        return _Extracted(ExperimentReport(exp.name, 0, 0), [], skipped.as_dict(), {})
+        report = ExperimentReport(exp.name, 0, 0)
+        return _Extracted(report, [], skipped.as_dict(), {}, incomplete.as_dict())
     motion_logs = [_here(p, job.base) for p in exp.motion_logs]
     buffer, motion_skips = load_buffer(motion_logs, on_error=job.on_error)
     skipped.merge(motion_skips.as_dict())
@@ -271,7 +280,7 @@ def _extract(exp: Experiment, read: _Logs, job: _Job) -> _Extracted:
     skipped.merge(result.skipped)
     placed, unplaced = attach_objects(result.trajectories, seen, buffer, lookback=job.lookback)
     report = ExperimentReport(exp.name, len(chosen), len(result.trajectories), tuple(notes))
-    return _Extracted(report, placed, skipped.as_dict(), unplaced)
+    return _Extracted(report, placed, skipped.as_dict(), unplaced, incomplete.as_dict())
 
 
 def _context_here(wanted: str | None, contexts: Counter[str]) -> str | None:
@@ -302,7 +311,7 @@ def _ingest_one(
     (unless the job's is), extracted, and staged as its own part."""
     from robomem.io.store import write_named_part
 
-    read = _read_logs(exp, job.on_error, job.base)
+    read = _read_logs(exp, job)
     contexts, count = read.contexts()
     context = job.context if job.resolved else _context_here(job.context, contexts)
     done = _extract(exp, read, replace(job, context=context))
@@ -359,6 +368,7 @@ def ingest(
     rate: float | None = None,
     mode: WriteMode = "append",
     on_error: Literal["raise", "skip"] = "raise",
+    strict: bool = False,
     client: Client | None = None,
     on_experiment: Callable[[ExperimentReport, int, int], None] | None = None,
     on_note: Callable[[str], None] | None = None,
@@ -394,6 +404,10 @@ def ingest(
         As in :func:`robomem.io.store.write_episodes`.
     on_error : {"raise", "skip"}
         Stop at a bad record, or skip and count it (:attr:`IngestReport.skipped`).
+    strict : bool
+        Treat what a task log leaves out (a failure without a class, a task without a
+        type or an end) as a bad record, instead of reading it as unknown and counting
+        it in :attr:`IngestReport.incomplete` (:mod:`robomem.io.knowrob`).
     client : distributed.Client, optional
         Run on this Dask cluster (module docstring); None: in this process.
     on_experiment : callable, optional
@@ -477,6 +491,7 @@ def ingest(
         lookback=lookback,
         rate=rate,
         on_error=on_error,
+        strict=strict,
         base=base,
         options=options,
     )
@@ -508,12 +523,13 @@ def _nothing_to_write(
     return NothingToWriteError(f"nothing to write to {store}: {why}", rows)
 
 
-def _merge(results: Iterable[_Extracted]) -> tuple[SkipCounter, SkipCounter]:
-    skipped, unplaced = SkipCounter(), SkipCounter()
+def _merge(results: Iterable[_Extracted]) -> tuple[SkipCounter, SkipCounter, SkipCounter]:
+    skipped, unplaced, incomplete = SkipCounter(), SkipCounter(), SkipCounter()
     for done in results:
         skipped.merge(done.skipped)
         unplaced.merge(done.unplaced)
-    return skipped, unplaced
+        incomplete.merge(done.incomplete)
+    return skipped, unplaced, incomplete
 
 
 def _ingest_here(
@@ -527,7 +543,7 @@ def _ingest_here(
 ) -> IngestReport:
     from robomem.io.store import write_episodes
 
-    logs = [_read_logs(exp, job.on_error, job.base) for exp in experiments]
+    logs = [_read_logs(exp, job) for exp in experiments]
     contexts: Counter[str] = Counter()
     count = 0
     for read in logs:
@@ -541,14 +557,20 @@ def _ingest_here(
         results.append(done)
         if on_experiment is not None:
             on_experiment(done.report, k, len(experiments))
-    skipped, unplaced = _merge(results)
+    skipped, unplaced, incomplete = _merge(results)
     rows = [done.report for done in results]
     trajectories = [t for done in results for t in done.trajectories]
     if not trajectories:
         raise _nothing_to_write(store, job, (contexts, count), rows, skipped)
     written = write_episodes(store, trajectories, mode=mode)
     return IngestReport(
-        tuple(rows), written, skipped.as_dict(), unplaced.as_dict(), job.context, tuple(notes)
+        tuple(rows),
+        written,
+        skipped.as_dict(),
+        unplaced.as_dict(),
+        job.context,
+        tuple(notes),
+        incomplete.as_dict(),
     )
 
 
@@ -626,7 +648,7 @@ def _ingest_on(
         sent.update(zip(again, cluster.gather(reruns), strict=True))
         results = [sent[k] for k in range(len(experiments))]
         extracted = [one.extracted for one in results]
-        skipped, unplaced = _merge(extracted)
+        skipped, unplaced, incomplete = _merge(extracted)
         rows = [done.report for done in extracted]
         if not any(row.extracted for row in rows):
             count = sum(one.tasks for one in results)
@@ -645,5 +667,11 @@ def _ingest_on(
     finally:
         cluster.cancel(futures)
     return IngestReport(
-        tuple(rows), total, skipped.as_dict(), unplaced.as_dict(), resolved.context, tuple(notes)
+        tuple(rows),
+        total,
+        skipped.as_dict(),
+        unplaced.as_dict(),
+        resolved.context,
+        tuple(notes),
+        incomplete.as_dict(),
     )

@@ -6,6 +6,7 @@ from the reader's output.
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -619,10 +620,144 @@ def test_bad_task_success(tmp_path: Path) -> None:
     }
 
 
-def test_undefined_failure(tmp_path: Path) -> None:
-    path = write(tmp_path, owl(task("CRAMPerform_x", extra=raises("F_nowhere"))))
-    with pytest.raises(RecordError, match="F_nowhere"):
-        read_tasks(path)
+def test_undefined_failure_is_of_unknown_class(tmp_path: Path) -> None:
+    # As the PR2 logs of the public collection have it: a WithFailureHandling task
+    # catches a failure that the file never defines, and a task below raises it; a
+    # second handler names the same individual. Worked by hand from the outcome rule:
+    # the raiser failed (the failure escapes it), the handlers caught it.
+    body = "\n".join(
+        [
+            task("WithFailureHandling_a", extra=sub("CRAMPerform_x") + "\n" + catches("F_1")),
+            task("CRAMPerform_x", extra=raises("F_1")),
+            task("WithFailureHandling_b", extra=catches("F_1")),
+            task("CRAMAction_c", extra=raises("F_2")),
+            failure("F_2", "ObjectNotFound"),
+        ]
+    )
+    text = owl(body)
+    path = write(tmp_path, text, "pr2.owl")
+    log = read_tasks(path)
+    tasks = log.by_id()
+    assert knowrob.UNKNOWN == "unknown"
+    assert tasks["CRAMPerform_x"].outcome == Outcome(
+        succeeded=False, failures=("unknown",), escaped=("unknown",)
+    )
+    assert tasks["WithFailureHandling_a"].outcome == Outcome(succeeded=True, failures=("unknown",))
+    assert tasks["WithFailureHandling_b"].outcome == Outcome(succeeded=True, failures=("unknown",))
+    assert tasks["CRAMAction_c"].outcome == Outcome(
+        succeeded=False, failures=("ObjectNotFound",), escaped=("ObjectNotFound",)
+    )
+    line = line_of(text, 'rdf:about="&log;WithFailureHandling_a"')
+    assert log.skipped == {}
+    assert log.incomplete == {
+        "failures without a class in this file (read as class 'unknown')": (
+            1,
+            f"line {line} (WithFailureHandling_a): F_1",
+        )
+    }
+
+    with pytest.raises(RecordError, match="failure 'F_1' is not defined with an rdf:type"):
+        read_tasks(path, strict=True)
+    strict = read_tasks(path, strict=True, on_error="skip")
+    assert sorted(strict.by_id()) == ["CRAMAction_c"]
+    assert strict.skipped["undefined failure"][0] == 3
+    assert strict.incomplete == {}
+
+
+def test_untyped_failure_is_of_unknown_class(tmp_path: Path) -> None:
+    untyped = """    <owl:namedIndividual rdf:about="&log;F_1">
+        <knowrob:startTime rdf:resource="&log;timepoint_15"/>
+    </owl:namedIndividual>"""
+    path = write(tmp_path, owl(task("CRAMAction_a", extra=raises("F_1")) + "\n" + untyped))
+    log = read_tasks(path)
+    assert log.tasks[0].outcome.escaped == ("unknown",)
+    [(count, _)] = log.incomplete.values()
+    assert count == 1
+
+
+def test_untyped_task_is_of_unknown_type(tmp_path: Path) -> None:
+    typed = '        <rdf:type rdf:resource="&knowrob;CRAMAction"/>\n'
+    text = owl(task("CRAMAction_a").replace(typed, ""))
+    path = write(tmp_path, text)
+    [only] = read_tasks(path).tasks
+    assert (only.type, only.start, only.end, only.outcome) == (
+        "unknown",
+        10.0,
+        20.0,
+        Outcome(succeeded=True),
+    )
+    line = line_of(text, 'rdf:about="&log;CRAMAction_a"')
+    assert read_tasks(path).incomplete == {
+        "tasks without an rdf:type (read as type 'unknown')": (1, f"line {line} (CRAMAction_a)")
+    }
+    with pytest.raises(RecordError, match="expected an rdf:type"):
+        read_tasks(path, strict=True)
+
+
+def test_task_cut_off_ends_at_the_logs_last_time(tmp_path: Path) -> None:
+    # The robot stopped inside CRAMAction_top: neither it nor its open child has an
+    # endTime. The latest time of any task is 42.5 (the finished sibling's end).
+    body = "\n".join(
+        [
+            task("CRAMAction_top", end=None, extra=sub("CRAMAction_done", "CRAMAction_open")),
+            task("CRAMAction_done", start="timepoint_12", end="timepoint_42.5"),
+            task("CRAMAction_open", start="timepoint_30", end=None, extra=raises("F")),
+            task("CRAMAction_late", start="timepoint_50", end=None),
+            failure("F", "ObjectNotFound", at="timepoint_31"),
+        ]
+    )
+    text = owl(body)
+    path = write(tmp_path, text)
+    tasks = read_tasks(path).by_id()
+    assert [(t.start, t.end) for t in tasks.values()] == [
+        (10.0, 50.0),  # the last time is the latest start, 50
+        (12.0, 42.5),
+        (30.0, 50.0),
+        (50.0, 50.0),  # never before its own start
+    ]
+    # An open task's own outcome is unknown; the failure it raised still escapes to
+    # its parent, whose outcome is unknown too (it never ended either).
+    assert tasks["CRAMAction_open"].outcome == Outcome(None, failures=("ObjectNotFound",))
+    assert tasks["CRAMAction_top"].outcome == Outcome(None, failures=("ObjectNotFound",))
+    assert tasks["CRAMAction_done"].outcome == Outcome(succeeded=True)
+    line = line_of(text, 'rdf:about="&log;CRAMAction_top"')
+    reason = "tasks without an endTime (read as ending at the log's last time, outcome unknown)"
+    assert read_tasks(path).incomplete == {reason: (3, f"line {line} (CRAMAction_top)")}
+    with pytest.raises(RecordError, match="CRAMAction_top.*expected an endTime"):
+        read_tasks(path, strict=True)
+
+
+def test_cut_off_task_keeps_a_logged_task_success(tmp_path: Path) -> None:
+    no = '        <knowrob:taskSuccess rdf:datatype="&xsd;boolean">false</knowrob:taskSuccess>'
+    path = write(tmp_path, owl(task("CRAMAction_a", end=None, extra=no)))
+    assert read_tasks(path).tasks[0].outcome == Outcome(succeeded=False)
+
+
+def test_pick_and_place_with_its_failures_undefined(tmp_path: Path) -> None:
+    # The real log, its failure individuals removed as the dough-rolling logs have
+    # them: every task reads, with the same times and outcomes as from the whole file
+    # (the oracle), and every failure class becomes "unknown".
+    text = _needs(PICK_AND_PLACE).read_text(encoding="utf-8")
+    whole = read_tasks(PICK_AND_PLACE)
+    ids = set(re.findall(r'(?:caught|event)Failure rdf:resource="&log;([^"]+)"', text))
+    kept = []
+    removed = 0
+    for block in text.split("\n\n"):
+        if any(f'rdf:about="&log;{fid}"' in block for fid in ids):
+            removed += 1
+            continue
+        kept.append(block)
+    assert removed == len(ids) > 0
+    path = write(tmp_path, "\n\n".join(kept))
+    log = read_tasks(path)
+    assert [(t.id, t.start, t.end, t.outcome.succeeded) for t in log.tasks] == [
+        (t.id, t.start, t.end, t.outcome.succeeded) for t in whole.tasks
+    ]
+    for got, want in zip(log.tasks, whole.tasks, strict=True):
+        assert got.outcome.failures == (("unknown",) if want.outcome.failures else ())
+        assert got.outcome.escaped == (("unknown",) if want.outcome.escaped else ())
+    [(count, _)] = log.incomplete.values()
+    assert count == len(ids)
 
 
 # ---------------------------------------------------------------- inline: bad input
@@ -677,11 +812,13 @@ def test_bad_timepoint(tmp_path: Path, bad: str) -> None:
     [("startTime", None, "timepoint_20"), ("endTime", "timepoint_10", None)],
 )
 def test_missing_time(tmp_path: Path, missing: str, start: str | None, end: str | None) -> None:
+    # Strictly, both are record errors; by default a missing endTime is read (the test
+    # of cut-off tasks below) and a missing startTime is not: nothing says when it began.
     text = owl(task("CRAMAction_a", start=start, end=end) + "\n" + task("CRAMAction_b"))
     path = write(tmp_path, text)
-    with pytest.raises(RecordError, match=f"CRAMAction_a.*expected a {missing}"):
-        read_tasks(path)
-    log = read_tasks(path, on_error="skip")
+    with pytest.raises(RecordError, match=f"CRAMAction_a.*expected an? {missing}"):
+        read_tasks(path, strict=True)
+    log = read_tasks(path, on_error="skip", strict=True)
     assert [t.id for t in log.tasks] == ["CRAMAction_b"]
     assert list(log.skipped) == [f"missing {missing}"]
 

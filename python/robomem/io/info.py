@@ -258,6 +258,8 @@ class TaskLogInfo:
         The earliest task start and the latest task end, seconds; None without tasks.
     skipped : dict of str to (int, str)
         Tasks skipped with ``on_error="skip"``: reason → (count, first location).
+    incomplete : dict of str to (int, str)
+        What the log leaves out, read as unknown (:attr:`robomem.io.knowrob.TaskLog.incomplete`).
     """
 
     source: str
@@ -268,6 +270,7 @@ class TaskLogInfo:
     start: float | None
     end: float | None
     skipped: dict[str, tuple[int, str]] = field(default_factory=dict)
+    incomplete: dict[str, tuple[int, str]] = field(default_factory=dict)
     kind: Literal["tasks"] = "tasks"
 
     @property
@@ -288,6 +291,7 @@ class TaskLogInfo:
             "groups": [g.to_json() for g in self.groups],
             "failures": dict(self.failures),
             "skipped": {k: list(v) for k, v in self.skipped.items()},
+            "incomplete": {k: list(v) for k, v in self.incomplete.items()},
         }
 
 
@@ -479,4 +483,5 @@ def describe_tasks(path: str | PathLike[str], *, on_error: str = "raise") -> Tas
         start=float(starts.min()) if len(starts) else None,
         end=float(ends.max()) if len(ends) else None,
         skipped=dict(log.skipped),
+        incomplete=dict(log.incomplete),
     )

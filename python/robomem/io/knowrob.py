@@ -58,13 +58,36 @@ Outcome rule
     as recovered; where ``taskSuccess false`` fails a task with an empty
     ``escaped(T)``, it failed with no escaped class (the log does not say why).
 
+What real logs leave out (read, and counted in :attr:`TaskLog.incomplete`)
+    CRAM's logger writes some things only in part, and such a log is read as it is:
+
+    - a ``caughtFailure`` or ``eventFailure`` that names an individual the file never
+      defines, or defines without an ``rdf:type`` (the PR2 pick-and-place and dough
+      rolling logs of the public collection name ``WithFailureHandling_…_failure_1``
+      from several tasks and define it nowhere): a failure of unknown class, named
+      ``"unknown"`` (:data:`UNKNOWN`) in :attr:`Outcome.failures` and ``escaped``; the
+      outcome rule is unchanged, as the failure's identity is known;
+    - a task without an ``rdf:type``: its type is ``"unknown"``;
+    - a task without an ``endTime`` (the robot stopped, or the logger crashed, before it
+      ended): it ends at the log's last time (the latest ``startTime`` or ``endTime`` of
+      any task, never before its own start), and its own outcome is unknown
+      (``succeeded`` None) unless ``taskSuccess`` says otherwise.
+
+    Each is counted by kind with its first location. ``strict=True`` makes them record
+    errors, as they were before: for a log that must be complete.
+
+    What is not read leniently: times that contradict each other (a task that ends
+    before it starts, two ``endTime`` values), a timepoint that is not one, a bad
+    ``taskSuccess``, a ``subAction`` cycle. Those are not missing, they are wrong, and
+    nothing says which of the values to believe.
+
 Errors
     A missing file raises :class:`~robomem.errors.SourceNotFoundError`. Malformed
     XML (or a document that is not ``rdf:RDF``) raises
     :class:`~robomem.errors.FormatError` with the line, whatever ``on_error`` says:
-    the parser cannot resume after it. Record-level problems (bad or missing
-    times, end before start, a failure without a class, a bad ``taskSuccess``,
-    repeated single-valued properties, a ``subAction`` cycle) raise
+    the parser cannot resume after it. Record-level problems (bad times, end before
+    start, a bad ``taskSuccess``, repeated single-valued properties, a ``subAction``
+    cycle; with ``strict=True`` also what the log leaves out, above) raise
     :class:`~robomem.errors.RecordError` naming the line and the individual; with
     ``on_error="skip"`` the task is dropped and counted in :attr:`TaskLog.skipped`
     (references to it from other tasks then no longer resolve).
@@ -81,6 +104,7 @@ Safety and memory
 
 from __future__ import annotations
 
+import contextlib
 import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -93,7 +117,14 @@ from robomem._skips import SkipCounter, check_on_error
 from robomem.errors import FormatError, RecordError, SourceNotFoundError, UsageError
 from robomem.model import Outcome, Task
 
-__all__ = ["TaskLog", "iter_individuals", "parse_timepoint", "read_properties", "read_tasks"]
+__all__ = [
+    "UNKNOWN",
+    "TaskLog",
+    "iter_individuals",
+    "parse_timepoint",
+    "read_properties",
+    "read_tasks",
+]
 
 _RDF = "{http://www.w3.org/1999/02/22-rdf-syntax-ns#}"
 _RDF_ABOUT = _RDF + "about"
@@ -125,6 +156,13 @@ _PROPERTIES = frozenset(("type", *_SINGLE, *_MULTI))
 # Individuals of these classes are numerous and never failures: their class is not kept.
 _BULK_TYPES = frozenset(("CRAMDesignator", "TimePoint", "CameraImage"))
 
+UNKNOWN = "unknown"
+"""The class of a failure, and the type of a task, that the log does not give."""
+
+_UNDEFINED_FAILURE = f"failures without a class in this file (read as class {UNKNOWN!r})"
+_UNTYPED_TASK = f"tasks without an rdf:type (read as type {UNKNOWN!r})"
+_CUT_OFF_TASK = "tasks without an endTime (read as ending at the log's last time, outcome unknown)"
+
 _TIMEPOINT = re.compile(r"timepoint_([0-9]+(?:\.[0-9]+)?)")
 _OUTCOMES = ("succeeded", "failed", "unknown")
 
@@ -142,11 +180,16 @@ class TaskLog:
     skipped : dict of str to (int, str)
         Reason → (count, first location such as ``"line 1146 (CRAMAction_x)"``) of
         the tasks dropped with ``on_error="skip"``; empty otherwise.
+    incomplete : dict of str to (int, str)
+        What the log leaves out and was read as unknown (module docstring: failures
+        without a class, tasks without a type or an end), kind → (count, first
+        location); empty with ``strict=True``.
     """
 
     source: str
     tasks: tuple[Task, ...]
     skipped: dict[str, tuple[int, str]] = field(default_factory=dict)
+    incomplete: dict[str, tuple[int, str]] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.tasks)
@@ -228,7 +271,7 @@ def parse_timepoint(name: str) -> float:
     return float(match.group(1))
 
 
-def read_tasks(path: str | Path, *, on_error: str = "raise") -> TaskLog:
+def read_tasks(path: str | Path, *, on_error: str = "raise", strict: bool = False) -> TaskLog:
     """Read the tasks of a KnowRob / CRAM OWL task log.
 
     The rules (which individuals are tasks, the time format, the outcome) are in
@@ -242,6 +285,10 @@ def read_tasks(path: str | Path, *, on_error: str = "raise") -> TaskLog:
         What to do with a task whose record is invalid: raise
         :class:`~robomem.errors.RecordError`, or drop it and count it in
         :attr:`TaskLog.skipped`. Malformed XML always raises.
+    strict : bool
+        Also treat what the log leaves out (a failure without a class, a task without a
+        type or an end: module docstring) as an invalid record, instead of reading it
+        as unknown and counting it in :attr:`TaskLog.incomplete`.
 
     Returns
     -------
@@ -267,7 +314,7 @@ def read_tasks(path: str | Path, *, on_error: str = "raise") -> TaskLog:
     if file.is_dir():
         raise FormatError("expected an OWL file, got a directory", source=source)
     raws, kinds = _stream(file, source)
-    return _resolve(raws, kinds, source, on_error)
+    return _resolve(raws, kinds, source, on_error, strict)
 
 
 @dataclass(slots=True)
@@ -462,6 +509,8 @@ class _Fields:
     results: tuple[str, ...]
     raised: list[str]
     caught: list[str]
+    cut_off: bool  # no endTime: ``end`` is the log's last time
+    gaps: list[str]  # what it leaves out, as counted in TaskLog.incomplete
 
 
 def _values(raw: _Raw, name: str) -> list[str]:
@@ -504,12 +553,21 @@ def _time(raw: _Raw, name: str) -> float:
     return time
 
 
-def _check(raw: _Raw, failure_classes: dict[str, str | None]) -> _Fields:
+def _check(raw: _Raw, failure_classes: dict[str, str | None], last: float | None) -> _Fields:
+    """``raw`` validated; with ``last`` (not strict: the log's last time) what it leaves
+    out is read as unknown, else it is a problem."""
+    gaps: list[str] = []
     types = _values(raw, "type")
     if not types:
-        raise _ProblemError("missing rdf:type", "expected an rdf:type on this task, found none")
+        if last is None:
+            raise _ProblemError("missing rdf:type", "expected an rdf:type on this task, found none")
+        types, gaps = [UNKNOWN], [*gaps, _UNTYPED_TASK]
     start = _time(raw, "startTime")
-    end = _time(raw, "endTime")
+    end = _timepoint(raw, "endTime")
+    if end is None:
+        if last is None:
+            raise _ProblemError("missing endTime", "expected an endTime on this task, found none")
+        end, gaps = max(start, last), [*gaps, _CUT_OFF_TASK]
     if end < start:
         raise _ProblemError(
             "end before start", f"task ends before it starts: endTime {end!r} < startTime {start!r}"
@@ -550,23 +608,41 @@ def _check(raw: _Raw, failure_classes: dict[str, str | None]) -> _Fields:
         results=tuple(_unique(_values(raw, "perceptionResult"))),
         raised=raised,
         caught=caught,
+        cut_off=_CUT_OFF_TASK in gaps,
+        gaps=gaps,
     )
 
 
+def _last_time(raws: dict[str, _Raw]) -> float:
+    """The latest startTime or endTime of any candidate task that parses (0.0 if none)."""
+    last = 0.0
+    for raw in raws.values():
+        for name in ("startTime", "endTime"):
+            for value in raw.values(name):
+                with contextlib.suppress(ValueError):  # the task's own check reports it
+                    last = max(last, parse_timepoint(value))
+    return last
+
+
 def _resolve(
-    raws: dict[str, _Raw], kinds: dict[str, tuple[str, int]], source: str, on_error: str
+    raws: dict[str, _Raw],
+    kinds: dict[str, tuple[str, int]],
+    source: str,
+    on_error: str,
+    strict: bool,
 ) -> TaskLog:
     skips = SkipCounter()
+    incomplete = SkipCounter()
 
     def problem(raw: _Raw, issue: _ProblemError) -> None:
         if on_error == "raise":
             raise RecordError(issue.message, source=source, location=raw.location) from None
         skips.add(issue.reason, raw.location)
 
-    failure_ids: set[str] = set()
+    failure_ids: dict[str, _Raw] = {}  # each failure → the first task naming it
     for raw in raws.values():
-        failure_ids.update(_values(raw, "eventFailure"))
-        failure_ids.update(_values(raw, "caughtFailure"))
+        for fid in (*_values(raw, "eventFailure"), *_values(raw, "caughtFailure")):
+            failure_ids.setdefault(fid, raw)
 
     failure_classes: dict[str, str | None] = {}
     failure_rank: dict[str, int] = {}
@@ -579,13 +655,18 @@ def _resolve(
             failure_classes[fid], failure_rank[fid] = kinds[fid]
         else:
             failure_classes[fid] = None
+        if failure_classes[fid] is None and not strict:  # module docstring: read as unknown
+            failure_classes[fid] = UNKNOWN
+            failure_rank.setdefault(fid, failure_ids[fid].line)
+            incomplete.add(_UNDEFINED_FAILURE, f"{failure_ids[fid].location}: {fid}")
 
+    last = None if strict else _last_time(raws)
     fields: dict[str, _Fields] = {}
     for raw in raws.values():
         if raw.id in failure_ids:
             continue
         try:
-            fields[raw.id] = _check(raw, failure_classes)
+            fields[raw.id] = _check(raw, failure_classes, last)
         except _ProblemError as issue:
             problem(raw, issue)
 
@@ -613,8 +694,18 @@ def _resolve(
     for ident, task in fields.items():
         ranked = sorted(seen[ident], key=lambda fid: (failure_rank.get(fid, 0), fid))
         classes = [failure_classes[fid] or "" for fid in ranked]
-        succeeded = task.success if task.success is not None else not escaped[ident]
-        why = [] if succeeded else [failure_classes[f] or "" for f in ranked if f in escaped[ident]]
+        for gap in task.gaps:
+            incomplete.add(gap, task.raw.location)
+        succeeded: bool | None = not escaped[ident]
+        if task.success is not None:
+            succeeded = task.success
+        elif task.cut_off:
+            succeeded = None  # it never ended: how is not known
+        why = (
+            [failure_classes[f] or "" for f in ranked if f in escaped[ident]]
+            if succeeded is False
+            else []
+        )
         tasks.append(
             Task(
                 id=ident,
@@ -638,7 +729,12 @@ def _resolve(
                 perception_results=task.results,
             )
         )
-    return TaskLog(source=source, tasks=tuple(tasks), skipped=skips.as_dict())
+    return TaskLog(
+        source=source,
+        tasks=tuple(tasks),
+        skipped=skips.as_dict(),
+        incomplete=incomplete.as_dict(),
+    )
 
 
 def _post_order(
