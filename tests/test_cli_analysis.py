@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from robomem.analysis.predict import load
+from robomem.analysis.predict import load, predict
 from robomem.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -114,6 +114,14 @@ def test_predict_answers_with_a_probability_for_every_approach(
     answer = json.loads(result.stdout)
     p = [c["p_success"] for c in answer["candidates"]]
     assert p == sorted(p, reverse=True) and all(0.0 <= v <= 1.0 for v in p)
+    # The same answers as the library gives on the model as loaded from the file.
+    direct = predict(
+        load(path), object_distance=0.55, object_angle=15, object_height=0.05,
+        object_kind=fitted.kinds[0], start=(0.307, 0.0, 0.59),
+    )  # fmt: skip
+    assert [(c["cluster"], c["p_success"]) for c in answer["candidates"]] == [
+        (c.cluster, c.p_success) for c in direct.candidates
+    ]
     text = run("predict", "--model", path, *args)
     assert text.exit_code == 0 and "p(success)" in text.stdout
 

@@ -492,16 +492,22 @@ def test_closed_kb_says_so(path: Path) -> None:
 
 READER = textwrap.dedent(
     """
-    import sys
+    import sys, time
     from robomem.kb import MotionKB
+    want = int(sys.argv[2])
     counts = []
     with MotionKB(sys.argv[1], readonly=True) as kb:
-        for _ in range(150):
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
             found = kb.query([0, 0, 0], [1, 0, 0], task="T", frame="f", eps_delta=10, limit=500)
             counts.append(len(found))
             assert all(c.motion.stereotype.positions.shape[1] == 3 for c in found)
+            if len(counts) == 1:
+                print("ready", flush=True)  # the writer starts once every reader has read
+            if counts[-1] == want:
+                break
     assert counts == sorted(counts), counts
-    print(counts[0], counts[-1])
+    print(counts[0], counts[-1], len(set(counts)))
     """
 )
 
@@ -512,20 +518,25 @@ def test_many_readers_at_once_while_one_writes(path: Path, rng: np.random.Genera
             kb.add(make_stereotype(rng, 50), task="T", frame="f", reference="r")
         readers = [
             subprocess.Popen(
-                [sys.executable, "-c", READER, str(path)],
+                [sys.executable, "-c", READER, str(path), "45"],
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
                 text=True,
             )
             for _ in range(4)
         ]
+        for reader in readers:  # each has read the 5 rows before any new one is written
+            assert reader.stdout is not None and reader.stdout.readline() == "ready\n"
         for _ in range(40):  # one transaction each, while they read
             kb.add(make_stereotype(rng, 50), task="T", frame="f", reference="r")
         results = [r.communicate(timeout=120) for r in readers]
     for reader, (out, err) in zip(readers, results, strict=True):
         assert reader.returncode == 0, err
-        first, last = map(int, out.split())
-        assert 5 <= first <= last <= 45
+        first, last, distinct = map(int, out.split())
+        # Each reader saw the store as it was when it began, and every row written
+        # while it read (its counts only grew): 5 before, all 45 at the end.
+        assert (first, last) == (5, 45)
+        assert distinct >= 2
 
 
 def test_a_reader_sees_writes_and_deletes_of_other_connections(
@@ -1054,3 +1065,66 @@ def test_a_reader_for_any_thread_is_handed_between_threads(tmp_path: Path) -> No
     ]  # back here
     pooled.close()
     own.close()
+
+
+def test_import_of_a_hand_written_export(tmp_path: Path) -> None:
+    # A document written by hand to the export format (not by export_json): what it
+    # says is what the KB holds, and recall finds the motion by its Δ, computed here.
+    doc = {
+        "format": "robomem-motion-kb",
+        "version": 1,
+        "motions": [
+            {
+                "id": 41,
+                "task": "GRASP",
+                "frame": "hand",
+                "reference": "base",
+                "robot": "pr2",
+                "created": "2014-04-03T08:08:09+00:00",
+                "sources": ["run-1/cram_log.owl"],
+                "stereotype": {
+                    "times": [0.0, 0.5, 1.0],
+                    "positions": [[0.0, 0.0, 0.0], [0.1, 0.0, 0.05], [0.3, 0.0, 0.4]],
+                    "std": [[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.02, 0.0]],
+                    "tube_radius": [0.0, 0.01, 0.02],
+                    "coverage": 0.9,
+                    "member_ids": ["a", "b"],
+                    "method": "union",
+                    "success_rate": 0.5,
+                },
+            }
+        ],
+    }
+    path = tmp_path / "by-hand.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    with MotionKB(tmp_path / "kb.sqlite") as kb:
+        [new] = kb.import_json(path)
+        got = kb.get(new)
+        assert (got.task, got.frame, got.reference, got.robot) == ("GRASP", "hand", "base", "pr2")
+        assert got.sources == ("run-1/cram_log.owl",)
+        assert got.created == datetime(2014, 4, 3, 8, 8, 9, tzinfo=UTC)
+        s = got.stereotype
+        assert s.positions.tolist() == doc["motions"][0]["stereotype"]["positions"]
+        assert s.times.tolist() == [0.0, 0.5, 1.0] and s.tube_radius.tolist() == [0.0, 0.01, 0.02]
+        assert (s.orientations, s.coverage, s.member_ids) == (None, 0.9, ("a", "b"))
+        assert (s.method, s.success_rate, s.frame, s.reference) == ("union", 0.5, "", "")
+        # Δ = |goal − start| = |(0.3, 0, 0.4)| = 0.5
+        found = kb.query(
+            np.array([1.0, 1.0, 0.0]),
+            np.array([1.3, 1.0, 0.4]),
+            task="GRASP",
+            frame="hand",
+            eps_delta=1e-9,
+        )
+        assert [c.id for c in found] == [new]
+        assert found[0].delta == pytest.approx(0.5, abs=1e-15)
+        assert found[0].delta_difference == pytest.approx(0.0, abs=1e-12)
+        # a move of 0.8 m: |0.8 − 0.5| = 0.3 > 0.1, nothing fits
+        far = kb.query(
+            np.array([0.0, 0.0, 0.0]),
+            np.array([0.0, 0.0, 0.8]),
+            task="GRASP",
+            frame="hand",
+            eps_delta=0.1,
+        )
+        assert far == []

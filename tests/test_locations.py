@@ -579,12 +579,8 @@ def household(tmp_path_factory: pytest.TempPathFactory):
     """40 household episodes (seed 9), simulated once: the memories and the truth."""
     pytest.importorskip("pybullet")
     pytest.importorskip("ompl")
-    import inspect
-
     from robomem.sim.experiment import simulate
 
-    if "household" not in inspect.signature(simulate).parameters:
-        pytest.skip("the simulator has no household mode")
     out = tmp_path_factory.mktemp("household")
     simulate(out, episodes=40, scene="open", household=True, bags=False, workers=2, seed=9)
     truth = json.loads((out / "truth.json").read_text())

@@ -34,7 +34,7 @@ PANCAKE = DATA / "pancakemaking" / "pf_1.owl"
 
 def _needs(path: Path) -> Path:
     if not path.is_file():
-        pytest.skip(f"shared KnowRob data not found at {path.resolve()}")
+        pytest.skip(f"shared KnowRob data not found at {path.resolve()} (../shared is absent)")
     return path
 
 

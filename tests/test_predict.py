@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from sklearn import metrics
 
 from robomem.analysis.outcomes import motion_outcomes
 from robomem.analysis.predict import (
@@ -207,6 +208,71 @@ def test_evaluate_against_the_training_majority(
     assert ev.baseline == pytest.approx(np.mean([t == majority for t in truth]))
     assert ev.succeeded == tuple(truth)
     assert ev == distance_model.held_out
+    # The scores against scikit-learn's, from the probabilities and outcomes alone: the
+    # tree predicts success where p > 0.5, the baseline the training majority, and the
+    # baseline's probability is the training success rate.
+    y = np.array(ev.succeeded)
+    p = np.array(ev.p_success)
+    guess = p > 0.5
+    base = np.full(len(y), majority)
+    rate = distance_model.training["succeeded"] / distance_model.training["episodes"]
+    assert ev.accuracy == pytest.approx(metrics.accuracy_score(y, guess), abs=1e-15)
+    assert ev.baseline == pytest.approx(metrics.accuracy_score(y, base), abs=1e-15)
+    assert ev.balanced_accuracy == pytest.approx(
+        metrics.balanced_accuracy_score(y, guess), abs=1e-15
+    )
+    assert ev.baseline_balanced == pytest.approx(
+        metrics.balanced_accuracy_score(y, base), abs=1e-15
+    )
+    assert ev.brier == pytest.approx(metrics.brier_score_loss(y, p), abs=1e-15)
+    assert ev.baseline_brier == pytest.approx(
+        metrics.brier_score_loss(y, np.full(len(y), rate)), abs=1e-15
+    )
+    assert 0.5 < ev.accuracy < 1.0  # both outcomes, and not all of them right
+
+
+def test_cross_validation_scores_are_scikit_learns(
+    distance_model: OutcomeModel, by_distance: list[Trajectory]
+) -> None:
+    # The folds redone with scikit-learn's own cross_validate and scorers, on the
+    # features the model encodes, with the tree settings the model records.
+    from sklearn.model_selection import StratifiedKFold, cross_validate
+    from sklearn.tree import DecisionTreeClassifier
+
+    from robomem.analysis.outcomes import collect_episodes
+
+    m = distance_model
+    params = m.params
+    motions = motion_outcomes(
+        by_distance[:60],
+        clusterer=params["clusterer"],
+        min_cluster_size=params["min_cluster_size"],
+        min_reach=m.min_reach,
+    )
+    feats = [
+        episode_features(e.trajectory, motions.labels[e.id], id=e.id, succeeded=e.succeeded)
+        for e in collect_episodes(by_distance[:60]).episodes
+    ]
+    assert len(feats) == m.training["episodes"]
+    x = m.encode(feats)
+    y = np.array([int(bool(f.succeeded)) for f in feats])
+    scores = cross_validate(
+        DecisionTreeClassifier(
+            max_depth=params["max_depth"],
+            min_samples_leaf=params["min_samples_leaf"],
+            class_weight=params["class_weight"],
+            random_state=params["random_state"],
+        ),
+        x,
+        y,
+        cv=StratifiedKFold(5, shuffle=True, random_state=params["random_state"]),
+        scoring=("accuracy", "balanced_accuracy", "neg_brier_score"),
+    )
+    cv = m.cross_validation
+    assert cv is not None
+    np.testing.assert_allclose(cv.tree, scores["test_accuracy"], atol=1e-15)
+    np.testing.assert_allclose(cv.tree_balanced, scores["test_balanced_accuracy"], atol=1e-15)
+    np.testing.assert_allclose(cv.tree_brier, -scores["test_neg_brier_score"], atol=1e-15)
 
 
 def test_the_tree_uses_the_approach_and_predicts_best_first(by_approach: list[Trajectory]) -> None:

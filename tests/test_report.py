@@ -128,6 +128,18 @@ def held_out_that_moved() -> int:
     return n
 
 
+def textbook_dtw(a: np.ndarray, b: np.ndarray) -> float:
+    """DTW as docs/dtw.md defines it (squared Euclidean local cost, the square root of
+    the accumulated cost, no band), by the recurrence, one cell at a time."""
+    acc = np.full((len(a) + 1, len(b) + 1), np.inf)
+    acc[0, 0] = 0.0
+    for i in range(1, len(a) + 1):
+        for j in range(1, len(b) + 1):
+            cost = float(np.sum((a[i - 1] - b[j - 1]) ** 2))
+            acc[i, j] = cost + min(acc[i - 1, j], acc[i, j - 1], acc[i - 1, j - 1])
+    return float(np.sqrt(acc[-1, -1]))
+
+
 def png_header_size(path: Path) -> tuple[int, int]:
     head = path.read_bytes()[:24]
     assert head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR", f"{path} is no PNG"
@@ -273,6 +285,33 @@ def test_recall_examples_show_the_stereotype_before_and_after(
         assert r["delta_difference"] <= 0.15 and r["max_shift"] > 0
     for r in held:
         assert r["dtw_before"] > 0 and r["dtw_after"] > 0
+    # Each row's numbers against an independent computation: a textbook DTW of the
+    # stored stereotype (read from the KB), and of the adapted motion, against the
+    # held-out episode (read from the store); the shift as the farthest point moved.
+    from robomem.recall import recall
+
+    stored_episodes = read_episodes(built["episodes"])
+    with MotionKB(built["kb"], readonly=True) as kb:
+        for r in rows:
+            stereotype = kb.get(r["motion_id"]).stereotype.positions
+            [best, *_] = recall(
+                kb, np.array(r["start"]), np.array(r["goal"]), task="GRASP",
+                frame="panda_hand", reference="panda_link0", eps_delta=0.15, limit=5,
+            )  # fmt: skip
+            assert best.candidate.id == r["motion_id"]
+            adapted = best.motion.positions
+            assert adapted[0].tolist() == r["start"] and adapted[-1].tolist() == r["goal"]
+            moved = float(np.max(np.linalg.norm(adapted - stereotype, axis=1)))
+            assert r["max_shift"] == pytest.approx(moved, rel=1e-12)
+            if r not in held:
+                continue
+            [actual] = [
+                e.positions
+                for e in stored_episodes
+                if e.positions[0].tolist() == r["start"] and e.positions[-1].tolist() == r["goal"]
+            ]
+            assert r["dtw_before"] == pytest.approx(textbook_dtw(stereotype, actual), rel=1e-9)
+            assert r["dtw_after"] == pytest.approx(textbook_dtw(adapted, actual), rel=1e-9)
     page = (built["out"] / "index.html").read_text(encoding="utf-8")
     assert page.count("stored (dashed) and adapted (solid)") >= len(rows)
     steps: list[str] = []

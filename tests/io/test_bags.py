@@ -21,8 +21,6 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from scipy.spatial.transform import Rotation, Slerp
 
-pytest.importorskip("robomem._core", reason="the Rust extension robomem._core is not built")
-
 from robomem._core import TransformBuffer
 from robomem.errors import (
     FormatError,
@@ -45,7 +43,7 @@ DAY_NS = 86_400 * 10**9
 
 def need(path: Path) -> Path:
     if not path.exists():
-        pytest.skip(f"sample bag {path} not found (the shared data folder is absent)")
+        pytest.skip(f"sample bag {path} not found (../shared is absent)")
     return path
 
 

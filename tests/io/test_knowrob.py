@@ -31,7 +31,7 @@ IAS_LOG = "http://ias.cs.tum.edu/kb/cram_log.owl#"
 
 def _needs(path: Path) -> Path:
     if not path.is_file():
-        pytest.skip(f"shared KnowRob data not found at {path.resolve()}")
+        pytest.skip(f"shared KnowRob data not found at {path.resolve()} (../shared is absent)")
     return path
 
 
@@ -896,11 +896,14 @@ def test_external_entities_are_not_read(tmp_path: Path) -> None:
     dtd = f'\n    <!ENTITY secret SYSTEM "{secret.as_uri()}" >'
     text = owl(task("CRAMAction_a", context="&secret;"), extra_dtd=dtd)
     path = write(tmp_path, text)
-    try:
-        log = read_tasks(path)
-    except FormatError:
-        return  # refusing the document is fine
-    assert all("SECRET" not in (t.context or "") for t in log.tasks)
+    # The entity is never loaded, so the document refers to an entity it does not
+    # define: refused, saying which, where. The secret appears nowhere.
+    with pytest.raises(FormatError) as info:
+        read_tasks(path)
+    assert re.search(
+        r"cram_log\.owl, line \d+: malformed XML: Entity 'secret' not defined", str(info.value)
+    )
+    assert "SECRET" not in str(info.value)
 
 
 # ---------------------------------------------------------------- streaming

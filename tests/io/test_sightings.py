@@ -507,11 +507,10 @@ def test_external_entities_are_not_read(tmp_path: Path) -> None:
     )
     path = tmp_path / "log.owl"
     path.write_text(owl(body, extra_dtd=dtd), encoding="utf-8")
-    try:
-        log = read_sightings(path)
-    except FormatError:
-        return  # refusing the document is fine
-    assert all("SECRET" not in s.kind for s in log.sightings)
+    # The entity is never loaded, so the document refers to an entity it does not
+    # define: refused, saying which, where. The secret appears nowhere.
+    with pytest.raises(FormatError, match=r"log\.owl, line \d+: malformed XML: Entity 'secret'"):
+        read_sightings(path)
 
 
 # ---------------------------------------------------------------- the real logs
