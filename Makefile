@@ -12,7 +12,7 @@ SHARED := ../shared/data
 # uv uses the machine's Python (PYTHON) and never downloads one.
 export UV_PYTHON_DOWNLOADS := never
 
-.PHONY: demo test lint lint-rust lint-python test-rust test-python test-setup test-setup-ros \
+.PHONY: demo test lint lint-rust lint-python test-rust test-python test-faults test-setup test-setup-ros \
 	sync lock \
 	test-latest bench bench-planning build clean
 
@@ -46,6 +46,11 @@ test: sync lint test-rust test-python
 
 test-rust:
 	cargo test --workspace --locked --quiet
+
+# The stores under faults at length: 50 kill -9 runs each of ingest, learn and KB import
+# (tests/test_faults.py; make test runs 10 of each).
+test-faults: $(SYNC)
+	ROBOMEM_FAULT_RUNS=50 $(PY) -m pytest -q -p no:cacheprovider tests/test_faults.py
 
 # The Python lint and test recipes run in VENV after SYNC: test-latest runs them in its
 # own venv, which nothing syncs.

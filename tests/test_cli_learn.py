@@ -8,6 +8,7 @@ import signal
 import sqlite3
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -326,8 +327,10 @@ def test_a_killed_learn_leaves_a_sound_kb(tmp_path: Path, after: int) -> None:
         assert kb.check() == []
         held = [m.id for m in kb.list()]
         assert set(reported) <= set(held)
-        # At most the one being written when the process died is not reported.
-        assert len(held) - len(reported) <= 1
+        # A group's motions are one transaction: whole groups (two shapes each), and
+        # at most the group committed as the process died is not reported.
+        assert len(held) - len(reported) <= 2
+        assert set(Counter(m.task for m in kb.list()).values()) == {2}
         for i in held:
             st = kb.get(i).stereotype
             assert len(st.member_ids) == 3 and st.positions.shape[1] == 3

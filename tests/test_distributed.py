@@ -269,7 +269,9 @@ def test_a_context_spelt_otherwise_in_some_logs_is_resolved_as_locally(
         assert there.experiments == here.experiments and there.context == wanted
         assert here.experiments[0].tasks == first  # "Grasp" only in the first
         assert same_episodes(out, tmp_path / wanted) == here.written.stored
-        assert not [p for p in (tmp_path / wanted).iterdir() if p.name.startswith(".")]
+        assert not [
+            p for p in (tmp_path / wanted).iterdir() if p.name.startswith(".") and p.name != ".lock"
+        ]
 
 
 def test_ingest_errors_on_workers_are_the_local_ones(client: Any, tmp_path: Path) -> None:
@@ -319,7 +321,9 @@ def test_ingest_with_a_worker_killed_writes_each_part_once(client: Any, tmp_path
     assert same_episodes(tmp_path / "here", tmp_path / "there") == here.written.stored
     parts = sorted(p.name for p in (tmp_path / "there").iterdir() if p.suffix == ".parquet")
     assert len(parts) == 12 and [p.name for p in there.written] == parts
-    assert not [p for p in (tmp_path / "there").iterdir() if p.name.startswith(".")]
+    assert not [
+        p for p in (tmp_path / "there").iterdir() if p.name.startswith(".") and p.name != ".lock"
+    ]
     kill.wait()
 
 

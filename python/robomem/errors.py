@@ -17,6 +17,7 @@ __all__ = [
     "RecordError",
     "RobomemError",
     "SourceNotFoundError",
+    "StoreBusyError",
     "StoreError",
     "TimeOrderError",
     "TransformError",
@@ -92,3 +93,8 @@ class CycleError(TransformError):
 
 class StoreError(RobomemError):
     """An episode store cannot be read or written as asked."""
+
+
+class StoreBusyError(StoreError):
+    """Another process (or thread) is writing the store, and went on longer than this
+    writer would wait: nothing was written; try again once it is done."""

@@ -597,75 +597,77 @@ def _ingest_on(
         job_part_names,
         list_parts,
         stored_keys,
+        writing,
     )
 
     cluster: Any = client  # distributed's API is untyped
     created = not store.exists()
-    before = [p.name for p in list_parts(store)] if store.is_dir() and not created else []
-    if mode == "error" and before:
-        raise StoreError(f"{store} already holds {len(before)} part file(s) and mode='error'")
-    names = job_part_names(store, len(experiments))
-    futures: list[Any] = []
-    finishing = False
-    try:
-        exclude = stored_keys(store) if mode == "append" and before else frozenset()
-        [shared] = cluster.scatter([exclude], broadcast=True, hash=False)
-        futures.append(shared)
-        absolute = store if store.is_absolute() else job.base / store
+    with writing(store):  # one writer at a time (robomem.io.store), to the end
+        before = [p.name for p in list_parts(store)] if store.is_dir() and not created else []
+        if mode == "error" and before:
+            raise StoreError(f"{store} already holds {len(before)} part file(s) and mode='error'")
+        names = job_part_names(store, len(experiments))
+        futures: list[Any] = []
+        finishing = False
+        try:
+            exclude = stored_keys(store) if mode == "append" and before else frozenset()
+            [shared] = cluster.scatter([exclude], broadcast=True, hash=False)
+            futures.append(shared)
+            absolute = store if store.is_absolute() else job.base / store
 
-        def run(k: int, with_job: _Job) -> Any:
-            return cluster.submit(
-                on_worker,
-                _ingest_one,
-                experiments[k],
-                with_job,
-                absolute,
-                names[k],
-                shared,
-                pure=False,
+            def run(k: int, with_job: _Job) -> Any:
+                return cluster.submit(
+                    on_worker,
+                    _ingest_one,
+                    experiments[k],
+                    with_job,
+                    absolute,
+                    names[k],
+                    shared,
+                    pure=False,
+                )
+
+            tasks = {run(k, job): k for k in range(len(experiments))}
+            futures += tasks
+            sent: dict[int, _Sent] = {}
+            for done, future in enumerate(as_completed(tasks), 1):  # type: ignore[no-untyped-call]
+                k = tasks[future]
+                sent[k] = future.result()
+                if on_experiment is not None:
+                    on_experiment(sent[k].extracted.report, done, len(tasks))
+            contexts: Counter[str] = Counter()
+            for one in sent.values():
+                contexts.update(one.contexts)
+            resolved = resolve(job, contexts)
+            again = [
+                k
+                for k, one in sent.items()
+                if one.context != resolved.context
+                and (one.context in one.contexts or resolved.context in one.contexts)
+            ]
+            reruns = [run(k, resolved) for k in again]
+            futures += reruns
+            sent.update(zip(again, cluster.gather(reruns), strict=True))
+            results = [sent[k] for k in range(len(experiments))]
+            extracted = [one.extracted for one in results]
+            skipped, unplaced, incomplete = _merge(extracted)
+            rows = [done.report for done in extracted]
+            if not any(row.extracted for row in rows):
+                count = sum(one.tasks for one in results)
+                raise _nothing_to_write(store, resolved, (contexts, count), rows, skipped)
+            finishing = True  # from here a failure leaves both copies, never neither
+            total = finish_split_write(
+                store, names, [one.written for one in results], before=before, mode=mode
             )
-
-        tasks = {run(k, job): k for k in range(len(experiments))}
-        futures += tasks
-        sent: dict[int, _Sent] = {}
-        for done, future in enumerate(as_completed(tasks), 1):  # type: ignore[no-untyped-call]
-            k = tasks[future]
-            sent[k] = future.result()
-            if on_experiment is not None:
-                on_experiment(sent[k].extracted.report, done, len(tasks))
-        contexts: Counter[str] = Counter()
-        for one in sent.values():
-            contexts.update(one.contexts)
-        resolved = resolve(job, contexts)
-        again = [
-            k
-            for k, one in sent.items()
-            if one.context != resolved.context
-            and (one.context in one.contexts or resolved.context in one.contexts)
-        ]
-        reruns = [run(k, resolved) for k in again]
-        futures += reruns
-        sent.update(zip(again, cluster.gather(reruns), strict=True))
-        results = [sent[k] for k in range(len(experiments))]
-        extracted = [one.extracted for one in results]
-        skipped, unplaced, incomplete = _merge(extracted)
-        rows = [done.report for done in extracted]
-        if not any(row.extracted for row in rows):
-            count = sum(one.tasks for one in results)
-            raise _nothing_to_write(store, resolved, (contexts, count), rows, skipped)
-        finishing = True  # from here a failure leaves both copies, never neither
-        total = finish_split_write(
-            store, names, [one.written for one in results], before=before, mode=mode
-        )
-    except BaseException:
-        if finishing:
+        except BaseException:
+            if finishing:
+                raise
+            discard_split_write(store, names)  # what this job staged: readers never saw it
+            if created and store.is_dir():
+                shutil.rmtree(store, ignore_errors=True)
             raise
-        discard_split_write(store, names)  # what this job staged: readers never saw it
-        if created and store.is_dir():
-            shutil.rmtree(store, ignore_errors=True)
-        raise
-    finally:
-        cluster.cancel(futures)
+        finally:
+            cluster.cancel(futures)
     return IngestReport(
         tuple(rows),
         total,

@@ -17,7 +17,8 @@ number of processes; a reader sees each write completely or not at all) and
 machine). Every write (:meth:`MotionKB.add`, :meth:`~MotionKB.add_many`,
 :meth:`~MotionKB.delete`, :meth:`~MotionKB.import_json`) is one transaction: a process
 killed in the middle of one leaves the file as it was before it. Writers wait up to
-``timeout`` seconds for each other.
+``timeout`` seconds for each other, then raise :class:`~robomem.errors.StoreBusyError`
+with nothing written.
 
 **Schema** (``PRAGMA user_version`` is its version, :data:`SCHEMA_VERSION`):
 
@@ -117,6 +118,7 @@ from robomem.errors import (
     FormatError,
     RecordError,
     SourceNotFoundError,
+    StoreBusyError,
     StoreError,
     UsageError,
 )
@@ -615,7 +617,8 @@ class MotionKB:
         # Motions decoded, by id (their arrays are read-only), until the file changes:
         # a long-lived reader (a service) recalls the same few again and again.
         self._motions: dict[int, StoredMotion] = {}
-        self._conn = self._open(float(timeout))
+        self._timeout = float(timeout)
+        self._conn = self._open(self._timeout)
 
     # -- opening
 
@@ -825,6 +828,13 @@ class MotionKB:
                 if conn.in_transaction:
                     conn.execute("ROLLBACK")
                 raise
+        except sqlite3.OperationalError as exc:
+            if "locked" in str(exc) or "busy" in str(exc):  # SQLITE_BUSY after the timeout
+                raise StoreBusyError(
+                    f"{self.path} is busy: another process is writing it (waited "
+                    f"{self._timeout:g} s); nothing was written"
+                ) from exc
+            raise self._fail("cannot be written", exc) from exc
         except sqlite3.Error as exc:
             raise self._fail("cannot be written", exc) from exc
         finally:
@@ -1808,14 +1818,16 @@ def learn(
     :func:`~robomem.cluster.suggest_eps`, then episodes that are the same motion (at
     most ``tolerance`` metres apart, root mean square along their alignment) joined in
     one cluster. Each cluster is averaged (:func:`robomem.average.stereotype` with
-    ``method``, by default :data:`robomem.average.DEFAULT_METHOD`) and stored in its own
-    transaction, with the members' ``meta["sources"]`` as its sources. Episodes in no
+    ``method``, by default :data:`robomem.average.DEFAULT_METHOD`) and stored with the
+    members' ``meta["sources"]`` as its sources, a group's motions in one transaction
+    (a learn stopped in the middle leaves whole groups, never part of one). Episodes in no
     cluster are, with ``noise="keep"`` (the default), stored as motions of one member
     each (``n_members == 1`` in :meth:`MotionKB.list`): a robot's first successes are
     worth recalling before any of them repeats. Callbacks (for progress):
     ``on_groups(number of groups)`` once the episodes are read,
     ``on_stored(motion, cluster label or -1 for a one-member motion, member count)``
-    after each commit, and ``on_group(LearnedGroup)`` after each group.
+    for each motion once its group is committed, and ``on_group(LearnedGroup)`` after
+    each group.
 
     Parameters
     ----------
@@ -1879,18 +1891,32 @@ def learn(
             cluster.cancel(futures)
 
     def store(
-        st: Stereotype, chosen: Sequence[Trajectory], key: tuple[str, str, str], label: int
-    ) -> int:
+        sets: Sequence[Sequence[Trajectory]], key: tuple[str, str, str], marks: Sequence[int]
+    ) -> builtins.list[int]:
+        """A group's motions in one transaction (all of them or none), then reported."""
         kind, fr, ref = key
-        sources: dict[str, None] = {}
-        for m in chosen:
-            for s in m.meta.get("sources", ()) or ():
-                if isinstance(s, str):
-                    sources[s] = None
-        new_id = kb.add(st, task=kind, frame=fr, reference=ref, robot=robot, sources=list(sources))
+        entries: builtins.list[MotionEntry] = []
+        for st, chosen in zip(averaged(sets), sets, strict=True):
+            sources: dict[str, None] = {}
+            for m in chosen:
+                for s in m.meta.get("sources", ()) or ():
+                    if isinstance(s, str):
+                        sources[s] = None
+            entries.append(
+                MotionEntry(
+                    stereotype=st,
+                    task=kind,
+                    frame=fr,
+                    reference=ref,
+                    robot=robot,
+                    sources=builtins.list(sources),
+                )
+            )
+        ids = kb.add_many(entries) if entries else []
         if on_stored is not None:
-            on_stored(kb.get(new_id), label, len(chosen))
-        return new_id
+            for new_id, chosen, label in zip(ids, sets, marks, strict=True):
+                on_stored(kb.get(new_id), label, len(chosen))
+        return ids
 
     report = []
     for key, members in sorted(groups.items()):
@@ -1909,10 +1935,7 @@ def learn(
         alone = [[m] for m, k in zip(members, labels, strict=True) if k < 0]
         sets = clusters + (alone if noise == "keep" else [])
         marks = [*range(found.n_clusters), *([-1] * (len(sets) - found.n_clusters))]
-        stored = [
-            store(st, chosen, key, label)
-            for st, chosen, label in zip(averaged(sets), sets, marks, strict=True)
-        ]
+        stored = store(sets, key, marks)
         singles = stored[found.n_clusters :]
         why = None
         if not stored:

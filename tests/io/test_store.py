@@ -772,7 +772,9 @@ def test_a_split_write_stores_what_one_write_stores(tmp_path: Path, mode: str) -
 
     assert content(split) == content(one)
     assert len(got) == 2  # the two chunks with episodes, each once
-    assert not [p for p in split.iterdir() if p.name.startswith(".")]  # nothing staged left
+    assert not [
+        p for p in split.iterdir() if p.name.startswith(".") and p.name != ".lock"
+    ]  # nothing staged left
 
 
 def test_a_discarded_split_write_leaves_the_store_as_it_was(tmp_path: Path) -> None:

@@ -19,8 +19,17 @@ new episode replaces the stored one instead: the new part is put in place first,
 every part that held an old copy is rewritten without it (through a temporary file and
 :func:`os.replace`, keeping its name and so its place in the order). A write
 interrupted between the two leaves both copies, never neither. Trajectories without a
-string task id have no identity to compare and are always stored. Two processes
-writing the same episode at the same moment can both store it.
+string task id have no identity to compare and are always stored.
+
+One writer at a time. Every write holds the store's writer lock (``flock`` on the
+file ``.lock`` in the folder, :func:`writing`) from reading what the store holds to
+putting its part in place, so two processes (or threads) writing one store at once
+take turns, and the second sees what the first wrote: an episode both write is stored
+once. A writer waits for the lock up to ``timeout`` seconds (30 by default), then
+raises :class:`~robomem.errors.StoreBusyError` with nothing written. The lock is the
+kernel's: a writer that is killed releases it, and what it had not yet renamed into
+place (hidden temporary files) is removed by the next writer. Readers take no lock.
+On Windows there is no such lock and writers must not overlap.
 
 Schema of a part file, one row per trajectory:
 
@@ -63,10 +72,12 @@ is written. Nothing is ever unpickled on reading.
 from __future__ import annotations
 
 import calendar
+import contextlib
 import json
 import math
 import os
 import re
+import threading
 import time
 import uuid
 from collections.abc import Callable, Collection, Iterable, Iterator, Mapping, Sequence
@@ -79,7 +90,14 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from robomem.errors import FormatError, RecordError, SourceNotFoundError, StoreError, UsageError
+from robomem.errors import (
+    FormatError,
+    RecordError,
+    SourceNotFoundError,
+    StoreBusyError,
+    StoreError,
+    UsageError,
+)
 from robomem.model import Trajectory, outcome_label
 
 __all__ = [
@@ -89,10 +107,12 @@ __all__ = [
     "STORE_VERSION",
     "WHERE_COLUMNS",
     "Written",
+    "check_store",
     "iter_episodes",
     "list_parts",
     "read_episodes",
     "write_episodes",
+    "writing",
 ]
 
 STORE_FORMAT = "robomem-episode-store"
@@ -103,6 +123,12 @@ STORE_VERSION = 1
 
 MANIFEST_NAME = "_robomem_store.json"
 """The manifest's file name inside a store folder."""
+
+LOCK_NAME = ".lock"
+"""The file inside a store folder that writers lock (module docstring)."""
+
+LOCK_TIMEOUT = 30.0
+"""Seconds a writer waits for another to finish, by default."""
 
 FloatArray = npt.NDArray[np.float64]
 WriteMode = Literal["append", "replace", "overwrite", "error"]
@@ -409,12 +435,22 @@ def _open_store_for_writing(folder: Path) -> None:
         folder.mkdir(parents=True, exist_ok=True)
     if _read_manifest(folder) is not None:
         return
-    if any(folder.iterdir()):
+    _refuse_foreign(folder)
+    _write_manifest(folder)
+
+
+def _ours(name: str) -> bool:
+    """A file a writer makes in a store that is not yet one: the lock, temporary files."""
+    return name == LOCK_NAME or (name.startswith(".") and name.endswith((".tmp", ".staged")))
+
+
+def _refuse_foreign(folder: Path) -> None:
+    """StoreError for a folder without a manifest that holds anything but our files."""
+    if folder.is_dir() and any(not _ours(entry.name) for entry in folder.iterdir()):
         raise StoreError(
             f"{folder} is not empty and is not a robomem episode store (it has no "
             f"{MANIFEST_NAME}); refusing to write into it"
         )
-    _write_manifest(folder)
 
 
 def _open_store_for_reading(path: str | os.PathLike[str]) -> Path:
@@ -426,6 +462,79 @@ def _open_store_for_reading(path: str | os.PathLike[str]) -> Path:
     if _read_manifest(folder) is None:
         raise StoreError(f"{folder} is not a robomem episode store (it has no {MANIFEST_NAME})")
     return folder
+
+
+_held = threading.local()  # the folders this thread holds the writer lock of
+
+
+def _lock(fd: int, folder: Path, timeout: float) -> None:
+    import fcntl
+
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                raise StoreBusyError(
+                    f"{folder} is busy: another process is writing it (waited {timeout:g} s "
+                    f"for its lock, {folder / LOCK_NAME}); nothing was written"
+                ) from None
+            time.sleep(0.02)
+
+
+def _remove_leftovers(folder: Path) -> None:
+    """What killed writers left: hidden temporary and staged files (the lock is held, so
+    no writer is using them)."""
+    for entry in folder.iterdir():
+        if entry.name != LOCK_NAME and _ours(entry.name):
+            entry.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def writing(path: str | os.PathLike[str], *, timeout: float = LOCK_TIMEOUT) -> Iterator[Path]:
+    """Hold the writer lock of the episode store ``path`` (created when missing, as by
+    :func:`write_episodes`) for the ``with`` block: no other writer writes it meanwhile
+    (module docstring). Writes in the block by this thread do not wait for it again.
+
+    Raises
+    ------
+    StoreBusyError
+        Another writer held it for longer than ``timeout`` seconds.
+    StoreError
+        ``path`` is not a store folder, or the lock file cannot be opened.
+    """
+    folder = Path(path)
+    held: set[str] = _held.__dict__.setdefault("folders", set())
+    key = str(folder.absolute())
+    if key in held:  # this thread holds it already (a write inside a locked block)
+        yield folder
+        return
+    if folder.exists() and not folder.is_dir():
+        raise StoreError(f"{folder} is not a folder; an episode store is a folder")
+    try:
+        if folder.is_dir() and _read_manifest(folder) is None:
+            _refuse_foreign(folder)  # before any lock file is made in it
+        folder.mkdir(parents=True, exist_ok=True)
+        fd = os.open(folder / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise StoreError(f"cannot lock the episode store {folder}: {exc}") from exc
+    try:
+        if os.name != "nt":
+            _lock(fd, folder, timeout)
+        held.add(key)
+        try:
+            try:
+                _open_store_for_writing(folder)
+                _remove_leftovers(folder)
+            except OSError as exc:
+                raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
+            yield folder
+        finally:
+            held.discard(key)
+    finally:
+        os.close(fd)  # releases the lock
 
 
 # ---------------------------------------------------------------------------- public
@@ -560,6 +669,7 @@ def write_episodes(
     trajectories: Iterable[Trajectory],
     *,
     mode: WriteMode = "append",
+    timeout: float = LOCK_TIMEOUT,
 ) -> Written:
     """Write trajectories into an episode store as one new part file.
 
@@ -581,6 +691,8 @@ def write_episodes(
         raises StoreError when the store already holds a part; ``"overwrite"`` adds the
         new part and, only once it is in place, removes the parts that were there
         before.
+    timeout : float
+        Seconds to wait for another writer of the store to finish (module docstring).
 
     Returns
     -------
@@ -594,6 +706,8 @@ def write_episodes(
     UsageError
         A bad ``mode``, an item that is not a Trajectory, or meta that JSON cannot
         carry exactly. Nothing is written.
+    StoreBusyError
+        Another writer held the store for longer than ``timeout``. Nothing is written.
     StoreError
         The folder is not a store, ``mode="error"`` and the store has episodes, or
         the part file cannot be written (the store is left as it was).
@@ -628,44 +742,46 @@ def write_episodes(
 
     folder = Path(path)
     replaced = 0
-    try:
-        _open_store_for_writing(folder)
-        before = _part_paths(folder)
-        if mode == "error" and before:
-            raise StoreError(f"{folder} already holds {len(before)} part file(s) and mode='error'")
-        # Rows of the old parts that hold an episode being written: part -> row numbers.
-        old_rows: dict[Path, set[int]] = {}
-        if mode in ("append", "replace") and given:
-            for part in before:
-                for row, key in enumerate(_stored_keys(part)):
-                    if key is not None and key in given:
-                        old_rows.setdefault(part, set()).add(row)
-                        if mode == "append":
-                            given.discard(key)
-                            skip("already in the store", key)
-            if mode == "append":
-                chosen = [i for i in chosen if keys[i] is None or keys[i] in given]
-                old_rows = {}
-        kept = [items[i] for i in chosen]
-        # Build every row group before touching the disk: bad meta leaves no trace.
-        batches = [_batch(group, first) for first, group in _row_groups(kept)]
-        written: list[Path] = []
-        if batches:
-            written.append(
-                _atomic_write(
-                    folder, _part_name(before), lambda handle: _write_part(handle, batches)
+    with writing(folder, timeout=timeout):
+        try:
+            before = _part_paths(folder)
+            if mode == "error" and before:
+                raise StoreError(
+                    f"{folder} already holds {len(before)} part file(s) and mode='error'"
                 )
-            )
-        for part, rows in old_rows.items():  # "replace": only once the new part is in place
-            _drop_rows(folder, part, rows)
-            replaced += len(rows)
-        if mode == "overwrite":
-            for old in before:
-                old.unlink(missing_ok=True)
-        if (mode == "overwrite" and before) or old_rows:
-            _fsync_dir(folder)
-    except (OSError, pa.ArrowException) as exc:
-        raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
+            # Rows of the old parts that hold an episode being written: part -> row numbers.
+            old_rows: dict[Path, set[int]] = {}
+            if mode in ("append", "replace") and given:
+                for part in before:
+                    for row, key in enumerate(_stored_keys(part)):
+                        if key is not None and key in given:
+                            old_rows.setdefault(part, set()).add(row)
+                            if mode == "append":
+                                given.discard(key)
+                                skip("already in the store", key)
+                if mode == "append":
+                    chosen = [i for i in chosen if keys[i] is None or keys[i] in given]
+                    old_rows = {}
+            kept = [items[i] for i in chosen]
+            # Build every row group before touching the disk: bad meta leaves no trace.
+            batches = [_batch(group, first) for first, group in _row_groups(kept)]
+            written: list[Path] = []
+            if batches:
+                written.append(
+                    _atomic_write(
+                        folder, _part_name(before), lambda handle: _write_part(handle, batches)
+                    )
+                )
+            for part, rows in old_rows.items():  # "replace": only once the new part is in place
+                _drop_rows(folder, part, rows)
+                replaced += len(rows)
+            if mode == "overwrite":
+                for old in before:
+                    old.unlink(missing_ok=True)
+            if (mode == "overwrite" and before) or old_rows:
+                _fsync_dir(folder)
+        except (OSError, pa.ArrowException) as exc:
+            raise StoreError(f"cannot write the episode store {folder}: {exc}") from exc
     return Written(
         written,
         stored=len(kept),
@@ -859,6 +975,49 @@ def discard_split_write(path: str | os.PathLike[str], names: Sequence[str]) -> N
         (folder / _staged(name)).unlink(missing_ok=True)
         for temp in folder.glob(f".{_staged(name)}.*.tmp"):
             temp.unlink(missing_ok=True)
+
+
+def check_store(path: str | os.PathLike[str]) -> list[str]:
+    """The store's own consistency check: ``[]`` when it is sound, else one sentence a
+    problem.
+
+    It checks the manifest; that every part file reads as Parquet with the store's
+    schema and meta that is JSON; and that no episode (its identity, module docstring)
+    is held twice. What killed writers left behind (hidden temporary files, which
+    readers ignore and the next writer removes) is not a problem.
+
+    Raises
+    ------
+    SourceNotFoundError, StoreError
+        ``path`` is no episode store at all.
+    """
+    folder = _open_store_for_reading(path)
+    problems: list[str] = []
+    where: dict[_Key, str] = {}
+    for part in _part_paths(folder):
+        try:
+            schema = pq.read_schema(part)
+        except (pa.ArrowException, OSError) as exc:
+            problems.append(f"{part}: cannot be read as Parquet ({exc})")
+            continue
+        if not schema.remove_metadata().equals(SCHEMA):
+            problems.append(f"{part}: its schema is not the store's ({schema})")
+            continue
+        try:
+            keys = _stored_keys(part)
+        except FormatError as exc:
+            problems.append(str(exc))
+            continue
+        for row, key in enumerate(keys):
+            if key is None:
+                continue
+            if key in where:
+                problems.append(
+                    f"{part}, row {row}: episode {key[0]!r} is held twice (also in {where[key]})"
+                )
+            else:
+                where[key] = f"{part.name}, row {row}"
+    return problems
 
 
 def list_parts(path: str | os.PathLike[str]) -> list[Path]:

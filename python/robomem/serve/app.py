@@ -1123,13 +1123,19 @@ def create_app(config: ServeConfig) -> FastAPI:
 
     @app.exception_handler(RobomemError)
     async def refused(request: Request, exc: RobomemError) -> Response:
-        from robomem.errors import StoreError
+        from robomem.errors import StoreBusyError, StoreError
         from robomem.kb import UnknownKeyError
 
         status = 404 if isinstance(exc, UnknownKeyError) else 422
-        if isinstance(exc, StoreError):  # the server's own files: not the request's fault
+        headers = None
+        if isinstance(exc, StoreBusyError):  # another writer of the server's files: later
+            status, headers = 503, {"Retry-After": "5"}
+        elif isinstance(exc, StoreError):  # the server's own files: not the request's fault
             status = 500
-        return _json({"detail": service.scrub(str(exc))}, status=status)
+        response = _json({"detail": service.scrub(str(exc))}, status=status)
+        if headers:
+            response.headers.update(headers)
+        return response
 
     if config.cors_origins:
         app.add_middleware(
