@@ -219,3 +219,50 @@ def test_recall_answers_by_orjson_are_the_cli_json(tmp_path: Path) -> None:
         "a": grid[:, ::2].tolist(),
         "b": 1.5,
     }
+
+
+def test_an_upload_while_another_process_writes_the_store_is_a_503(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import subprocess
+    import sys
+    import textwrap
+
+    from robomem.io import store as store_module
+
+    token = add_token(tmp_path / "tokens.json", "robot", ["read", "write"])
+    monkeypatch.setattr(store_module, "LOCK_TIMEOUT", 0.3)
+    body = {
+        "trajectories": [
+            {"times": [0.0, 1.0], "positions": [[0, 0, 0], [0.1, 0, 0]], "meta": {"task_id": "a"}}
+        ]
+    }
+    holder = textwrap.dedent(
+        """
+        import sys, time
+        from robomem.io.store import writing
+        with writing(sys.argv[1]):
+            print("holding", flush=True)
+            sys.stdin.readline()
+        """
+    )
+    with _Client(_app(tmp_path)) as client:
+        other = subprocess.Popen(
+            [sys.executable, "-c", holder, str(tmp_path / "episodes")],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            assert other.stdout is not None and other.stdout.readline() == "holding\n"
+            busy = client.post(
+                "/v1/episodes", json=body, headers={"Authorization": f"Bearer {token}"}
+            )
+        finally:
+            other.communicate("done\n", timeout=60)
+        assert busy.status_code == 503
+        assert busy.headers["retry-after"] == "5"
+        assert "is busy: another process is writing it (waited 0.3 s" in busy.json()["detail"]
+        again = client.post("/v1/episodes", json=body, headers={"Authorization": f"Bearer {token}"})
+        assert again.status_code == 200, again.text
+        assert again.json()["stored"] == ["a"]

@@ -493,7 +493,7 @@ def _remove_leftovers(folder: Path) -> None:
 
 
 @contextlib.contextmanager
-def writing(path: str | os.PathLike[str], *, timeout: float = LOCK_TIMEOUT) -> Iterator[Path]:
+def writing(path: str | os.PathLike[str], *, timeout: float | None = None) -> Iterator[Path]:
     """Hold the writer lock of the episode store ``path`` (created when missing, as by
     :func:`write_episodes`) for the ``with`` block: no other writer writes it meanwhile
     (module docstring). Writes in the block by this thread do not wait for it again.
@@ -501,11 +501,13 @@ def writing(path: str | os.PathLike[str], *, timeout: float = LOCK_TIMEOUT) -> I
     Raises
     ------
     StoreBusyError
-        Another writer held it for longer than ``timeout`` seconds.
+        Another writer held it for longer than ``timeout`` seconds (None:
+        :data:`LOCK_TIMEOUT`).
     StoreError
         ``path`` is not a store folder, or the lock file cannot be opened.
     """
     folder = Path(path)
+    wait = LOCK_TIMEOUT if timeout is None else float(timeout)
     held: set[str] = _held.__dict__.setdefault("folders", set())
     key = str(folder.absolute())
     if key in held:  # this thread holds it already (a write inside a locked block)
@@ -522,7 +524,7 @@ def writing(path: str | os.PathLike[str], *, timeout: float = LOCK_TIMEOUT) -> I
         raise StoreError(f"cannot lock the episode store {folder}: {exc}") from exc
     try:
         if os.name != "nt":
-            _lock(fd, folder, timeout)
+            _lock(fd, folder, wait)
         held.add(key)
         try:
             try:
@@ -669,7 +671,7 @@ def write_episodes(
     trajectories: Iterable[Trajectory],
     *,
     mode: WriteMode = "append",
-    timeout: float = LOCK_TIMEOUT,
+    timeout: float | None = None,
 ) -> Written:
     """Write trajectories into an episode store as one new part file.
 
@@ -691,8 +693,9 @@ def write_episodes(
         raises StoreError when the store already holds a part; ``"overwrite"`` adds the
         new part and, only once it is in place, removes the parts that were there
         before.
-    timeout : float
-        Seconds to wait for another writer of the store to finish (module docstring).
+    timeout : float, optional
+        Seconds to wait for another writer of the store to finish (module docstring);
+        None: :data:`LOCK_TIMEOUT`.
 
     Returns
     -------

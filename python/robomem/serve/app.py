@@ -1048,11 +1048,14 @@ def _write(service: _Service, items: list[Any]) -> dict[str, Any]:
     """Write episodes into the store (one writer at a time): the ids stored, the skipped."""
     import pyarrow.parquet as pq
 
+    from robomem.errors import StoreBusyError
     from robomem.io.store import write_episodes
 
     with service.store_lock:
         try:
             written = write_episodes(service.config.store, items)
+        except StoreBusyError:
+            raise  # another process writes the store: 503, try again (the error handler)
         except RobomemError as exc:
             raise HTTPException(422, service.scrub(str(exc))) from None
     stored = (
