@@ -5,8 +5,9 @@
 killed at a moment drawn (seeded) uniformly over the time a whole run takes (measured
 first) in half the runs, and in the other half over where the writing is: the last
 fifth of the run for ingest and import, the time from its first stored motion to its
-end for learn. Each failure names its run and moment. After each kill, every store opens, passes its own
-consistency check and holds everything the process had reported written.
+end for learn. Each failure names its run and moment. After each kill, every store
+opens, passes its own consistency check and holds everything the process had reported
+written.
 
 The full disk is ``RLIMIT_FSIZE``: the kernel refuses to let the process grow any file
 past the limit (Python ignores the SIGXFSZ that comes with it, so the write fails with
