@@ -12,7 +12,7 @@ SHARED := ../shared/data
 # uv uses the machine's Python (PYTHON) and never downloads one.
 export UV_PYTHON_DOWNLOADS := never
 
-.PHONY: demo test lint lint-rust lint-python test-rust test-python test-faults test-setup test-setup-ros \
+.PHONY: demo test lint lint-rust lint-python test-rust test-python test-faults fuzz fuzz-smoke test-setup test-setup-ros \
 	sync lock \
 	test-latest bench bench-planning build clean
 
@@ -42,10 +42,20 @@ build: sync
 demo: sync
 	$(PY) examples/demo.py --output demo-output
 
-test: sync lint test-rust test-python
+test: sync lint test-rust test-python fuzz-smoke
 
 test-rust:
 	cargo test --workspace --locked --quiet
+
+# Coverage-guided fuzzing of the readers of user files (atheris; fuzz/run.py): each
+# target FUZZ_SECONDS (10 minutes) in make fuzz, 30 s as a smoke run in make test. A
+# finding is kept in .fuzz/findings/<target> and fails the run.
+FUZZ_SECONDS ?= 600
+fuzz: $(SYNC)
+	$(PY) fuzz/run.py --seconds $(FUZZ_SECONDS)
+
+fuzz-smoke: $(SYNC)
+	$(PY) fuzz/run.py --seconds 30
 
 # The stores under faults at length: 50 kill -9 runs each of ingest, learn and KB import
 # (tests/test_faults.py; make test runs 10 of each).
@@ -85,8 +95,8 @@ lint-rust:
 	cargo clippy --workspace --all-targets --locked --quiet -- -D warnings
 
 lint-python: $(SYNC)
-	$(VENV)/bin/ruff check python tests benches examples
-	$(VENV)/bin/ruff format --check python tests benches examples
+	$(VENV)/bin/ruff check python tests benches examples fuzz
+	$(VENV)/bin/ruff format --check python tests benches examples fuzz
 	$(VENV)/bin/mypy
 	$(PY) -m mypy.stubtest robomem._core
 

@@ -381,23 +381,33 @@ class _Columns:
         self.locations: list[str] = []
 
     def add_message(self, message: Any, static: bool, location: str) -> None:
+        """Add a decoded TFMessage's transforms, all or none: AttributeError or TypeError
+        (before anything is added) when it lacks a field of the standard definition,
+        as a bag that carries a definition of its own can make it."""
         transforms = message.transforms
         several = len(transforms) > 1
-        stamps, values = self.stamps, self.values
-        parents, children = self.parents, self.children
-        locations = self.locations
+        stamps: list[int] = []
+        parents: list[str] = []
+        children: list[str] = []
+        values: list[float] = []
+        locations: list[str] = []
         for index, item in enumerate(transforms):
             header = item.header
             stamp = header.stamp
-            stamps.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
-            parents.append(header.frame_id)
-            children.append(item.child_frame_id)
+            stamps.append(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+            parents.append(str(header.frame_id))
+            children.append(str(item.child_frame_id))
             transform = item.transform
             t = transform.translation
             q = transform.rotation
-            values.extend((t.x, t.y, t.z, q.x, q.y, q.z, q.w))
+            values.extend(float(v) for v in (t.x, t.y, t.z, q.x, q.y, q.z, q.w))
             locations.append(f"{location}, transform {index}" if several else location)
-        self.static.extend([static] * len(transforms))
+        self.stamps += stamps
+        self.parents += parents
+        self.children += children
+        self.values += values
+        self.locations += locations
+        self.static.extend([static] * len(stamps))
 
     def records(
         self, source: str, on_error: str, skipped: dict[str, tuple[int, str]]
@@ -590,7 +600,18 @@ def read_bag_tf(
                     ) from err
                 skips.add("undecodable message", f"{source}, {location}")
                 continue
-            columns.add_message(message, static_topics[topic], location)
+            try:
+                columns.add_message(message, static_topics[topic], location)
+            except (AttributeError, TypeError, ValueError) as err:
+                # The bag's own definition of the type differs from tf2_msgs/TFMessage.
+                if on_error == "raise":
+                    raise RecordError(
+                        f"a {connection.msgtype} without the fields of the standard "
+                        f"definition ({err}); this bag defines the type its own way",
+                        source=source,
+                        location=location,
+                    ) from None
+                skips.add("message not of the standard TFMessage fields", f"{source}, {location}")
     finally:
         with contextlib.suppress(Exception):  # a failed close must not hide the first error
             reader.close()

@@ -581,7 +581,7 @@ def _stored_keys(part: Path) -> list[_Key | None]:
     """The identity of each row of a part file, reading only the columns it needs."""
     try:
         table = pq.read_table(part, columns=["frame", "reference", "meta_json"])
-    except (pa.ArrowException, OSError) as exc:
+    except (pa.ArrowException, OSError, ValueError) as exc:
         raise FormatError(
             f"cannot read the part file as Parquet ({exc})", source=str(part)
         ) from exc
@@ -1000,7 +1000,7 @@ def check_store(path: str | os.PathLike[str]) -> list[str]:
     for part in _part_paths(folder):
         try:
             schema = pq.read_schema(part)
-        except (pa.ArrowException, OSError) as exc:
+        except (pa.ArrowException, OSError, ValueError) as exc:
             problems.append(f"{part}: cannot be read as Parquet ({exc})")
             continue
         if not schema.remove_metadata().equals(SCHEMA):
@@ -1101,7 +1101,7 @@ def _read_part(part: Path) -> pa.Table:
                         source=str(part),
                     )
             table = parquet.read(columns=SCHEMA.names)
-    except (pa.ArrowException, OSError) as exc:
+    except (pa.ArrowException, OSError, ValueError) as exc:  # a corrupt file: also ValueError
         raise FormatError(
             f"cannot read the part file as Parquet ({exc})", source=str(part)
         ) from exc
