@@ -58,9 +58,9 @@ fuzz-smoke: $(SYNC)
 	$(PY) fuzz/run.py --seconds 30
 
 # The stores under faults at length: 50 kill -9 runs each of ingest, learn and KB import
-# (tests/test_faults.py; make test runs 10 of each).
+# (tests/test_store_faults.py; make test runs 10 of each).
 test-faults: $(SYNC)
-	ROBOMEM_FAULT_RUNS=50 $(PY) -m pytest -q -p no:cacheprovider tests/test_faults.py
+	ROBOMEM_FAULT_RUNS=50 $(PY) -m pytest -q -p no:cacheprovider tests/test_store_faults.py
 
 # The Python lint and test recipes run in VENV after SYNC: test-latest runs them in its
 # own venv, which nothing syncs.

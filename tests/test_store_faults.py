@@ -260,7 +260,7 @@ def test_a_writer_that_waits_too_long_is_told_the_store_is_busy(tmp_path: Path) 
         f"""
         import sys
         sys.path.insert(0, {str(Path(__file__).parent)!r})
-        from test_faults import episodes
+        from test_store_faults import episodes
         from robomem.errors import StoreBusyError
         from robomem.io.store import write_episodes
         try:
