@@ -48,14 +48,20 @@ test-rust:
 	cargo test --workspace --locked --quiet
 
 # Coverage-guided fuzzing of the readers of user files (atheris; fuzz/run.py): each
-# target FUZZ_SECONDS (10 minutes) in make fuzz, 30 s as a smoke run in make test. A
-# finding is kept in .fuzz/findings/<target> and fails the run.
+# target FUZZ_SECONDS (10 minutes) in make fuzz; in make test a smoke run of about 30 s
+# each, of fixed executions from a fixed seed (nearly the same on every machine). A finding is
+# kept in .fuzz/findings/<target> and fails the run.
+# The Rust targets build with cargo fuzz, installed here (its own lock) from crates.io.
 FUZZ_SECONDS ?= 600
-fuzz: $(SYNC)
+CARGO_FUZZ := .cargo-tools/bin/cargo-fuzz
+$(CARGO_FUZZ):
+	cargo install cargo-fuzz --version 0.13.2 --locked --root .cargo-tools --quiet
+
+fuzz: $(SYNC) $(CARGO_FUZZ)
 	$(PY) fuzz/run.py --seconds $(FUZZ_SECONDS)
 
-fuzz-smoke: $(SYNC)
-	$(PY) fuzz/run.py --seconds 30
+fuzz-smoke: $(SYNC) $(CARGO_FUZZ)
+	$(PY) fuzz/run.py --smoke
 
 # The stores under faults at length: 50 kill -9 runs each of ingest, learn and KB import
 # (tests/test_store_faults.py; make test runs 10 of each).

@@ -1,8 +1,11 @@
-"""Run every fuzz target of ``fuzz/readers.py`` for a set time; report and keep findings.
+"""Run every fuzz target for a set time; report and keep findings.
 
     python fuzz/run.py --seconds 600          # make fuzz
-    python fuzz/run.py --seconds 30           # make test's smoke run
+    python fuzz/run.py --smoke                # make test's smoke run
 
+The targets: those of ``fuzz/targets.py`` (under atheris, ``fuzz/readers.py``) and the
+cargo fuzz targets of the Rust core in ``fuzz/rust`` (``rust-…``: the tf.json reader,
+the transform buffer fed arbitrary records, the kinematic chain), built first.
 Each target's corpus is ``.fuzz/corpus/<target>`` (not in git), seeded on every run from
 small inputs made here: a few written inline, the heads of the bundled examples
 (``examples/data``), tiny bags written by robomem's own writer, and, when
@@ -28,8 +31,21 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
 WORK = ROOT / ".fuzz"
-TARGETS = ("owl", "tfjson", "ts", "libras", "bag", "kb_json", "store", "scene")
-MAX_LEN = {"bag": 16384, "store": 16384, "kb_json": 16384}
+PYTHON_TARGETS = ("owl", "tfjson", "ts", "libras", "bag", "kb_json", "store", "scene")
+# cargo fuzz targets of the Rust core (fuzz/rust): built once, run as libFuzzer binaries
+RUST_TARGETS = ("rust-tfjson", "rust-tf_buffer", "rust-chain")
+TARGETS = PYTHON_TARGETS + RUST_TARGETS
+MAX_LEN = {"bag": 16384, "store": 16384, "kb_json": 16384, "rust-tfjson": 16384}
+# make test's smoke run: a fixed number of executions from a fixed seed, from the seeds
+# in the checkout alone (about 10–30 s a target on the machine of docs/benchmarks.md),
+# so that a machine's run explores what another's does (libFuzzer keeps a little
+# nondeterminism: the same inputs, a few features apart): found here before it lands.
+SMOKE_RUNS = {
+    "owl": 15_000, "tfjson": 60_000, "ts": 50_000, "libras": 40_000, "bag": 15_000,
+    "kb_json": 20_000, "store": 15_000, "scene": 40_000, "rust-tfjson": 150_000,
+    "rust-tf_buffer": 500_000, "rust-chain": 600_000,
+}  # fmt: skip
+RUST_BIN = ROOT / "fuzz" / "rust" / "target" / "x86_64-unknown-linux-gnu" / "release"
 HEAD = 8192  # bytes of a large file kept as a seed
 
 TS = b"""# a comment
@@ -91,8 +107,9 @@ def _head(path: Path, n: int = HEAD) -> bytes:
         return f.read(n)
 
 
-def seeds() -> dict[str, list[bytes]]:
-    """Each target's seed inputs (made afresh, small)."""
+def seeds(*, shared: bool = True) -> dict[str, list[bytes]]:
+    """Each target's seed inputs (made afresh, small); ``shared``: with the heads of
+    ``../shared/data`` when it is there."""
     import numpy as np
 
     from robomem.average import stereotype
@@ -139,7 +156,15 @@ def seeds() -> dict[str, list[bytes]]:
         kb.add(stereotype([traj, traj], "union"), task="GRASP", frame="hand", reference="base")
         kb.export_json(tmp / "export.json")
     out["kb_json"].append((tmp / "export.json").read_bytes())
-    if SHARED.is_dir():
+    out["rust-tfjson"] = list(out["tfjson"])
+    rng = np.random.default_rng(5)  # rows of the tf_buffer target (67 bytes each)
+    out["rust-tf_buffer"] = [rng.integers(0, 256, 67 * k, dtype=np.uint8).tobytes() for k in (3, 9)]
+    # a chain: 3 joints (the codes), then their origins, axes and limits, a tool, a
+    # configuration and a target, as little-endian doubles
+    joint = [0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 1.0, -2.0, 2.0]
+    doubles = np.array(joint * 3 + [0, 0, 0.1, 0, 0, 0, 1] + [0.1, 0.2, 0.3] + [0.2, 0.1, 0.5, 1])
+    out["rust-chain"] = [bytes([2, 0, 0, 2]) + doubles.astype("<f8").tobytes()]
+    if shared and SHARED.is_dir():
         for owl in sorted((SHARED / "knowrob").rglob("*.owl")):
             out["owl"].append(_head(owl))
         for ts in sorted((SHARED / "motion").rglob("*.ts"))[:1]:
@@ -149,34 +174,62 @@ def seeds() -> dict[str, list[bytes]]:
     return out
 
 
-def _write_seeds(target: str, items: list[bytes]) -> Path:
-    corpus = WORK / "corpus" / target
+def build_rust() -> None:
+    """The Rust targets, with cargo fuzz (``CARGO_FUZZ``, by default the one ``make``
+    installs in ``.cargo-tools``): libFuzzer's coverage, no sanitizer (the core's only
+    unsafe code, the SIMD kernels, is not reached by these targets)."""
+    import os
+
+    cargo_fuzz = os.environ.get("CARGO_FUZZ", str(ROOT / ".cargo-tools" / "bin" / "cargo-fuzz"))
+    command = [cargo_fuzz, "fuzz", "build", "--fuzz-dir", str(ROOT / "fuzz" / "rust"), "-O",
+               "--sanitizer", "none"]  # fmt: skip
+    subprocess.run(command, check=True, cwd=ROOT, timeout=1800)
+
+
+def _write_seeds(target: str, items: list[bytes], *, fresh: bool) -> Path:
+    """The target's corpus folder with the seeds in it; ``fresh``: the seeds alone
+    (what earlier runs added is dropped), as the smoke run starts."""
+    import shutil
+
+    corpus = WORK / ("smoke" if fresh else "corpus") / target
+    if fresh:
+        shutil.rmtree(corpus, ignore_errors=True)
     corpus.mkdir(parents=True, exist_ok=True)
     for k, data in enumerate(items):
         (corpus / f"seed-{k:02d}").write_bytes(data)
     return corpus
 
 
-def run(target: str, corpus: Path, seconds: int) -> dict[str, object]:
+def run(target: str, corpus: Path, seconds: int, smoke: bool) -> dict[str, object]:
     findings = WORK / "findings" / target
     findings.mkdir(parents=True, exist_ok=True)
     log = WORK / f"{target}.log"
+    if target in RUST_TARGETS:
+        start = [str(RUST_BIN / target.removeprefix("rust-"))]
+    else:
+        start = [sys.executable, str(ROOT / "fuzz" / "readers.py"), target]
     command = [
-        sys.executable,
-        str(ROOT / "fuzz" / "readers.py"),
-        target,
+        *start,
         str(corpus),
-        f"-max_total_time={seconds}",
+        *([f"-runs={SMOKE_RUNS[target]}", "-seed=1"] if smoke else [f"-max_total_time={seconds}"]),
         "-timeout=10",
         "-rss_limit_mb=2048",
         f"-max_len={MAX_LEN.get(target, 8192)}",
         f"-artifact_prefix={findings}/",
         "-print_final_stats=1",
     ]
+    import os
+
+    env = {**os.environ, "PYTHONHASHSEED": "0"} if smoke else None
     t0 = time.monotonic()
     with log.open("w") as out:
         done = subprocess.run(
-            command, stdout=out, stderr=subprocess.STDOUT, timeout=seconds + 300, check=False
+            command,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            timeout=seconds + 600,
+            check=False,
+            env=env,
         )
     text = log.read_text(errors="replace")
     runs = re.findall(r"Done (\d+) runs in", text)
@@ -198,20 +251,27 @@ def run(target: str, corpus: Path, seconds: int) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=int, default=600, help="each target's time")
+    parser.add_argument(
+        "--smoke",
+        action="store_true",
+        help="make test's run: fixed executions from a fixed seed, no ../shared seeds",
+    )
     parser.add_argument("--only", nargs="*", choices=TARGETS, help="these targets only")
     parser.add_argument("--jobs", type=int, default=2, help="targets at once")
     args = parser.parse_args(argv)
     chosen = args.only or list(TARGETS)
-    made = seeds()
-    corpora = {t: _write_seeds(t, made[t]) for t in chosen}
+    if any(t in RUST_TARGETS for t in chosen):
+        build_rust()
+    made = seeds(shared=not args.smoke)
+    corpora = {t: _write_seeds(t, made[t], fresh=args.smoke) for t in chosen}
     with ThreadPoolExecutor(args.jobs) as pool:
-        results = list(pool.map(lambda t: run(t, corpora[t], args.seconds), chosen))
+        results = list(pool.map(lambda t: run(t, corpora[t], args.seconds, args.smoke), chosen))
     bad = False
     for r in results:
         finding = r["findings"] or (r["exit"] != 0)
         bad |= bool(finding)
         print(
-            f"{r['target']:8s} {r['executions'] or 0:>9,} executions in {r['seconds']:6.1f} s, "
+            f"{r['target']:14s} {r['executions'] or 0:>9,} executions in {r['seconds']:6.1f} s, "
             f"coverage {r['coverage_edges']} edges / {r['features']} features, "
             f"corpus {r['corpus']}: "
             + (f"FINDING {r['findings']} (exit {r['exit']}, {r['log']})" if finding else "none")

@@ -9,6 +9,9 @@ What each was:
   the bag reader, now a ``RecordError`` naming the message (or a counted skip).
 - ``store/part-undecodable-utf8``: a Parquet part whose metadata is not UTF-8:
   pyarrow's ``UnicodeDecodeError``, now a ``FormatError`` naming the part.
+- ``store/part-string-not-utf8``: a part whose ``frame`` column holds a string that is
+  not UTF-8 (Parquet does not check): ``UnicodeDecodeError`` when the rows were made,
+  now a ``FormatError`` (the table is validated as it is read).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import pytest
 
 from robomem.errors import FormatError, RecordError
 from robomem.io.bags import read_bag_tf
-from robomem.io.store import read_episodes, write_episodes
+from robomem.io.store import check_store, read_episodes, write_episodes
 
 ROOT = Path(__file__).resolve().parents[1]
 FINDINGS = ROOT / "tests" / "fuzz-findings"
@@ -58,11 +61,13 @@ def test_the_bag_finding_names_the_message(tmp_path: Path) -> None:
     assert "message not of the standard TFMessage fields" in skipped
 
 
-def test_the_store_finding_names_the_part(tmp_path: Path) -> None:
+@pytest.mark.parametrize("name", ["part-undecodable-utf8", "part-string-not-utf8"])
+def test_the_store_findings_name_the_part(tmp_path: Path, name: str) -> None:
     store = tmp_path / "store"
     write_episodes(store, [])
     part = store / "part-20260101T000000.000000000Z-00000000.parquet"
-    part.write_bytes((FINDINGS / "store" / "part-undecodable-utf8").read_bytes())
+    part.write_bytes((FINDINGS / "store" / name).read_bytes())
     with pytest.raises(FormatError, match="cannot read the part file as Parquet") as info:
         read_episodes(store)
     assert str(part) in str(info.value)
+    assert check_store(store) != []

@@ -277,8 +277,26 @@ fn mentions_non_finite(line: &[u8]) -> bool {
 
 /// Reads a tf.json file (plain or gzip) into records.
 pub fn read_tfjson(path: &str, on_error: OnError) -> Result<TfRecords> {
-    let mut reader = open(path)?;
-    let mut records = TfRecords::by_line(path);
+    read_lines(open(path)?, path, on_error)
+}
+
+/// Reads the content of a tf.json file (plain or gzip) held in memory, its errors
+/// naming `source`: what [`read_tfjson`] reads from the file.
+pub fn read_tfjson_bytes(data: &[u8], source: &str, on_error: OnError) -> Result<TfRecords> {
+    let reader: Box<dyn BufRead + '_> = if data.starts_with(&[0x1f, 0x8b]) {
+        Box::new(BufReader::new(flate2::read::MultiGzDecoder::new(data)))
+    } else {
+        Box::new(data)
+    };
+    read_lines(reader, source, on_error)
+}
+
+fn read_lines<'a>(
+    mut reader: Box<dyn BufRead + 'a>,
+    source: &str,
+    on_error: OnError,
+) -> Result<TfRecords> {
+    let mut records = TfRecords::by_line(source);
     let mut buf = Vec::with_capacity(1 << 16);
     let mut rows = Vec::new();
     let mut line_no: u64 = 0;
@@ -791,6 +809,43 @@ mod tests {
         let d = std::env::temp_dir().join(format!("robomem-tfjson-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&d).unwrap();
         d
+    }
+
+    #[test]
+    fn bytes_read_as_the_file_does_plain_and_gzip() {
+        let d = tmpdir("bytes");
+        let text = [
+            line(
+                r#"{"$date":1396512489123}"#,
+                "/odom",
+                "/base",
+                "1.25",
+                "1",
+                "/tf",
+            ),
+            "not json".to_owned(),
+            line(
+                r#"{"$date":1396512489124}"#,
+                "odom",
+                "base",
+                "2",
+                "1",
+                "/tf",
+            ),
+        ]
+        .join("\n");
+        let path = write(&d, "tf.json", &text);
+        let from_file = read_tfjson(&path, OnError::Skip).unwrap();
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        gz.write_all(text.as_bytes()).unwrap();
+        for data in [text.as_bytes().to_vec(), gz.finish().unwrap()] {
+            let got = read_tfjson_bytes(&data, &path, OnError::Skip).unwrap();
+            assert_eq!(got.len(), 2);
+            assert_eq!(got.len(), from_file.len());
+            assert_eq!(got.skipped, from_file.skipped);
+            let err = read_tfjson_bytes(&data, "given.json", OnError::Raise).unwrap_err();
+            assert!(err.to_string().contains("given.json, line 2"), "{err}");
+        }
     }
 
     #[test]

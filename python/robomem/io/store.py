@@ -581,6 +581,7 @@ def _stored_keys(part: Path) -> list[_Key | None]:
     """The identity of each row of a part file, reading only the columns it needs."""
     try:
         table = pq.read_table(part, columns=["frame", "reference", "meta_json"])
+        table.validate(full=True)
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise FormatError(
             f"cannot read the part file as Parquet ({exc})", source=str(part)
@@ -1101,6 +1102,7 @@ def _read_part(part: Path) -> pa.Table:
                         source=str(part),
                     )
             table = parquet.read(columns=SCHEMA.names)
+            table.validate(full=True)  # Parquet does not check, e.g., that strings are UTF-8
     except (pa.ArrowException, OSError, ValueError) as exc:  # a corrupt file: also ValueError
         raise FormatError(
             f"cannot read the part file as Parquet ({exc})", source=str(part)
