@@ -145,7 +145,7 @@ bench-planning: sync
 	$(PY) benches/bench_planning.py
 
 clean:
-	rm -rf $(VENV) $(ROS_VENV) $(UV_DIR) target demo-output
+	rm -rf $(VENV) $(ROS_VENV) $(UV_DIR) target demo-output .fuzz .cargo-tools fuzz/rust/target
 
 # tests/ros/ run a real roscore and rospy: Debian's ROS 1 packages, which install for
 # Debian's own /usr/bin/python3 (installed here when missing, as root, quietly, the log in

@@ -38,8 +38,8 @@ TARGETS = PYTHON_TARGETS + RUST_TARGETS
 MAX_LEN = {"bag": 16384, "store": 16384, "kb_json": 16384, "rust-tfjson": 16384}
 # make test's smoke run: a fixed number of executions from a fixed seed, from the seeds
 # in the checkout alone (about 10–30 s a target on the machine of docs/benchmarks.md),
-# so that a machine's run explores what another's does (libFuzzer keeps a little
-# nondeterminism: the same inputs, a few features apart): found here before it lands.
+# so that a machine's run explores much what another's does (libFuzzer keeps some
+# nondeterminism: the features reached a few per cent apart): found here before CI.
 SMOKE_RUNS = {
     "owl": 15_000, "tfjson": 60_000, "ts": 50_000, "libras": 40_000, "bag": 15_000,
     "kb_json": 20_000, "store": 15_000, "scene": 40_000, "rust-tfjson": 150_000,
