@@ -12,7 +12,7 @@ import math
 import shutil
 import sys
 from collections import Counter
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from enum import StrEnum
 from pathlib import Path
@@ -30,7 +30,6 @@ from robomem.errors import RobomemError, SourceNotFoundError, UsageError
 # A command imports what it needs in its body: numpy, scipy, pyarrow and the readers
 # take over a second to import, which --help and --version should not wait for.
 if TYPE_CHECKING:
-    from robomem.io.knowrob import TaskLog
     from robomem.model import Task
 
 __all__ = ["Experiment", "app", "find_experiments", "main"]
@@ -250,18 +249,22 @@ def tasks(
             ]
             header = ["id", "type", "context", "start", "end", "outcome", "failures", "parent"]
             _print_columns(header, rows)
-        _report_log(result)
+        _report_reading(result.skipped, result.incomplete)
 
     _run(body)
 
 
-def _report_log(log: TaskLog, name: str | None = None) -> None:
-    """What reading a task log skipped, and what it read as unknown, on stderr."""
+def _report_reading(
+    skipped: Mapping[str, tuple[int, str]] | None,
+    incomplete: Mapping[str, tuple[int, str]] | None,
+    name: str | None = None,
+) -> None:
+    """What reading skipped, and what it read as unknown, on stderr (``name:`` first)."""
     said = f"{name}: " if name else ""
-    if log.skipped:
-        _err.print(said + describe_skips(log.skipped), markup=False, highlight=False)
-    if log.incomplete:
-        _err.print(said + describe_incomplete(log.incomplete), markup=False, highlight=False)
+    if skipped:
+        _err.print(said + describe_skips(skipped), markup=False, highlight=False)
+    if incomplete:
+        _err.print(said + describe_incomplete(incomplete), markup=False, highlight=False)
 
 
 def _no_task_matches(
@@ -445,15 +448,7 @@ def info(
                 if k:
                     print()
                 print("\n".join(_info_lines(described)))
-            if described.skipped:
-                _err.print(
-                    f"{path}: {describe_skips(described.skipped)}", markup=False, highlight=False
-                )
-            incomplete = getattr(described, "incomplete", None)
-            if incomplete:
-                _err.print(
-                    f"{path}: {describe_incomplete(incomplete)}", markup=False, highlight=False
-                )
+            _report_reading(described.skipped, getattr(described, "incomplete", None), str(path))
 
     _run(body)
 
@@ -631,10 +626,7 @@ def ingest(
         if written.replaced:
             line += f"; replaced {written.replaced} stored before"
         _out.print(line, markup=False)
-        if report.skipped:
-            _err.print(describe_skips(report.skipped), highlight=False)
-        if report.incomplete:
-            _err.print(describe_incomplete(report.incomplete), markup=False, highlight=False)
+        _report_reading(report.skipped, report.incomplete)
         if report.unplaced:
             parts = [f"{n} {why} (first at {at})" for why, (n, at) in report.unplaced.items()]
             total = sum(n for n, _ in report.unplaced.values())
@@ -1666,7 +1658,7 @@ def outcomes_command(
         items: list[Task | Trajectory] = []
         for log_path in logs:
             read = read_tasks(log_path, on_error=on_error.value, strict=strict)
-            _report_log(read, str(log_path))
+            _report_reading(read.skipped, read.incomplete, str(log_path))
             items += read.tasks
         episodes: list[Trajectory] = []
         for store in stores:

@@ -829,7 +829,7 @@ class MotionKB:
                     conn.execute("ROLLBACK")
                 raise
         except sqlite3.OperationalError as exc:
-            if "locked" in str(exc) or "busy" in str(exc):  # SQLITE_BUSY after the timeout
+            if exc.sqlite_errorcode in (sqlite3.SQLITE_BUSY, sqlite3.SQLITE_LOCKED):
                 raise StoreBusyError(
                     f"{self.path} is busy: another process is writing it (waited "
                     f"{self._timeout:g} s); nothing was written"

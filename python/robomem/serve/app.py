@@ -1130,14 +1130,13 @@ def create_app(config: ServeConfig) -> FastAPI:
         from robomem.kb import UnknownKeyError
 
         status = 404 if isinstance(exc, UnknownKeyError) else 422
-        headers = None
         if isinstance(exc, StoreBusyError):  # another writer of the server's files: later
-            status, headers = 503, {"Retry-After": "5"}
+            status = 503
         elif isinstance(exc, StoreError):  # the server's own files: not the request's fault
             status = 500
         response = _json({"detail": service.scrub(str(exc))}, status=status)
-        if headers:
-            response.headers.update(headers)
+        if status == 503:
+            response.headers["Retry-After"] = "5"
         return response
 
     if config.cors_origins:
