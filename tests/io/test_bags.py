@@ -412,6 +412,106 @@ def test_undecodable_message(tmp_path: Path) -> None:
     assert records.skipped == {"undecodable message": (1, f"{bag}, message 1 on /tf")}
 
 
+# A bag carries its own message definitions; these are ROS 1 bags whose TFMessage types
+# differ from the standard ones in one place each.
+OWN_TYPES = {
+    TF: "geometry_msgs/TransformStamped[] transforms",
+    "geometry_msgs/msg/TransformStamped": (
+        "std_msgs/Header header\nstring child_frame_id\ngeometry_msgs/Transform transform"
+    ),
+    "std_msgs/msg/Header": "uint32 seq\ntime stamp\nstring frame_id",
+    "geometry_msgs/msg/Transform": (
+        "geometry_msgs/Vector3 translation\ngeometry_msgs/Quaternion rotation"
+    ),
+    "geometry_msgs/msg/Vector3": "float64 x\nfloat64 y\nfloat64 z",
+    "geometry_msgs/msg/Quaternion": "float64 x\nfloat64 y\nfloat64 z\nfloat64 w",
+}
+
+
+def write_own_definition(path: Path, changes: dict[str, str], values: dict[str, Any]) -> Path:
+    """A ROS 1 bag of two messages whose types are OWN_TYPES with ``changes``; a field
+    named in ``values`` (``"type.field"``) gets that value, the others the standard one."""
+    from rosbags.rosbag1 import Writer
+
+    store = get_typestore(Stores.EMPTY)
+    for name, text in {**OWN_TYPES, **changes}.items():
+        store.register(get_types_from_msg(text, name))
+    types = store.types
+
+    def make(name: str, **standard: Any) -> Any:
+        fields = [field for field, _ in store.fielddefs[name][1]]
+        short = name.rsplit("/", 1)[-1]
+        given = {f: values.get(f"{short}.{f}", standard.get(f, 0)) for f in fields}
+        return types[name](**given)
+
+    with Writer(path) as writer:
+        tf = writer.add_connection("/tf", TF, typestore=store)
+        for i in range(2):
+            stamp = make("builtin_interfaces/msg/Time", sec=i + 1, nanosec=5)
+            header = make("std_msgs/msg/Header", stamp=stamp, frame_id="odom")
+            transform = make(
+                "geometry_msgs/msg/Transform",
+                translation=make("geometry_msgs/msg/Vector3", x=1.0, y=2.0, z=3.0),
+                rotation=make("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=0.0, w=1.0),
+            )
+            item = make(
+                "geometry_msgs/msg/TransformStamped",
+                header=header,
+                child_frame_id="base",
+                transform=transform,
+            )
+            message = types[TF](transforms=[item])
+            writer.write(tf, 10 + i, store.serialize_ros1(message, TF))
+    return path
+
+
+def test_own_definition_with_the_standard_fields_and_more_is_read(tmp_path: Path) -> None:
+    stamped = "geometry_msgs/msg/TransformStamped"
+    extra = {stamped: OWN_TYPES[stamped] + "\nstring note"}
+    bag = write_own_definition(tmp_path / "extra.bag", extra, {"TransformStamped.note": "hi"})
+    records = read_bag_tf(bag)
+    np.testing.assert_array_equal(records.stamps, [10**9 + 5, 2 * 10**9 + 5])
+    assert list(records.parents) == ["odom", "odom"] and list(records.children) == ["base"] * 2
+    np.testing.assert_array_equal(records.translations, [[1.0, 2.0, 3.0]] * 2)
+    assert records.skipped == {}
+
+
+@pytest.mark.parametrize(
+    ("changes", "values", "reason"),
+    [
+        (
+            {"geometry_msgs/msg/Vector3": "string x\nfloat64 y\nfloat64 z"},
+            {"Vector3.x": "1.0"},  # np.array would take "1.0" for 1.0: read as garbage
+            "geometry_msgs/msg/Vector3.x is not of the standard type",
+        ),
+        (
+            {"std_msgs/msg/Header": "uint32 seq\ntime stamp\nstring frame"},
+            {"Header.frame": "odom"},
+            "std_msgs/msg/Header has no field frame_id",
+        ),
+        (
+            {"std_msgs/msg/Header": "uint32 seq\nuint64 stamp\nstring frame_id"},
+            {"Header.stamp": 7},
+            "std_msgs/msg/Header.stamp is not of the standard type",
+        ),
+    ],
+    ids=["field-of-another-type", "field-renamed", "stamp-an-integer"],
+)
+def test_own_definition_without_the_standard_fields_is_refused(
+    tmp_path: Path, changes: dict[str, str], values: dict[str, Any], reason: str
+) -> None:
+    bag = write_own_definition(tmp_path / "own.bag", changes, values)
+    with pytest.raises(RecordError, match="without the fields of the standard") as info:
+        read_bag_tf(bag)
+    assert reason in str(info.value)
+    assert info.value.location == "message 0 on /tf"
+    records = read_bag_tf(bag, on_error="skip")
+    assert len(records) == 0
+    assert records.skipped == {
+        "message not of the standard TFMessage fields": (2, f"{bag}, message 0 on /tf")
+    }
+
+
 # --- frame chains against an independent composition ------------------------------------
 #
 # Query times are whole seconds plus multiples of 1/512 s: exact in float64 even near

@@ -338,11 +338,53 @@ def _open_reader(kind: BagFormat, storage: Path) -> _BagReader:
     return Sqlite3Reader(storage)
 
 
+# The fields read of each type of a TFMessage, checked against the standard definition
+# (rosbags' ROS 2 Humble store; ROS 1 Noetic's is the same for these, less Header.seq).
+_READ_FIELDS = {
+    "tf2_msgs/msg/TFMessage": ("transforms",),
+    "geometry_msgs/msg/TransformStamped": ("header", "child_frame_id", "transform"),
+    "std_msgs/msg/Header": ("stamp", "frame_id"),
+    "builtin_interfaces/msg/Time": ("sec", "nanosec"),
+    "geometry_msgs/msg/Transform": ("translation", "rotation"),
+    "geometry_msgs/msg/Vector3": ("x", "y", "z"),
+    "geometry_msgs/msg/Quaternion": ("x", "y", "z", "w"),
+}
+
+
+@functools.lru_cache(maxsize=1)
+def _standard_fields() -> dict[str, dict[str, Any]]:
+    fielddefs = get_typestore(Stores.ROS2_HUMBLE).fielddefs
+    return {name: dict(fielddefs[name][1]) for name in _READ_FIELDS}
+
+
+def _nonstandard(store: Typestore, msgtype: str) -> str | None:
+    """Where ``store``'s ``msgtype`` differs from tf2_msgs/TFMessage in a field read, or None.
+
+    A bag carries its own definitions, and nothing makes them the standard ones: a field
+    missing, renamed or of another type would give rows of garbage or fail mid-message.
+    Extra fields (ROS 1's ``Header.seq``) are fine.
+    """
+    standard = _standard_fields()
+    for typename, names in _READ_FIELDS.items():
+        own_name = msgtype if typename == TF_MESSAGE_TYPES[0] else typename
+        own = store.fielddefs.get(own_name)
+        if own is None:
+            return f"it has no definition of {own_name}"
+        fields = dict(own[1])
+        for name in names:
+            if name not in fields:
+                return f"{own_name} has no field {name}"
+            if fields[name] != standard[typename][name]:
+                return f"{own_name}.{name} is not of the standard type"
+    return None
+
+
 @functools.lru_cache(maxsize=32)
 def _typestore_for(
     msgtype: str, definition_format: MessageDefinitionFormat, definition: str, ros1: bool
-) -> Typestore:
-    """A typestore that can deserialise ``msgtype``, built from the bag's definition.
+) -> tuple[Typestore, str | None]:
+    """A typestore that can deserialise ``msgtype``, built from the bag's definition, and
+    how the definition differs from the standard one (:func:`_nonstandard`).
 
     Cached: generating the (de)serialisers is the dearest part of reading a small bag, and
     the bags of one robot share their definitions. The stores are never changed after.
@@ -363,10 +405,10 @@ def _typestore_for(
         store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
         if msgtype not in store.fielddefs:
             store.register(get_types_from_msg(_TF_DEFINITION, msgtype))
-        return store
+        return store, _nonstandard(store, msgtype)
     store = get_typestore(Stores.EMPTY)
     store.register(types)
-    return store
+    return store, _nonstandard(store, msgtype)
 
 
 class _Columns:
@@ -381,33 +423,25 @@ class _Columns:
         self.locations: list[str] = []
 
     def add_message(self, message: Any, static: bool, location: str) -> None:
-        """Add a decoded TFMessage's transforms, all or none: AttributeError or TypeError
-        (before anything is added) when it lacks a field of the standard definition,
-        as a bag that carries a definition of its own can make it."""
+        """Add a decoded TFMessage's transforms; its type has the standard fields
+        (checked once per connection by :func:`_nonstandard`)."""
         transforms = message.transforms
         several = len(transforms) > 1
-        stamps: list[int] = []
-        parents: list[str] = []
-        children: list[str] = []
-        values: list[float] = []
-        locations: list[str] = []
+        stamps, values = self.stamps, self.values
+        parents, children = self.parents, self.children
+        locations = self.locations
         for index, item in enumerate(transforms):
             header = item.header
             stamp = header.stamp
-            stamps.append(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
-            parents.append(str(header.frame_id))
-            children.append(str(item.child_frame_id))
+            stamps.append(stamp.sec * 1_000_000_000 + stamp.nanosec)
+            parents.append(header.frame_id)
+            children.append(item.child_frame_id)
             transform = item.transform
             t = transform.translation
             q = transform.rotation
-            values.extend(float(v) for v in (t.x, t.y, t.z, q.x, q.y, q.z, q.w))
+            values.extend((t.x, t.y, t.z, q.x, q.y, q.z, q.w))
             locations.append(f"{location}, transform {index}" if several else location)
-        self.stamps += stamps
-        self.parents += parents
-        self.children += children
-        self.values += values
-        self.locations += locations
-        self.static.extend([static] * len(stamps))
+        self.static.extend([static] * len(transforms))
 
     def records(
         self, source: str, on_error: str, skipped: dict[str, tuple[int, str]]
@@ -551,10 +585,11 @@ def read_bag_tf(
                 source=source,
             )
         decoders: dict[int, Callable[[bytes, str], object]] = {}
+        nonstandard: dict[int, str] = {}
         for connection in connections:
             if connection.msgtype in TF_MESSAGE_TYPES:
                 try:
-                    store = _typestore_for(
+                    store, differs = _typestore_for(
                         connection.msgtype, connection.msgdef.format, connection.msgdef.data, ros1
                     )
                 except Exception as err:
@@ -563,8 +598,10 @@ def read_bag_tf(
                         f"{connection.topic}: {err}",
                         source=source,
                     ) from err
-                decode = store.deserialize_ros1 if ros1 else store.deserialize_cdr
-                decoders[connection.id] = decode
+                if differs is not None:
+                    nonstandard[connection.id] = differs
+                    continue
+                decoders[connection.id] = store.deserialize_ros1 if ros1 else store.deserialize_cdr
         counts = dict.fromkeys(wanted, 0)
         static_topics = {topic: _is_static_topic(topic) for topic in wanted}
         messages = reader.messages(connections)
@@ -579,6 +616,17 @@ def read_bag_tf(
             location = f"message {counts[topic]} on {topic}"
             counts[topic] += 1
             decoder = decoders.get(connection.id)
+            if decoder is None and connection.id in nonstandard:
+                if on_error == "raise":
+                    raise RecordError(
+                        f"a {connection.msgtype} without the fields of the standard "
+                        f"definition ({nonstandard[connection.id]}); this bag defines the "
+                        "type its own way",
+                        source=source,
+                        location=location,
+                    )
+                skips.add("message not of the standard TFMessage fields", f"{source}, {location}")
+                continue
             if decoder is None:
                 reason = f"message not a {TF_MESSAGE_TYPES[0]}"
                 if on_error == "raise":
@@ -600,18 +648,7 @@ def read_bag_tf(
                     ) from err
                 skips.add("undecodable message", f"{source}, {location}")
                 continue
-            try:
-                columns.add_message(message, static_topics[topic], location)
-            except (AttributeError, TypeError, ValueError) as err:
-                # The bag's own definition of the type differs from tf2_msgs/TFMessage.
-                if on_error == "raise":
-                    raise RecordError(
-                        f"a {connection.msgtype} without the fields of the standard "
-                        f"definition ({err}); this bag defines the type its own way",
-                        source=source,
-                        location=location,
-                    ) from None
-                skips.add("message not of the standard TFMessage fields", f"{source}, {location}")
+            columns.add_message(message, static_topics[topic], location)
     finally:
         with contextlib.suppress(Exception):  # a failed close must not hide the first error
             reader.close()
