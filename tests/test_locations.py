@@ -413,11 +413,7 @@ def test_memories_from_folders(tmp_path: Path) -> None:
     with pytest.raises(SourceNotFoundError):
         find_task_logs([tmp_path / "absent"])
     with pytest.raises(FormatError, match=r"no task log \(\*\.owl\)"):
-        find_task_logs(
-            [tmp_path / "experiment-0" / ".." / ".." / tmp_path.name / "empty"]
-            if False
-            else [_empty(tmp_path)]
-        )
+        find_task_logs([_empty(tmp_path)])
     with pytest.raises(UsageError):
         find_task_logs([])
 

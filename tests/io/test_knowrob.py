@@ -733,6 +733,128 @@ def test_cut_off_task_keeps_a_logged_task_success(tmp_path: Path) -> None:
     assert read_tasks(path).tasks[0].outcome == Outcome(succeeded=False)
 
 
+NEVER_ENDED = (
+    "tasks whose endTime is 'timepoint_' without a time, the logger's mark of a task that "
+    "never ended (read as ending at the log's last time, outcome unknown)"
+)
+
+
+@pytest.mark.parametrize("default", ["true", "false"])
+def test_task_that_never_ended_as_the_logger_writes_it(tmp_path: Path, default: str) -> None:
+    # CRAM's logger writes every endTime as "timepoint_" + the task's end, so a task
+    # that never ended gets a bare "timepoint_" (and a TimePoint individual of that
+    # name), and a taskSuccess that is its version's default, true or false.
+    success = (
+        f'        <knowrob:taskSuccess rdf:datatype="&xsd;boolean">{default}</knowrob:taskSuccess>'
+    )
+    body = "\n".join(
+        [
+            task("CRAMAction_top", end="timepoint_", extra=sub("CRAMAction_done") + "\n" + success),
+            task("CRAMAction_done", start="timepoint_12", end="timepoint_42.5"),
+            '    <owl:namedIndividual rdf:about="&log;timepoint_">\n'
+            '        <rdf:type rdf:resource="&knowrob;TimePoint"/>\n'
+            "    </owl:namedIndividual>",
+        ]
+    )
+    text = owl(body)
+    path = write(tmp_path, text)
+    log = read_tasks(path)
+    tasks = log.by_id()
+    assert (tasks["CRAMAction_top"].start, tasks["CRAMAction_top"].end) == (10.0, 42.5)
+    assert tasks["CRAMAction_top"].outcome == Outcome(succeeded=None)
+    assert tasks["CRAMAction_done"].outcome == Outcome(succeeded=True)
+    line = line_of(text, 'rdf:about="&log;CRAMAction_top"')
+    assert log.incomplete == {NEVER_ENDED: (1, f"line {line} (CRAMAction_top)")}
+    assert log.skipped == {}
+    with pytest.raises(RecordError, match="endTime 'timepoint_' has no time"):
+        read_tasks(path, strict=True)
+
+
+def test_pick_and_place_stopped_midway(tmp_path: Path) -> None:
+    # The real log as the logger would have written it had the robot stopped at time
+    # CUT: tasks begun after it are not there, and those open at it end "timepoint_".
+    # The oracle is the whole file's reading: every task that ended by CUT reads the
+    # same; the open ones end at the cut log's last time, taken here from its text.
+    text = _needs(PICK_AND_PLACE).read_text(encoding="utf-8")
+    whole = read_tasks(PICK_AND_PLACE).by_id()
+    cut = sorted(t.start for t in whole.values())[len(whole) // 2]
+    start_re = re.compile(r'startTime rdf:resource="&log;timepoint_([0-9.]+)"')
+    end_re = re.compile(r'endTime rdf:resource="&log;timepoint_([0-9.]+)"')
+    kept, open_ids, dropped = [], [], 0
+    for block in text.split("\n\n"):
+        about = re.search(r'rdf:about="&log;([^"]+)"', block)
+        started, ended = start_re.search(block), end_re.search(block)
+        if started and float(started.group(1)) > cut:  # a task or failure after the stop
+            dropped += "taskContext" in block
+            continue
+        if about and "taskContext" in block and ended and float(ended.group(1)) > cut:
+            open_ids.append(about.group(1))
+            block = end_re.sub('endTime rdf:resource="&log;timepoint_"', block)
+        kept.append(block)
+    cut_text = "\n\n".join(kept)
+    times = [
+        float(v)
+        for v in re.findall(r'(?:start|end)Time rdf:resource="&log;timepoint_([0-9.]+)"', cut_text)
+    ]
+    last = max(times)
+    assert dropped > 100 and len(open_ids) >= 2
+    log = read_tasks(write(tmp_path, cut_text))
+    got = log.by_id()
+    assert len(got) == len(whole) - dropped
+    for ident, t in got.items():
+        want = whole[ident]
+        if ident in open_ids:
+            assert (t.start, t.end, t.outcome.succeeded) == (
+                want.start,
+                max(want.start, last),
+                None,
+            )
+        else:
+            assert (t.start, t.end, t.outcome) == (want.start, want.end, want.outcome)
+    assert log.incomplete[NEVER_ENDED][0] == len(open_ids)
+
+
+def test_failure_typed_without_a_class_name(tmp_path: Path) -> None:
+    # A logger without a default condition mapping types a failure "&knowrob;" alone.
+    bare = failure("F_1", "")
+    path = write(tmp_path, owl(task("CRAMAction_a", extra=raises("F_1")) + "\n" + bare))
+    log = read_tasks(path)
+    assert log.tasks[0].outcome == Outcome(False, failures=("unknown",), escaped=("unknown",))
+    assert next(iter(log.incomplete.values()))[0] == 1
+
+
+def test_failures_of_one_task_written_under_one_name(tmp_path: Path) -> None:
+    # The logger names every failure of a task "<task>_failure_0" (its index is never
+    # incremented): the individual is written once per failure, and a handler catching
+    # the second names "<task>_failure_1", which is never defined.
+    body = "\n".join(
+        [
+            task(
+                "WithFailureHandling_h",
+                extra=sub("CRAMAction_r") + "\n" + catches("CRAMAction_r_failure_1"),
+            ),
+            task(
+                "CRAMAction_r",
+                extra=raises("CRAMAction_r_failure_0") + "\n" + raises("CRAMAction_r_failure_0"),
+            ),
+            failure("CRAMAction_r_failure_0", "ObjectNotFound", at="timepoint_13"),
+            failure("CRAMAction_r_failure_0", "ManipulationFailed", at="timepoint_14"),
+        ]
+    )
+    log = read_tasks(write(tmp_path, owl(body)))
+    tasks = log.by_id()
+    # Raised: _failure_0 (its first definition's class); the handler caught _failure_1,
+    # another failure, so _failure_0 escapes the handler too. Classes are in file order
+    # of the failures, an undefined one at the task first naming it (the handler).
+    assert tasks["CRAMAction_r"].outcome == Outcome(
+        False, failures=("ObjectNotFound",), escaped=("ObjectNotFound",)
+    )
+    assert tasks["WithFailureHandling_h"].outcome == Outcome(
+        False, failures=("unknown", "ObjectNotFound"), escaped=("ObjectNotFound",)
+    )
+    assert next(iter(log.incomplete.values()))[0] == 1
+
+
 def test_pick_and_place_with_its_failures_undefined(tmp_path: Path) -> None:
     # The real log, its failure individuals removed as the dough-rolling logs have
     # them: every task reads, with the same times and outcomes as from the whole file
@@ -858,6 +980,30 @@ def test_malformed_xml(tmp_path: Path) -> None:
         assert "broken_log.owl" in message
         assert f"line {line}" in message
         assert "malformed XML" in message
+
+
+@pytest.mark.parametrize(
+    ("change", "words"),
+    [
+        # a class in a namespace the logger was not told to declare (&saphari;)
+        (
+            ('rdf:resource="&knowrob;CRAMAction"/>', 'rdf:resource="&saphari;Intrusion"/>'),
+            "Entity 'saphari' not defined",
+        ),
+        # a task title written as it is, unescaped
+        (("GRASP</knowrob:taskContext>", "PICK & PLACE</knowrob:taskContext>"), "EntityRef"),
+    ],
+    ids=["undeclared-entity", "unescaped-ampersand"],
+)
+def test_text_the_logger_leaves_unescaped_is_not_xml(
+    tmp_path: Path, change: tuple[str, str], words: str
+) -> None:
+    # Not read: the file is not well-formed XML. The error names the line and the cause.
+    text = owl(task("CRAMAction_a")).replace(*change)
+    path = write(tmp_path, text)
+    with pytest.raises(FormatError, match=words) as info:
+        read_tasks(path)
+    assert f"line {line_of(text, change[1])}" in str(info.value)
 
 
 def test_truncated_file(tmp_path: Path) -> None:

@@ -68,10 +68,15 @@ What real logs leave out (read, and counted in :attr:`TaskLog.incomplete`)
       ``"unknown"`` (:data:`UNKNOWN`) in :attr:`Outcome.failures` and ``escaped``; the
       outcome rule is unchanged, as the failure's identity is known;
     - a task without an ``rdf:type``: its type is ``"unknown"``;
-    - a task without an ``endTime`` (the robot stopped, or the logger crashed, before it
-      ended): it ends at the log's last time (the latest ``startTime`` or ``endTime`` of
-      any task, never before its own start), and its own outcome is unknown
-      (``succeeded`` None) unless ``taskSuccess`` says otherwise.
+    - a task that never ended (the robot or the logger stopped first). CRAM's logger
+      writes every task's ``endTime``, as ``timepoint_`` followed by the time the task
+      ended, and so as a bare ``timepoint_`` for a task that has none; the
+      ``taskSuccess`` it then writes is the default of a task not yet ended (true or
+      false by the logger's version), not an outcome. Such a task ends at the log's
+      last time (the latest ``startTime`` or ``endTime`` of any task, never before its
+      own start) and its own outcome is unknown (``succeeded`` None). A task without
+      any ``endTime`` (a log cut by other means) is read the same way, except that a
+      ``taskSuccess`` it has decides its outcome.
 
     Each is counted by kind with its first location. ``strict=True`` makes them record
     errors, as they were before: for a log that must be complete.
@@ -162,6 +167,11 @@ UNKNOWN = "unknown"
 _UNDEFINED_FAILURE = f"failures without a class in this file (read as class {UNKNOWN!r})"
 _UNTYPED_TASK = f"tasks without an rdf:type (read as type {UNKNOWN!r})"
 _CUT_OFF_TASK = "tasks without an endTime (read as ending at the log's last time, outcome unknown)"
+_NEVER_ENDED_TASK = (
+    "tasks whose endTime is 'timepoint_' without a time, the logger's mark of a task that "
+    "never ended (read as ending at the log's last time, outcome unknown)"
+)
+_EMPTY_TIMEPOINT = "timepoint_"
 
 _TIMEPOINT = re.compile(r"timepoint_([0-9]+(?:\.[0-9]+)?)")
 _OUTCOMES = ("succeeded", "failed", "unknown")
@@ -509,7 +519,8 @@ class _Fields:
     results: tuple[str, ...]
     raised: list[str]
     caught: list[str]
-    cut_off: bool  # no endTime: ``end`` is the log's last time
+    cut_off: bool  # no endTime, or 'timepoint_': ``end`` is the log's last time
+    never_ended: bool  # endTime 'timepoint_': its taskSuccess is the logger's default
     gaps: list[str]  # what it leaves out, as counted in TaskLog.incomplete
 
 
@@ -538,6 +549,13 @@ def _timepoint(raw: _Raw, name: str) -> float | None:
     try:
         return parse_timepoint(value)
     except ValueError:
+        if value == _EMPTY_TIMEPOINT:
+            raise _ProblemError(
+                "bad timepoint",
+                f"{name} {value!r} has no time (the logger's mark of a task that never "
+                "ended; read by default, not with strict)",
+                raw.location,
+            ) from None
         raise _ProblemError(
             "bad timepoint",
             f"{name} {value!r}: expected 'timepoint_<seconds>' such as "
@@ -563,11 +581,16 @@ def _check(raw: _Raw, failure_classes: dict[str, str | None], last: float | None
             raise _ProblemError("missing rdf:type", "expected an rdf:type on this task, found none")
         types, gaps = [UNKNOWN], [*gaps, _UNTYPED_TASK]
     start = _time(raw, "startTime")
-    end = _timepoint(raw, "endTime")
-    if end is None:
-        if last is None:
+    if last is not None and _single(raw, "endTime") == _EMPTY_TIMEPOINT:
+        end, gaps = max(start, last), [*gaps, _NEVER_ENDED_TASK]
+    else:
+        logged = _timepoint(raw, "endTime")  # strictly, 'timepoint_' is a bad timepoint
+        if logged is not None:
+            end = logged
+        elif last is None:
             raise _ProblemError("missing endTime", "expected an endTime on this task, found none")
-        end, gaps = max(start, last), [*gaps, _CUT_OFF_TASK]
+        else:
+            end, gaps = max(start, last), [*gaps, _CUT_OFF_TASK]
     if end < start:
         raise _ProblemError(
             "end before start", f"task ends before it starts: endTime {end!r} < startTime {start!r}"
@@ -608,7 +631,8 @@ def _check(raw: _Raw, failure_classes: dict[str, str | None], last: float | None
         results=tuple(_unique(_values(raw, "perceptionResult"))),
         raised=raised,
         caught=caught,
-        cut_off=_CUT_OFF_TASK in gaps,
+        cut_off=_CUT_OFF_TASK in gaps or _NEVER_ENDED_TASK in gaps,
+        never_ended=_NEVER_ENDED_TASK in gaps,
         gaps=gaps,
     )
 
@@ -697,7 +721,7 @@ def _resolve(
         for gap in task.gaps:
             incomplete.add(gap, task.raw.location)
         succeeded: bool | None = not escaped[ident]
-        if task.success is not None:
+        if task.success is not None and not task.never_ended:
             succeeded = task.success
         elif task.cut_off:
             succeeded = None  # it never ended: how is not known
