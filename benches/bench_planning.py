@@ -207,7 +207,8 @@ def train(folder: Path, episodes: int) -> tuple[dict[str, Any], dict[str, Any]]:
     from robomem.io.knowrob import read_tasks
     from robomem.io.motion import load_buffer
     from robomem.io.store import write_episodes
-    from robomem.kb import MotionKB, learn
+    from robomem.kb import MotionKB
+    from robomem.learn import learn
     from robomem.sim.episode import STRATEGIES, EpisodeConfig
     from robomem.sim.experiment import simulate
 

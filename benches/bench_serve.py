@@ -4,7 +4,7 @@
 runs of the Panda, 475 tasks of every kind) are cut into episodes of panda_hand in
 panda_link0 (``robomem.extract_trajectories``) and written into an episode store
 (``robomem.write_episodes``) in a temporary folder; their 22 succeeded GRASPs are learned
-(``robomem.kb.learn``) into 12 stereotypes. The motion KB of the bench holds 10,000
+(``robomem.learn.learn``) into 12 stereotypes. The motion KB of the bench holds 10,000
 copies of those (``numpy.random.default_rng(0)``): copy *k* is stereotype *k* mod 12
 moved by the library's own adaptation (``robomem.recall.adapt``, ``rotate=True``: turned
 to the new direction, orientations too, then blended) onto a start
@@ -142,7 +142,8 @@ def shifted(rng: np.random.Generator, seeds: list[Any], count: int) -> list[tupl
 
 def build_kb(path: Path, store: Path, count: int) -> tuple[list[Any], float]:
     """Learn the GRASP seeds from ``store``; fill the KB at ``path`` with ``count`` copies."""
-    from robomem.kb import MotionKB, learn
+    from robomem.kb import MotionKB
+    from robomem.learn import learn
     from robomem.recall import adapt
 
     with tempfile.TemporaryDirectory(prefix="robomem-bench-serve-seeds-") as tmp:

@@ -19,7 +19,8 @@ from typer.testing import CliRunner
 from robomem.average import DEFAULT_METHOD
 from robomem.cli import app
 from robomem.io.store import read_episodes, write_episodes
-from robomem.kb import MotionKB, learn
+from robomem.kb import MotionKB
+from robomem.learn import learn
 from robomem.model import Trajectory
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -378,7 +378,8 @@ def synthetic_episodes() -> list[Any]:
 
 
 def assert_learned_alike(client: Any, folder: Path, episodes: Any) -> None:
-    from robomem.kb import MotionKB, learn
+    from robomem.kb import MotionKB
+    from robomem.learn import learn
 
     folder.mkdir()
     with MotionKB(folder / "here.sqlite") as a, MotionKB(folder / "there.sqlite") as b:

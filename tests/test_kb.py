@@ -18,10 +18,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from robomem import kb as kb_module
 from robomem.average import Stereotype, stereotype
 from robomem.errors import FormatError, RecordError, SourceNotFoundError, StoreError, UsageError
 from robomem.kb import MIGRATIONS, Migration, MotionKB, UnknownKeyError
+from robomem.kb import connection as kb_connection
+from robomem.kb import query as kb_query
+from robomem.kb import schema as kb_schema
 
 
 def make_stereotype(
@@ -234,10 +236,10 @@ def test_add_many_is_one_transaction(path: Path, rng: np.random.Generator) -> No
 def test_schema_version_wal_and_migrations_table(path: Path) -> None:
     MotionKB(path).close()
     with sqlite3.connect(path) as raw:
-        assert raw.execute("PRAGMA user_version").fetchone()[0] == kb_module.SCHEMA_VERSION
+        assert raw.execute("PRAGMA user_version").fetchone()[0] == kb_schema.SCHEMA_VERSION
         assert raw.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
         versions = [r[0] for r in raw.execute("SELECT version FROM migrations")]
-        assert versions == list(range(1, kb_module.SCHEMA_VERSION + 1))
+        assert versions == list(range(1, kb_schema.SCHEMA_VERSION + 1))
         fmt = raw.execute("SELECT value FROM kb_info WHERE key = 'format'").fetchone()[0]
         assert fmt == "robomem-motion-kb"
         plans = " ".join(
@@ -261,9 +263,9 @@ def test_an_older_schema_is_upgraded_when_opened(
     def add_notes(conn: sqlite3.Connection) -> None:
         conn.execute("ALTER TABLE motions ADD COLUMN note TEXT NOT NULL DEFAULT ''")
 
-    nxt = kb_module.SCHEMA_VERSION + 1
-    monkeypatch.setattr(kb_module, "SCHEMA_VERSION", nxt)
-    monkeypatch.setattr(kb_module, "MIGRATIONS", (*MIGRATIONS, Migration(nxt, "notes", add_notes)))
+    nxt = kb_schema.SCHEMA_VERSION + 1
+    monkeypatch.setattr(kb_schema, "SCHEMA_VERSION", nxt)
+    monkeypatch.setattr(kb_schema, "MIGRATIONS", (*MIGRATIONS, Migration(nxt, "notes", add_notes)))
     with pytest.raises(StoreError, match=f"open it writable once to upgrade it to version {nxt}"):
         MotionKB(path, readonly=True)
     with MotionKB(path) as kb:
@@ -287,8 +289,8 @@ def test_a_version_1_file_gains_the_posture_memory(
 ) -> None:
     motion = make_stereotype(rng)
     with monkeypatch.context() as m:  # a KB as robomem wrote it before the memory planner
-        m.setattr(kb_module, "SCHEMA_VERSION", 1)
-        m.setattr(kb_module, "MIGRATIONS", MIGRATIONS[:1])
+        m.setattr(kb_schema, "SCHEMA_VERSION", 1)
+        m.setattr(kb_schema, "MIGRATIONS", MIGRATIONS[:1])
         with MotionKB(path) as kb:
             kb.add(motion, task="T", frame="hand", reference="base")
     # Read-only, it opens as it is (recall needs no postures), the posture memory empty.
@@ -296,7 +298,7 @@ def test_a_version_1_file_gains_the_posture_memory(
         assert kb.schema_version == 1 and len(kb) == 1
         assert kb.postures(robot="panda", workcell="shelf") == []
     with MotionKB(path) as kb:
-        assert kb.schema_version == kb_module.SCHEMA_VERSION
+        assert kb.schema_version == kb_schema.SCHEMA_VERSION
         assert kb.postures(robot="panda", workcell="shelf") == []
         assert_same_stereotype(kb.get(1).stereotype, motion)
         first, second = rng.normal(size=7), rng.normal(size=7)
@@ -321,8 +323,8 @@ def test_a_version_2_file_gains_the_path_memory(
     path: Path, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     with monkeypatch.context() as m:  # a KB as robomem wrote it before the path memory
-        m.setattr(kb_module, "SCHEMA_VERSION", 2)
-        m.setattr(kb_module, "MIGRATIONS", MIGRATIONS[:2])
+        m.setattr(kb_schema, "SCHEMA_VERSION", 2)
+        m.setattr(kb_schema, "MIGRATIONS", MIGRATIONS[:2])
         with MotionKB(path) as kb:
             kb.add(make_stereotype(rng), task="T", frame="hand", reference="base")
             kb.add_posture(rng.normal(size=7), robot="panda", workcell="shelf")
@@ -363,10 +365,10 @@ def test_a_failed_migration_leaves_the_file_as_it_was(
         conn.execute("ALTER TABLE motions ADD COLUMN note TEXT")
         conn.execute("SELECT no_such_function()")
 
-    now = kb_module.SCHEMA_VERSION
-    monkeypatch.setattr(kb_module, "SCHEMA_VERSION", now + 1)
+    now = kb_schema.SCHEMA_VERSION
+    monkeypatch.setattr(kb_schema, "SCHEMA_VERSION", now + 1)
     monkeypatch.setattr(
-        kb_module, "MIGRATIONS", (*MIGRATIONS, Migration(now + 1, "broken", broken))
+        kb_schema, "MIGRATIONS", (*MIGRATIONS, Migration(now + 1, "broken", broken))
     )
     with pytest.raises(StoreError, match="no_such_function"):
         MotionKB(path)
@@ -388,7 +390,7 @@ def test_a_newer_schema_is_a_clear_error(path: Path) -> None:
         message = str(info.value)
         assert str(path) in message
         assert (
-            f"schema version 7, newer than this robomem reads (version {kb_module.SCHEMA_VERSION})"
+            f"schema version 7, newer than this robomem reads (version {kb_schema.SCHEMA_VERSION})"
             in message
         )
 
@@ -860,7 +862,7 @@ def test_query_equals_a_brute_force_scan(
             for c in found:
                 p = c.motion.stereotype.positions
                 assert c.score == c.start_distance + c.end_distance
-                assert c.delta == kb_module._norm3(p[-1] - p[0])
+                assert c.delta == kb_query._norm3(p[-1] - p[0])
                 assert c.delta_difference <= eps
 
 
@@ -1029,7 +1031,7 @@ def test_a_second_open_keeps_this_process_readers_locks(
     finally:
         second.close()
         reader.close()
-    assert not kb_module._OPEN_FILES
+    assert not kb_connection._OPEN_FILES
 
 
 def test_a_reader_for_any_thread_is_handed_between_threads(tmp_path: Path) -> None:

@@ -37,7 +37,8 @@ from typer.testing import CliRunner
 
 from robomem.cli import app
 from robomem.io.store import read_episodes
-from robomem.kb import MotionKB, task_kind
+from robomem.kb import MotionKB
+from robomem.learn import task_kind
 from robomem.report import build_report, parse_recall_task, png_size, tube_mesh
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -354,7 +355,7 @@ def test_with_dbscan_the_report_recomputes_learns_eps_and_notices_other_settings
     built: dict[str, Path], tmp_path: Path
 ) -> None:
     from robomem.cluster import suggest_eps
-    from robomem.kb import learn
+    from robomem.learn import learn
 
     kb_path = tmp_path / "dbscan.sqlite"
     with MotionKB(kb_path) as kb:

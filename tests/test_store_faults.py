@@ -136,7 +136,8 @@ def test_ingest_killed_at_random_moments(tmp_path: Path) -> None:
 LEARN = textwrap.dedent(
     """
     import sys
-    from robomem.kb import MotionKB, learn
+    from robomem.kb import MotionKB
+    from robomem.learn import learn
     with MotionKB(sys.argv[2]) as kb:
         learn(sys.argv[1], kb, on_stored=lambda m, label, n: print("stored", m.id, m.task,
               flush=True))
@@ -205,7 +206,7 @@ IMPORT = textwrap.dedent(
 def test_import_killed_at_random_moments(tmp_path: Path) -> None:
     store = tmp_path / "episodes"
     write_episodes(store, episodes(4, groups=40))
-    from robomem.kb import learn
+    from robomem.learn import learn
 
     with MotionKB(tmp_path / "source.sqlite") as kb:
         learn(store, kb)
@@ -379,7 +380,7 @@ def test_ingest_on_a_full_disk_leaves_the_store_as_it_was(tmp_path: Path) -> Non
 
 def test_kb_import_on_a_full_disk_leaves_the_kb_as_it_was(tmp_path: Path) -> None:
     write_episodes(tmp_path / "episodes", episodes(4, groups=30))
-    from robomem.kb import learn
+    from robomem.learn import learn
 
     with MotionKB(tmp_path / "source.sqlite") as kb:
         learn(tmp_path / "episodes", kb)

@@ -13,12 +13,12 @@ kind, the trajectory of a frame in a reference frame, annotated with the task::
 
 Then, in submodules: :mod:`robomem.metrics` (exact DTW) and :mod:`robomem.cluster`
 (clustering by shape), :mod:`robomem.average` (stereotypical motions),
-:mod:`robomem.kb` (the motion knowledge base), :mod:`robomem.recall` (query, adapt,
-validate), :mod:`robomem.kinematics` (inverse kinematics from a URDF),
-:mod:`robomem.analysis` (outcomes and failure clusters, the success model, where objects
-are: :mod:`~robomem.analysis.outcomes`, :mod:`~robomem.analysis.predict`,
-:mod:`~robomem.analysis.locations`; sightings read by :mod:`robomem.io.sightings`) and
-:mod:`robomem.report` (the visual report).
+:mod:`robomem.kb` (the motion knowledge base), :mod:`robomem.learn` (episodes learned
+into it), :mod:`robomem.recall` (query, adapt, validate), :mod:`robomem.kinematics`
+(inverse kinematics from a URDF), :mod:`robomem.analysis` (outcomes and failure
+clusters, the success model, where objects are: :mod:`~robomem.analysis.outcomes`,
+:mod:`~robomem.analysis.predict`, :mod:`~robomem.analysis.locations`; sightings read by
+:mod:`robomem.io.sightings`) and :mod:`robomem.report` (the visual report).
 """
 
 from importlib import import_module

@@ -819,7 +819,8 @@ def learn_command(
     for each once it is committed.
     """
     from robomem.io.store import list_parts
-    from robomem.kb import MotionKB, StoredMotion, learn
+    from robomem.kb import MotionKB, StoredMotion
+    from robomem.learn import learn
 
     def body() -> None:
         list_parts(episodes)  # not an episode store: fail before the KB file is made
@@ -1640,7 +1641,7 @@ def outcomes_command(
     from robomem.analysis.predict import train
     from robomem.io.knowrob import read_tasks
     from robomem.io.store import read_episodes
-    from robomem.kb import group_episodes
+    from robomem.learn import group_episodes
     from robomem.model import Trajectory, outcome_label
 
     def body() -> None:

@@ -467,7 +467,7 @@ def cluster_motions(
     n_jobs: int | None = None,
     client: Client | None = None,
 ) -> MotionClusters:
-    """Cluster motions by shape the way :func:`robomem.kb.learn` does: a density-based
+    """Cluster motions by shape the way :func:`robomem.learn.learn` does: a density-based
     clusterer on the DTW matrix, then series that are the same motion joined.
 
     1. ``"hdbscan"``: scikit-learn's HDBSCAN on the full DTW matrix (as

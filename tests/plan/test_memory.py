@@ -105,8 +105,9 @@ def sim(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     from robomem.extract import extract_trajectories
     from robomem.io.knowrob import read_tasks
     from robomem.io.motion import load_buffer
-    from robomem.kb import MotionKB, learn
+    from robomem.kb import MotionKB
     from robomem.kinematics import SerialChain
+    from robomem.learn import learn
     from robomem.sim import World, WorldChecker, make_scene
 
     trajectories = []

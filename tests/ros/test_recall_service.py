@@ -102,7 +102,8 @@ def kb(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from robomem.extract import extract_trajectories
     from robomem.io.knowrob import read_tasks
     from robomem.io.motion import load_buffer
-    from robomem.kb import MotionKB, learn
+    from robomem.kb import MotionKB
+    from robomem.learn import learn
 
     truth = json.loads((EXPERIMENT / "truth.json").read_text())
     buffer, _ = load_buffer(sorted(EXPERIMENT.glob("tf.json*")))

@@ -58,7 +58,8 @@ def sim_trajectories() -> list[Any]:
 def build_memory(folder: Path) -> tuple[Path, Path]:
     """A KB learned from the bundled experiments, and an episode store holding them."""
     from robomem.io.store import write_episodes
-    from robomem.kb import MotionKB, learn
+    from robomem.kb import MotionKB
+    from robomem.learn import learn
 
     trajectories = sim_trajectories()
     kb, store = folder / "motions.sqlite", folder / "episodes"

@@ -95,7 +95,8 @@ class Served:
 def served(tmp_path: Path, episodes: list[Any]) -> Served:
     """An episode store and a KB learned from it by the library; a token of scope write."""
     from robomem.io.store import write_episodes
-    from robomem.kb import MotionKB, learn
+    from robomem.kb import MotionKB
+    from robomem.learn import learn
 
     store, kb, tokens = tmp_path / "episodes", tmp_path / "motions.sqlite", tmp_path / "t.json"
     write_episodes(store, episodes)

@@ -5,7 +5,7 @@ Two analyses, one on task logs alone and one on the trajectories of an episode s
 Outcome groups (:func:`group_outcomes`)
     Every task (or episode) is put in one group of its *task kind* (the
     ``taskContext``, e.g. ``GRASP``, else the ``rdf:type``; for trajectories
-    :func:`robomem.kb.task_kind`):
+    :func:`robomem.learn.task_kind`):
 
     * ``succeeded``: succeeded, and no failure was raised or caught inside it;
     * ``recovered``: succeeded after recovering, with the classes of the failures
@@ -35,19 +35,19 @@ Motions and their outcomes (:func:`motion_outcomes`)
        than the path length because noise on a standing arm adds up along the path
        but not in the reach.
     2. *Motion clusters.* All the episodes that moved, succeeded or failed, are
-       clustered by their DTW distances with the clusterer :func:`robomem.kb.learn`
+       clustered by their DTW distances with the clusterer :func:`robomem.learn.learn`
        uses: :class:`~robomem.cluster.TrajectoryHDBSCAN` with ``min_cluster_size``
        (``clusterer="hdbscan"``, the default) or
        :class:`~robomem.cluster.TrajectoryDBSCAN` at
        :func:`~robomem.cluster.suggest_eps`. Clusters are labelled ``"1"``, ``"2"``
        … (counted from 1, as the KB's motions are, but they are other clusters: of
-       every attempt that moved, not of the succeeded ones :func:`robomem.kb.learn`
+       every attempt that moved, not of the succeeded ones :func:`robomem.learn.learn`
        stores); HDBSCAN's noise is the group ``"noise"``. Each cluster gets its members'
        success rate with a Wilson interval, the escaped failure classes of its failed
        members, and its stereotype (:func:`robomem.average.stereotype`, ``method``)
        with its *radius*, the largest DTW distance of a member to the stereotype.
     3. *Shape.* ``shape="positions"`` compares the positions alone, as
-       :func:`robomem.kb.learn` does. ``shape="pose"`` (the default when every moving
+       :func:`robomem.learn.learn` does. ``shape="pose"`` (the default when every moving
        episode has orientations) compares poses: each point is the 12 numbers
        ``(p, ℓ·vec(R))``, the position and the rotation matrix of the orientation
        (row by row, so ``q`` and ``−q`` agree) scaled by ``ℓ =
@@ -462,7 +462,7 @@ def _no_outcome(item: Task | Trajectory) -> str:
 def _task_kind(item: Task | Trajectory) -> str:
     if isinstance(item, Task):
         return item.context or item.type
-    from robomem.kb import task_kind
+    from robomem.learn import task_kind
 
     return task_kind(item) or "(no task kind)"
 
@@ -975,7 +975,7 @@ def _labels(
     *,
     single: bool = False,
 ) -> npt.NDArray[np.int64]:
-    # The clusterers robomem.kb.learn uses; ``single`` lets HDBSCAN find one cluster.
+    # The clusterers robomem.learn.learn uses; ``single`` lets HDBSCAN find one cluster.
     from robomem.cluster import TrajectoryDBSCAN, TrajectoryHDBSCAN, suggest_eps
 
     if clusterer == "hdbscan":
@@ -1045,7 +1045,7 @@ def _select(
     reference: str | None,
 ) -> tuple[tuple[str, str, str], list[Trajectory], Counter[str]]:
     """The one group of (kind, frame, reference) to analyse, and what was left out."""
-    from robomem.kb import group_episodes
+    from robomem.learn import group_episodes
 
     groups, left_out = group_episodes(episodes, task=task, frame=frame, reference=reference)
     ignored: Counter[str] = Counter(left_out)
@@ -1171,7 +1171,7 @@ def _check_shape_params(
     shape: object,
     orientation_scale: object,
 ) -> None:
-    from robomem.kb import check_clustering
+    from robomem.learn import check_clustering
 
     check_clustering(clusterer, min_cluster_size)
     if not (isinstance(min_reach, float | int) and math.isfinite(min_reach) and min_reach >= 0):
@@ -1275,7 +1275,7 @@ def motion_outcomes(
     min_reach : float
         Metres; an episode of smaller reach did not move (default :data:`MIN_REACH`).
     clusterer : {"hdbscan", "dbscan"}
-        As :func:`robomem.kb.learn`.
+        As :func:`robomem.learn.learn`.
     min_cluster_size : int
         At least 2; fewer episodes than this are not clustered.
     method : {"union", "stretch", "dba", "warp", "curve"}

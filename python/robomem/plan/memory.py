@@ -595,7 +595,7 @@ class MemoryPlanner:
         spacing: float = 0.05,
     ) -> int:
         """Keep a path found as a motion of the KB (a one-member stereotype, as
-        :func:`robomem.kb.learn` keeps an episode that no cluster takes), and its joint
+        :func:`robomem.learn.learn` keeps an episode that no cluster takes), and its joint
         path, shortened offline, in the path memory (:meth:`remember_path`); the motion's
         id.
 

@@ -32,16 +32,16 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robomem.model import Trajectory
-from robomem.report import (
-    _GREY,
-    _INCHES,
-    _PALETTE,
-    _RED,
-    _mpl_colour,
-    _mpl_figure,
-    _rgb,
-    _save,
+from robomem.report.style import (
+    GREY,
+    INCHES,
+    PALETTE,
+    RED,
     line3d,
+    mpl_colour,
+    mpl_figure,
+    rgb,
+    save_png,
 )
 
 if TYPE_CHECKING:
@@ -50,9 +50,9 @@ if TYPE_CHECKING:
 
 __all__ = ["Analysis", "KindAreas", "build_analysis"]
 
-_GOOD = _PALETTE[2]
-_BAD = _RED
-_NEUTRAL = _PALETTE[0]
+_GOOD = PALETTE[2]
+_BAD = RED
+_NEUTRAL = PALETTE[0]
 _VERDICT_COLOUR = {"below": _BAD, "above": _GOOD, "within": _NEUTRAL}
 # Colours of the object kinds on the sightings map.
 _KIND_PALETTE = ((31, 119, 180), (255, 127, 14), (148, 103, 189), (140, 86, 75), (23, 190, 207))
@@ -303,7 +303,7 @@ def build_analysis(
 
 
 def _kind(t: Trajectory) -> str:
-    from robomem.kb import task_kind
+    from robomem.learn import task_kind
 
     return task_kind(t)
 
@@ -324,7 +324,7 @@ def _cluster_name(label: str) -> str:
 
 def _colour(c: MotionCluster) -> tuple[int, int, int]:
     if c.label in ("noise", "none"):
-        return _GREY
+        return GREY
     return _VERDICT_COLOUR[c.verdict]
 
 
@@ -345,7 +345,7 @@ def _outcomes_figure(mo: MotionOutcomes) -> Any:
             x=[_cluster_name(c.label) for c in bars],
             y=[c.rate.rate for c in bars],
             mode="markers",
-            marker={"size": 12, "color": [_rgb(_colour(c)) for c in bars]},
+            marker={"size": 12, "color": [rgb(_colour(c)) for c in bars]},
             error_y={
                 "type": "data",
                 "symmetric": False,
@@ -384,7 +384,7 @@ def _outcomes_figure(mo: MotionOutcomes) -> Any:
                 go,
                 c.stereotype.positions,
                 f"{_cluster_name(c.label)}: {c.rate.successes}/{c.rate.n} succeeded",
-                {"width": 6, "color": _rgb(_colour(c))},
+                {"width": 6, "color": rgb(_colour(c))},
             ),
             row=1,
             col=2,
@@ -396,7 +396,7 @@ def _outcomes_figure(mo: MotionOutcomes) -> Any:
                 go,
                 f.stereotype.positions,
                 f"bad motion {f.label}: {len(f.member_ids)} failures ({classes})",
-                {"width": 5, "color": _rgb(_BAD), "dash": "dash"},
+                {"width": 5, "color": rgb(_BAD), "dash": "dash"},
             ),
             row=1,
             col=2,
@@ -416,7 +416,7 @@ def _outcomes_figure(mo: MotionOutcomes) -> Any:
 
 
 def _outcomes_png(mo: MotionOutcomes, path: Path) -> Path:
-    fig = _mpl_figure(*_INCHES["outcomes"])
+    fig = mpl_figure(*INCHES["outcomes"])
     ax = fig.add_subplot(1, 2, 1)
     bars = _bars(mo)
     xs = np.arange(len(bars))
@@ -426,7 +426,7 @@ def _outcomes_png(mo: MotionOutcomes, path: Path) -> Path:
             [c.rate.rate],
             yerr=[[c.rate.rate - c.rate.low], [c.rate.high - c.rate.rate]],
             fmt="o",
-            color=_mpl_colour(_colour(c)),
+            color=mpl_colour(_colour(c)),
             capsize=4,
         )
     if mo.overall is not None:
@@ -439,10 +439,10 @@ def _outcomes_png(mo: MotionOutcomes, path: Path) -> Path:
     for c in mo.clusters:
         if c.stereotype is not None:
             p = c.stereotype.positions
-            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=_mpl_colour(_colour(c)), linewidth=2.5)
+            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=mpl_colour(_colour(c)), linewidth=2.5)
     for f in mo.failure_motions:
         p = f.stereotype.positions
-        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=_mpl_colour(_BAD), linewidth=2.0, linestyle="--")
+        ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=mpl_colour(_BAD), linewidth=2.0, linestyle="--")
     ax3.set_title(
         "stereotypes: green above, red below the overall rate;\ndashed red: bad motions",
         fontsize=10,
@@ -451,7 +451,7 @@ def _outcomes_png(mo: MotionOutcomes, path: Path) -> Path:
     ax3.set_ylabel("y (m)")
     ax3.set_zlabel("z (m)")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def _circle_radius(a: Area) -> float:
@@ -471,7 +471,7 @@ def _sightings_figure(result: Analysis, frame: str) -> Any:
                 x=[s.position[0] for s in seen],
                 y=[s.position[1] for s in seen],
                 mode="markers",
-                marker={"size": 7, "color": _rgb(hue), "opacity": 0.65},
+                marker={"size": 7, "color": rgb(hue), "opacity": 0.65},
                 name=f"{k.kind}: {k.sightings} sightings",
                 text=[f"{s.object} at {_iso(s.time)}" for s in seen],
                 hovertemplate="%{text}<extra></extra>",
@@ -487,14 +487,14 @@ def _sightings_figure(result: Analysis, frame: str) -> Any:
                 x1=a.centre[0] + r,
                 y0=a.centre[1] - r,
                 y1=a.centre[1] + r,
-                line={"color": _rgb(hue), "width": 2},
+                line={"color": rgb(hue), "width": 2},
             )
             fig.add_annotation(
                 x=a.centre[0] + r,
                 y=a.centre[1] + r,
                 text=f"{k.kind} #{rank} ({a.occasions})",
                 showarrow=False,
-                font={"color": _rgb(hue), "size": 11},
+                font={"color": rgb(hue), "size": 11},
                 xanchor="left",
             )
     fig.update_layout(
@@ -510,10 +510,10 @@ def _sightings_png(result: Analysis, frame: str, path: Path) -> Path:
     from matplotlib.patches import Circle
 
     assert result.memories is not None
-    fig = _mpl_figure(*_INCHES["sightings"])
+    fig = mpl_figure(*INCHES["sightings"])
     ax = fig.add_subplot(1, 1, 1)
     for index, k in enumerate(result.locations):
-        colour = _mpl_colour(_KIND_PALETTE[index % len(_KIND_PALETTE)])
+        colour = mpl_colour(_KIND_PALETTE[index % len(_KIND_PALETTE)])
         seen = [s for s in result.memories.sightings if s.kind == k.kind and s.frame == frame]
         ax.scatter(
             [s.position[0] for s in seen],
@@ -540,7 +540,7 @@ def _sightings_png(result: Analysis, frame: str, path: Path) -> Path:
     ax.set_title("sightings and search areas, from above")
     ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 # --- tables --------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """Learn jobs of ``robomem serve``: one writer at a time, their states and results.
 
 A job is queued, then run by the one job thread (so two learns never write the KB at
-once), then ``done`` with what :func:`robomem.kb.learn` reports, or ``failed`` with the
+once), then ``done`` with what :func:`robomem.learn.learn` reports, or ``failed`` with the
 error's message. The learn itself runs in a child process at a lower priority
 (:mod:`robomem.serve.learner`): its clustering and averaging then never hold the
 server's GIL, and recalls are answered meanwhile from the server's own read
@@ -100,7 +100,7 @@ class JobRunner:
         self._thread.start()
 
     def submit(self, params: dict[str, Any]) -> Job:
-        """Queue a learn with :func:`robomem.kb.learn`'s keyword arguments."""
+        """Queue a learn with :func:`robomem.learn.learn`'s keyword arguments."""
         job = Job(id=uuid.uuid4().hex, params=dict(params))
         with self._lock:
             self._jobs[job.id] = job

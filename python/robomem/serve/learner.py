@@ -5,7 +5,7 @@ writes one JSON object to its standard input::
 
     {"kb": "/abs/motions.sqlite", "store": "/abs/episodes", "params": {...}}
 
-(``params``: :func:`robomem.kb.learn`'s keyword arguments). It answers with JSON lines
+(``params``: :func:`robomem.learn.learn`'s keyword arguments). It answers with JSON lines
 on its standard output: ``{"stored": id}`` as each motion is committed, then one
 ``{"result": …}`` (:func:`robomem.serve.jobs.learn_result`) or ``{"error": "…"}``.
 
@@ -57,7 +57,8 @@ def _say(value: dict[str, Any]) -> None:
 def run(request: dict[str, Any], parent: int) -> dict[str, Any]:
     """Learn as ``request`` says; return what the server's job reports."""
     from robomem.errors import UsageError
-    from robomem.kb import MotionKB, learn
+    from robomem.kb import MotionKB
+    from robomem.learn import learn
     from robomem.serve.jobs import learn_result
 
     def stored(motion: Any, *_: Any) -> None:
