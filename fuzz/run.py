@@ -232,7 +232,10 @@ def run(target: str, corpus: Path, seconds: int, smoke: bool) -> dict[str, objec
             env=env,
         )
     text = log.read_text(errors="replace")
-    runs = re.findall(r"Done (\d+) runs in", text)
+    # "Done N runs" when the time ran out; libFuzzer's final stats when a finding ended it
+    runs = re.findall(r"Done (\d+) runs in", text) or re.findall(
+        r"stat::number_of_executed_units: (\d+)", text
+    )
     cov = re.findall(r"cov: (\d+) ft: (\d+)", text)
     found = sorted(p.name for p in findings.iterdir())
     return {

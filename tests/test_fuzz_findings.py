@@ -12,6 +12,10 @@ What each was:
 - ``store/part-string-not-utf8``: a part whose ``frame`` column holds a string that is
   not UTF-8 (Parquet does not check): ``UnicodeDecodeError`` when the rows were made,
   now a ``FormatError`` (the table is validated as it is read).
+- ``store/part-claims-rows-it-lacks`` (``make fuzz``, 10 minutes): a 4 KB part whose row
+  group claims 314,717,435,515 rows, its columns one value each: the reader allocated
+  for the claimed rows until out of memory (over 2 GB), now a ``FormatError`` naming
+  the row group and column, before anything is decoded.
 """
 
 from __future__ import annotations
@@ -59,6 +63,17 @@ def test_the_bag_finding_names_the_message(tmp_path: Path) -> None:
         read_bag_tf(bag)
     skipped = read_bag_tf(bag, on_error="skip").skipped
     assert "message not of the standard TFMessage fields" in skipped
+
+
+def test_a_part_claiming_rows_it_lacks_is_refused_before_reading(tmp_path: Path) -> None:
+    store = tmp_path / "store"
+    write_episodes(store, [])
+    part = store / "part-20260101T000000.000000000Z-00000000.parquet"
+    part.write_bytes((FINDINGS / "store" / "part-claims-rows-it-lacks").read_bytes())
+    with pytest.raises(FormatError, match="claims 314717435515 rows but its column") as info:
+        read_episodes(store)
+    assert str(part) in str(info.value)
+    assert any("claims 314717435515 rows" in p for p in check_store(store))
 
 
 @pytest.mark.parametrize("name", ["part-undecodable-utf8", "part-string-not-utf8"])

@@ -580,8 +580,13 @@ class Written(list[Path]):
 def _stored_keys(part: Path) -> list[_Key | None]:
     """The identity of each row of a part file, reading only the columns it needs."""
     try:
-        table = pq.read_table(part, columns=["frame", "reference", "meta_json"])
+        with part.open("rb") as handle:
+            parquet = pq.ParquetFile(handle)
+            _check_row_counts(parquet.metadata, part)
+            table = parquet.read(columns=["frame", "reference", "meta_json"])
         table.validate(full=True)
+    except FormatError:
+        raise
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise FormatError(
             f"cannot read the part file as Parquet ({exc})", source=str(part)
@@ -621,7 +626,7 @@ def _write_part(handle: Any, batches: Iterable[pa.RecordBatch | pa.Table]) -> No
 def _drop_rows(folder: Path, part: Path, drop: Collection[int]) -> None:
     """Rewrite ``part`` without the rows ``drop`` (atomically, under the same name);
     remove it when no row is left."""
-    parquet = pq.ParquetFile(part)
+    parquet = pq.ParquetFile(part)  # its keys were read, and its row counts checked, first
     if parquet.metadata.num_rows <= len(drop):
         part.unlink()
         return
@@ -1084,6 +1089,37 @@ def _same_type(found: pa.DataType, expected: pa.DataType) -> bool:
     return bool(found == expected)
 
 
+def _check_row_counts(meta: pq.FileMetaData, part: Path) -> None:
+    """FormatError unless the footer's row counts agree with each other.
+
+    The reader allocates for the rows a row group claims before it decodes a page, so a
+    part of a few kilobytes claiming 3e11 rows would take all memory (a fuzzing finding:
+    ``tests/fuzz-findings/store/part-claims-rows-it-lacks``). A column chunk counts a
+    value, or an empty or null entry, for each row: a flat column's count is the row
+    group's, a list column's is at least it.
+    """
+    total = 0
+    schema = meta.schema
+    for index in range(meta.num_row_groups):
+        group = meta.row_group(index)
+        rows = group.num_rows
+        total += rows
+        for c in range(group.num_columns):
+            chunk = group.column(c)
+            repeated = schema.column(c).max_repetition_level > 0
+            if chunk.num_values < rows or (not repeated and chunk.num_values != rows):
+                raise FormatError(
+                    f"row group {index} claims {rows} rows but its column "
+                    f"{chunk.path_in_schema!r} holds {chunk.num_values} values",
+                    source=str(part),
+                )
+    if total != meta.num_rows:
+        raise FormatError(
+            f"the row groups claim {total} rows, the file's footer {meta.num_rows}",
+            source=str(part),
+        )
+
+
 def _read_part(part: Path) -> pa.Table:
     try:
         with part.open("rb") as handle:
@@ -1101,8 +1137,11 @@ def _read_part(part: Path) -> pa.Table:
                         f"the column {field.name!r} has type {found}, expected {field.type}",
                         source=str(part),
                     )
+            _check_row_counts(parquet.metadata, part)
             table = parquet.read(columns=SCHEMA.names)
             table.validate(full=True)  # Parquet does not check, e.g., that strings are UTF-8
+    except FormatError:
+        raise
     except (pa.ArrowException, OSError, ValueError) as exc:  # a corrupt file: also ValueError
         raise FormatError(
             f"cannot read the part file as Parquet ({exc})", source=str(part)
