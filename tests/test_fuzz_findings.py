@@ -15,7 +15,11 @@ What each was:
 - ``store/part-claims-rows-it-lacks`` (``make fuzz``, 10 minutes): a 4 KB part whose row
   group claims 314,717,435,515 rows, its columns one value each: the reader allocated
   for the claimed rows until out of memory (over 2 GB), now a ``FormatError`` naming
-  the row group and column, before anything is decoded.
+  the row group, before anything is decoded (a row group holds at most MAX_GROUP_ROWS).
+- ``store/part-bad-level-histogram`` (``make fuzz`` again, after the first fix checked
+  each column chunk's count): a footer whose size statistics are malformed; building
+  that column chunk's metadata aborts the process in pyarrow 26 (``std::terminate``),
+  reading the file reports it. The row counts are now checked without it.
 """
 
 from __future__ import annotations
@@ -65,12 +69,22 @@ def test_the_bag_finding_names_the_message(tmp_path: Path) -> None:
     assert "message not of the standard TFMessage fields" in skipped
 
 
+def test_a_part_with_malformed_statistics_is_a_format_error(tmp_path: Path) -> None:
+    store = tmp_path / "store"
+    write_episodes(store, [])
+    part = store / "part-20260101T000000.000000000Z-00000000.parquet"
+    part.write_bytes((FINDINGS / "store" / "part-bad-level-histogram").read_bytes())
+    with pytest.raises(FormatError, match="histogram size mismatch"):
+        read_episodes(store)
+    assert check_store(store) != []
+
+
 def test_a_part_claiming_rows_it_lacks_is_refused_before_reading(tmp_path: Path) -> None:
     store = tmp_path / "store"
     write_episodes(store, [])
     part = store / "part-20260101T000000.000000000Z-00000000.parquet"
     part.write_bytes((FINDINGS / "store" / "part-claims-rows-it-lacks").read_bytes())
-    with pytest.raises(FormatError, match="claims 314717435515 rows but its column") as info:
+    with pytest.raises(FormatError, match="row group 0 claims 314717435515 rows; a part") as info:
         read_episodes(store)
     assert str(part) in str(info.value)
     assert any("claims 314717435515 rows" in p for p in check_store(store))

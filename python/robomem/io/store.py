@@ -618,9 +618,9 @@ def _write_part(handle: Any, batches: Iterable[pa.RecordBatch | pa.Table]) -> No
     ) as writer:
         for batch in batches:
             if isinstance(batch, pa.Table):
-                writer.write_table(batch)
+                writer.write_table(batch, row_group_size=MAX_GROUP_ROWS)
             else:
-                writer.write_batch(batch)
+                writer.write_batch(batch, row_group_size=MAX_GROUP_ROWS)
 
 
 def _drop_rows(folder: Path, part: Path, drop: Collection[int]) -> None:
@@ -1089,30 +1089,30 @@ def _same_type(found: pa.DataType, expected: pa.DataType) -> bool:
     return bool(found == expected)
 
 
+MAX_GROUP_ROWS = 1 << 20
+"""The most rows (episodes) a part's row group holds: what the writer puts in one at most,
+and what the reader takes (pyarrow's own default)."""
+
+
 def _check_row_counts(meta: pq.FileMetaData, part: Path) -> None:
-    """FormatError unless the footer's row counts agree with each other.
+    """FormatError unless the footer's row counts agree and are within MAX_GROUP_ROWS.
 
     The reader allocates for the rows a row group claims before it decodes a page, so a
-    part of a few kilobytes claiming 3e11 rows would take all memory (a fuzzing finding:
-    ``tests/fuzz-findings/store/part-claims-rows-it-lacks``). A column chunk counts a
-    value, or an empty or null entry, for each row: a flat column's count is the row
-    group's, a list column's is at least it.
+    part of a few kilobytes claiming 3e11 rows took all memory (a fuzzing finding:
+    ``tests/fuzz-findings/store/part-claims-rows-it-lacks``). Only the row groups' counts
+    are read: building a column chunk's metadata from a corrupt footer aborts the process
+    in pyarrow 26 (``store/part-bad-level-histogram``), where reading reports an error.
     """
     total = 0
-    schema = meta.schema
     for index in range(meta.num_row_groups):
-        group = meta.row_group(index)
-        rows = group.num_rows
+        rows = meta.row_group(index).num_rows
+        if not 0 <= rows <= MAX_GROUP_ROWS:
+            raise FormatError(
+                f"row group {index} claims {rows} rows; a part's row group holds at most "
+                f"{MAX_GROUP_ROWS}",
+                source=str(part),
+            )
         total += rows
-        for c in range(group.num_columns):
-            chunk = group.column(c)
-            repeated = schema.column(c).max_repetition_level > 0
-            if chunk.num_values < rows or (not repeated and chunk.num_values != rows):
-                raise FormatError(
-                    f"row group {index} claims {rows} rows but its column "
-                    f"{chunk.path_in_schema!r} holds {chunk.num_values} values",
-                    source=str(part),
-                )
     if total != meta.num_rows:
         raise FormatError(
             f"the row groups claim {total} rows, the file's footer {meta.num_rows}",
