@@ -47,9 +47,9 @@ from robomem.extract import extract_trajectories
 from robomem.io.datasets import load_articulary_word_recognition, load_libras
 from robomem.io.knowrob import read_tasks
 from robomem.io.motion import load_buffer
-from robomem.metrics import dtw
 from robomem.model import Trajectory
-from robomem.preprocess import resample_arc_length
+from robomem.shapes.metrics import dtw
+from robomem.shapes.preprocess import resample_arc_length
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ("open", "cluttered", "shelf")

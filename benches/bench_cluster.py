@@ -36,7 +36,8 @@ import numpy as np
 from sklearn.cluster import HDBSCAN
 from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
 
-from robomem.cluster import (
+from robomem.io.datasets import MotionDataset, load_articulary_word_recognition, load_libras
+from robomem.shapes import (
     TrajectoryDBSCAN,
     TrajectoryHDBSCAN,
     TrajectoryKMedoids,
@@ -45,9 +46,8 @@ from robomem.cluster import (
     dbscan_graph,
     suggest_eps,
 )
-from robomem.io.datasets import MotionDataset, load_articulary_word_recognition, load_libras
-from robomem.metrics import cdist_dtw
-from robomem.preprocess import Preprocess, inverse_variance_weights
+from robomem.shapes.metrics import cdist_dtw
+from robomem.shapes.preprocess import Preprocess, inverse_variance_weights
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "motion"
 MIN_SAMPLES = 5

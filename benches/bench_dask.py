@@ -4,7 +4,7 @@ On a ``LocalCluster`` of 1 and of 2 worker processes (one thread each, loopback)
 against the same work in this process, in the same run:
 
 - **graph**: ``robomem.distributed.dtw_neighbors`` against
-  ``robomem.metrics.dtw_neighbors`` on one thread, on random walks in 3-D of lengths
+  ``robomem.shapes.metrics.dtw_neighbors`` on one thread, on random walks in 3-D of lengths
   100–300 as ``bench_dtw.py`` makes them (``--series``, default 10,000; ``--quick``
   1,000), ``eps`` the 5th percentile of 2,000 sampled pairs' DTW. The graphs must be
   equal bit for bit.
@@ -167,7 +167,8 @@ def clusters(workers: int, args: argparse.Namespace) -> Any:
 
 
 def bench_graph(args: argparse.Namespace) -> bool:
-    from robomem import distributed, metrics
+    from robomem import distributed
+    from robomem.shapes import metrics
 
     series = random_walks(1, args.series or (1_000 if args.quick else 10_000), 100, 300)
     rng = np.random.default_rng(2)

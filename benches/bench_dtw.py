@@ -4,7 +4,7 @@ Matrix: 300 random walks in 3-D (``numpy.random.default_rng(0)``: lengths
 ``rng.integers(150, 301, 300)``, each series the cumulative sum of
 ``rng.standard_normal((length, 3))``), all pairs, no band, on one core:
 
-robomem:     ``robomem.metrics.cdist_dtw(X, n_jobs=1)`` (the lane kernels of
+robomem:     ``robomem.shapes.metrics.cdist_dtw(X, n_jobs=1)`` (the lane kernels of
              ``robomem_core::cdist``: AVX-512, AVX2 or baseline, chosen at run time);
 dtaidistance ``dtw_ndim.distance_matrix_fast(X, parallel=False)`` (its C library; the
              bench stops if only the Python fallback is installed);
@@ -19,7 +19,7 @@ robomem on two threads (the process unpinned to two CPUs) against one.
 
 ε-graph: 2,000 random walks of lengths 100–300 (``default_rng(1)``), ``eps`` at the 5th
 percentile of their pairwise distances (estimated from a random sample of pairs):
-``robomem.metrics.dtw_neighbors`` against ``cdist_dtw`` of the same series, one core,
+``robomem.shapes.metrics.dtw_neighbors`` against ``cdist_dtw`` of the same series, one core,
 each the best of the same number of timings (this virtual machine's speed drifts by
 10–15 % between runs of half a minute, more than the margins here).
 
@@ -28,7 +28,7 @@ Precision (issue 21): ``cdist_dtw(X, n_jobs=1)`` in f64 against
 number of timings: the matrix's 300 walks and a held-out draw of 300 more
 (``default_rng(3)``, the same distribution). It prints both rates, their ratio, which
 kernel ran (``Isa::detect``'s rule on the CPU's flags) and the largest observed error of
-the squared costs against the a-priori bound of ``robomem.metrics`` (section
+the squared costs against the a-priori bound of ``robomem.shapes.metrics`` (section
 *Precision*), and how far below the bound the errors typically are.
 
 Targets (from the issues): ≥ 1.5e9 cells/s on one core; ≥ 10× dtaidistance; ≥ 25×
@@ -114,7 +114,7 @@ def matrix_bench(
     from dtaidistance import dtw_ndim
     from tslearn.metrics import cdist_dtw as tslearn_cdist
 
-    from robomem.metrics import cdist_dtw
+    from robomem.shapes.metrics import cdist_dtw
 
     if not dtai_dtw.try_import_c(verbose=False):
         raise SystemExit("dtaidistance's C library is not available: the peer would be Python")
@@ -179,11 +179,11 @@ def matrix_bench(
 
 
 def graph_bench(count: int, repeats: int, failures: list[str]) -> None:
-    from robomem import metrics
+    from robomem.shapes import metrics
 
     neighbors: Callable[..., Any] | None = getattr(metrics, "dtw_neighbors", None)
     if neighbors is None:
-        print("\nε-graph: skipped (robomem.metrics.dtw_neighbors does not exist yet)")
+        print("\nε-graph: skipped (robomem.shapes.metrics.dtw_neighbors does not exist yet)")
         return
     series = random_walks(1, GRAPH_SERIES, 100, 300)[:count]
     rng = np.random.default_rng(2)
@@ -229,7 +229,7 @@ def isa_name() -> str:
 
 def f32_bounds(series: Sequence[FloatArray], exact: FloatArray) -> FloatArray:
     """The a-priori bound on ``|D_f32 − D_f64|`` of every pair (no weights), from the
-    f64 squared costs ``exact``: robomem.metrics' formula with ``D ≤ D_f64 / (1 − γ64)``,
+    f64 squared costs ``exact``: robomem.shapes.metrics' formula with ``D ≤ D_f64 / (1 − γ64)``,
     plus the f64 kernel's own ``γ64·D``."""
     lengths = np.array([len(s) for s in series], dtype=np.float64)
     scale = np.array([np.abs(s).max() for s in series])
@@ -245,7 +245,7 @@ def f32_bounds(series: Sequence[FloatArray], exact: FloatArray) -> FloatArray:
 
 
 def precision_bench(count: int, repeats: int, failures: list[str]) -> None:
-    from robomem.metrics import cdist_dtw
+    from robomem.shapes.metrics import cdist_dtw
 
     print(f"\nprecision: cdist_dtw(X, n_jobs=1), f64 against precision='f32'; kernel {isa_name()}")
     header = (

@@ -27,7 +27,7 @@ missed or when a peer returns other candidates.
 scenes, 12 succeeded GRASPs of panda_hand in panda_link0), grouped by ground-truth
 strategy (``truth.json``: above 5, side 4, around 3), leave-one-out: for each episode, the
 stereotype (``"warp"``) of the other members of its group, adapted to the held-out
-episode's first and last points, is compared to it by DTW (``robomem.metrics.dtw``, the
+episode's first and last points, is compared to it by DTW (``robomem.shapes.metrics.dtw``, the
 motion first resampled by arc length to the held-out episode's number of points, as
 ``bench_average.py`` does): the unadapted stereotype (baseline), the plain blend
 (``rotate=False``) and rotate-then-blend (``rotate=True``); also the angle between the
@@ -300,9 +300,9 @@ def end_angle(a: np.ndarray | None, b: np.ndarray | None) -> float:
 
 def variants_bench(name: str, groups: dict[str, list[Any]]) -> None:
     from robomem.average import stereotype
-    from robomem.metrics import dtw
-    from robomem.preprocess import resample_arc_length
     from robomem.recall import adapt
+    from robomem.shapes.metrics import dtw
+    from robomem.shapes.preprocess import resample_arc_length
 
     sizes = {k: len(v) for k, v in groups.items()}
     print(f"\n{name}: leave-one-out within strategy groups {sizes}")

@@ -188,9 +188,8 @@ def in_process(
 ) -> tuple[np.ndarray, list[list[int]], list[int]]:
     """Seconds of each in-process recall (and its JSON answer, ``encode``); the ids; the
     answers' sizes in bytes (``encode``)."""
-    from robomem.cli import _recall_json
     from robomem.kb import MotionKB
-    from robomem.recall import recall
+    from robomem.recall import recall, recall_json
 
     seconds = np.empty(len(bodies))
     ids: list[list[int]] = []
@@ -204,7 +203,7 @@ def in_process(
                 kb, s, g, task=body["task"], frame=body["frame"], eps_delta=EPS, limit=limit
             )
             if encode:  # the answer as the server makes it (the CLI's own function)
-                answer = _recall_json(
+                answer = recall_json(
                     found, body["task"], body["frame"], None, None, s, g, EPS, False
                 )
                 sizes.append(len(json.dumps(answer, allow_nan=False)))

@@ -405,7 +405,7 @@ def repeats(n: int, noise: float, seed: int = 5) -> list[Trajectory]:
 @pytest.mark.parametrize("n", [4, 10])
 @pytest.mark.parametrize("clusterer", ["hdbscan", "dbscan"])
 def test_repeats_of_one_reach_are_one_motion(tmp_path: Path, n: int, clusterer: str) -> None:
-    from robomem.cluster import TrajectoryHDBSCAN
+    from robomem.shapes import TrajectoryHDBSCAN
 
     reaches = repeats(n, noise=5e-4)
     # What HDBSCAN alone makes of them: no cluster it can report, or clusters of noise.

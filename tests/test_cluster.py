@@ -1,4 +1,4 @@
-"""robomem.cluster: DBSCAN on the ε-graph against full-matrix references, the other
+"""robomem.shapes' clustering: DBSCAN on the ε-graph against full-matrix references, the other
 estimators against the libraries they wrap, eps suggestion, and scikit-learn's checks."""
 
 # X (a collection of series) and D (a distance matrix) follow scikit-learn's naming.
@@ -18,7 +18,8 @@ from sklearn.cluster import DBSCAN, HDBSCAN, OPTICS
 from sklearn.utils._param_validation import InvalidParameterError
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from robomem.cluster import (
+from robomem.model import Trajectory
+from robomem.shapes import (
     TrajectoryDBSCAN,
     TrajectoryHDBSCAN,
     TrajectoryKMedoids,
@@ -29,8 +30,7 @@ from robomem.cluster import (
     plot_k_distance,
     suggest_eps,
 )
-from robomem.metrics import cdist_dtw
-from robomem.model import Trajectory
+from robomem.shapes.metrics import cdist_dtw
 
 matplotlib.use("Agg")
 

@@ -1,5 +1,5 @@
 """robomem._core.dba: DTW barycenter averaging in the Rust core, checked against the
-DTW of robomem.metrics, a small numpy reference of the update, tslearn's DBA for one
+DTW of robomem.shapes.metrics, a small numpy reference of the update, tslearn's DBA for one
 iteration, and for its input validation."""
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pytest
 
 from robomem import _core
 from robomem.errors import RobomemError, UsageError
-from robomem.metrics import dtw, dtw_path
+from robomem.shapes.metrics import dtw, dtw_path
 
 Array = npt.NDArray[np.float64]
 RTOL = 1e-9
@@ -54,7 +54,7 @@ def reference(
     anchor_start: list[float] | None = None,
     anchor_end: list[float] | None = None,
 ) -> tuple[Array, list[float], int, bool]:
-    """The DBA loop written from its definition, paths from robomem.metrics.dtw_path."""
+    """The DBA loop written from its definition, paths from robomem.shapes.metrics.dtw_path."""
     w = np.ones(len(xs)) if weights is None else np.asarray(weights, dtype=np.float64)
     b = init.copy()
     if anchor_end is not None:

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from robomem.errors import UsageError
-from robomem.metrics import dtw_neighbors as local_neighbors
+from robomem.shapes.metrics import dtw_neighbors as local_neighbors
 
 distributed = pytest.importorskip("distributed", reason="the dask extra is not installed")
 
@@ -135,7 +135,7 @@ def wait_for_replacement(client: Any, victim: int) -> None:
 
 @pytest.mark.parametrize("options", [{}, {"sakoe_chiba_radius": 4, "squared": True}])
 def test_the_dtw_matrix_of_the_local_run_bit_for_bit(client: Any, options: dict[str, Any]) -> None:
-    from robomem.metrics import cdist_dtw as local_cdist
+    from robomem.shapes.metrics import cdist_dtw as local_cdist
 
     series = walks(3, 150, (10, 60))
     here = local_cdist(series, **options)

@@ -6,7 +6,7 @@ in a cycle (nor do the folders). Every import counts: at the top of a module, in
 function (imported when first used), or only for type checking. The graph is read from
 the source with :mod:`ast`, not by importing, so optional extras need not be installed.
 
-``KNOWN`` lists the upward imports not yet removed (issue 23), each with its reason; a
+``KNOWN`` lists upward imports allowed for a while, each with its reason (none now); a
 pair in it that no longer exists fails too, so the list only shrinks.
 """
 
@@ -26,7 +26,12 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("io", ("io", "samples")),
     ("kb", ("kb",)),
     ("extract", ("extract", "timespan")),
-    ("shapes", ("metrics", "preprocess", "distributed", "cluster", "average", "kinematics")),
+    # metrics, preprocess and cluster: the old paths of modules now in shapes/, deprecated
+    # for one release.
+    (
+        "shapes",
+        ("shapes", "distributed", "average", "kinematics", "metrics", "preprocess", "cluster"),
+    ),
     ("pipeline", ("learn", "recall", "ingest", "sim")),
     ("plan", ("plan",)),
     ("analysis", ("analysis",)),
@@ -35,10 +40,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("cli", ("cli",)),
 ]
 
-# (importer, imported) pairs that still go upward, and why; issue 23 removes them.
-KNOWN: dict[tuple[str, str], str] = {
-    ("serve.app", "cli"): "the service reuses three private helpers of the CLI",
-}
+# (importer, imported) pairs allowed to go upward for a while, and why.
+KNOWN: dict[tuple[str, str], str] = {}
 
 # The package's own __init__ is its curated public API: it may name any layer.
 EXEMPT = {""}

@@ -75,6 +75,7 @@ def test_importing_the_store_imports_no_learning() -> None:
     assert "robomem.kb.store" in loaded
     for module in (
         "robomem.learn",
+        "robomem.shapes",
         "robomem.cluster",
         "robomem.average",
         "robomem.preprocess",

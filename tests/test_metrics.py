@@ -1,4 +1,4 @@
-"""robomem.metrics: exact DTW against a naive reference and two peers, lower bounds, the
+"""robomem.shapes.metrics: exact DTW against a naive reference and two peers, lower bounds, the
 pruned ε-graph, and input validation."""
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from hypothesis.extra import numpy as hnp
 
 from robomem import _core
 from robomem.errors import UsageError
-from robomem.metrics import PruningStats, cdist_dtw, dtw, dtw_neighbors, dtw_path
 from robomem.model import Trajectory
+from robomem.shapes.metrics import PruningStats, cdist_dtw, dtw, dtw_neighbors, dtw_path
 
 Array = npt.NDArray[np.float64]
 RTOL = 1e-9

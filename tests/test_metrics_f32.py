@@ -1,4 +1,4 @@
-"""robomem.metrics.cdist_dtw(precision="f32"): the single-precision lane kernels against
+"""robomem.shapes.metrics.cdist_dtw(precision="f32"): the single-precision lane kernels against
 exact float64, within the a-priori error bound of the module docs, and their errors."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 
 from robomem import _core
 from robomem.errors import UsageError
-from robomem.metrics import cdist_dtw, dtw
+from robomem.shapes.metrics import cdist_dtw, dtw
 
 Array = npt.NDArray[np.float64]
 
@@ -24,7 +24,7 @@ def gamma(k: int, u: float) -> float:
 
 
 def bound(a: Array, b: Array, weights: Array | None, d64: float) -> float:
-    """The bound of ``robomem.metrics`` (section *Precision*) on ``|D_f32 − D_f64|``,
+    """The bound of ``robomem.shapes.metrics`` (section *Precision*) on ``|D_f32 − D_f64|``,
     written here from the formula: the exact cost is at most ``d64 / (1 − γ64)``, and
     the f64 kernel's own error ``γ64·D`` is added (its inputs are exact)."""
     n, m, d = len(a), len(b), a.shape[1]

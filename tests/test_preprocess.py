@@ -1,4 +1,4 @@
-"""robomem.preprocess against direct computations."""
+"""robomem.shapes.preprocess against direct computations."""
 
 # X (a collection of series) and D (a distance matrix) follow scikit-learn's naming.
 # ruff: noqa: N806
@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from robomem.errors import UsageError
 from robomem.model import Trajectory
-from robomem.preprocess import (
+from robomem.shapes.preprocess import (
     Preprocess,
     as_series,
     inverse_variance_weights,

@@ -354,8 +354,8 @@ def test_the_timings_list_every_stage(summary: dict[str, Any]) -> None:
 def test_with_dbscan_the_report_recomputes_learns_eps_and_notices_other_settings(
     built: dict[str, Path], tmp_path: Path
 ) -> None:
-    from robomem.cluster import suggest_eps
     from robomem.learn import learn
+    from robomem.shapes import suggest_eps
 
     kb_path = tmp_path / "dbscan.sqlite"
     with MotionKB(kb_path) as kb:

@@ -11,8 +11,8 @@ kind, the trajectory of a frame in a reference frame, annotated with the task::
     )
     robomem.write_episodes("episodes/", episodes.trajectories)
 
-Then, in submodules: :mod:`robomem.metrics` (exact DTW) and :mod:`robomem.cluster`
-(clustering by shape), :mod:`robomem.average` (stereotypical motions),
+Then, in submodules: :mod:`robomem.shapes` (exact DTW and clustering by shape),
+:mod:`robomem.average` (stereotypical motions),
 :mod:`robomem.kb` (the motion knowledge base), :mod:`robomem.learn` (episodes learned
 into it), :mod:`robomem.recall` (query, adapt, validate), :mod:`robomem.kinematics`
 (inverse kinematics from a URDF), :mod:`robomem.analysis` (outcomes and failure

@@ -52,7 +52,14 @@ if TYPE_CHECKING:
     from robomem.model import Task, Trajectory
     from robomem.timespan import TimeSpec
 
-__all__ = ["ExperimentReport", "IngestReport", "NothingToWriteError", "ingest", "resolve_context"]
+__all__ = [
+    "ExperimentReport",
+    "IngestReport",
+    "NothingToWriteError",
+    "ingest",
+    "resolve_context",
+    "resolve_task_context",
+]
 
 WriteMode = Literal["append", "replace", "overwrite", "error"]
 _MODES = ("append", "replace", "overwrite", "error")
@@ -352,6 +359,23 @@ def resolve_context(
         f"{option} {wanted!r}: no task of that context in the task logs; "
         f"their contexts (tasks): {known}"
     )
+
+
+def resolve_task_context(
+    option: str,
+    wanted: str | None,
+    tasks: Sequence[Task],
+    *,
+    on_note: Callable[[str], None] | None = None,
+) -> str | None:
+    """The taskContext to select ``tasks`` by: ``wanted`` as the logs spell it, else the one
+    context that matches it ignoring case (said to ``on_note``); UsageError naming the
+    contexts there are when none, or several, match (:func:`resolve_context`)."""
+    contexts = Counter(t.context for t in tasks if t.context is not None)
+    context, said = resolve_context(option, wanted, contexts)
+    if said is not None and on_note is not None:
+        on_note(said)
+    return context
 
 
 def ingest(

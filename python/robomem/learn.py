@@ -5,13 +5,13 @@ grouped by task kind, frame and reference, clustered by shape, each cluster aver
 a stereotype and stored.
 
 :func:`group_episodes` does the grouping (by :func:`task_kind`, frame and reference, and
-by outcome), :func:`robomem.cluster.cluster_motions` the clustering and
+by outcome), :func:`robomem.shapes.clustering.cluster_motions` the clustering and
 :func:`robomem.average.stereotype` the averaging; :func:`check_clustering` checks the
 clustering's settings (the report and the outcome analysis cluster as learn does). What
 learn did, group by group, is a :class:`LearnReport` of :class:`LearnedGroup`.
 
 This module sits above the store (:mod:`robomem.kb`), the clustering
-(:mod:`robomem.cluster`) and the averaging (:mod:`robomem.average`): it uses them, and
+(:mod:`robomem.shapes`) and the averaging (:mod:`robomem.average`): it uses them, and
 none of them imports it.
 """
 
@@ -79,7 +79,7 @@ class LearnedGroup:
     singles : int
         How many of ``stored`` are motions of one episode.
     min_cluster_size : int
-        The one used (given, or :func:`robomem.cluster.auto_min_cluster_size`).
+        The one used (given, or :func:`robomem.shapes.clustering.auto_min_cluster_size`).
     """
 
     task: str
@@ -232,9 +232,9 @@ def learn(
 
     The episodes (an episode store folder, or trajectories) of the chosen ``outcome``
     are grouped by task kind (:func:`task_kind`), frame and reference, and each group is
-    clustered by DTW shape with :func:`robomem.cluster.cluster_motions`: ``"hdbscan"``
+    clustered by DTW shape with :func:`robomem.shapes.clustering.cluster_motions`: ``"hdbscan"``
     (the best label-free default of ``docs/benchmarks.md``) or ``"dbscan"`` at
-    :func:`~robomem.cluster.suggest_eps`, then episodes that are the same motion (at
+    :func:`~robomem.shapes.eps.suggest_eps`, then episodes that are the same motion (at
     most ``tolerance`` metres apart, root mean square along their alignment) joined in
     one cluster. Each cluster is averaged (:func:`robomem.average.stereotype` with
     ``method``, by default :data:`robomem.average.DEFAULT_METHOD`) and stored with the
@@ -256,7 +256,7 @@ def learn(
         The robot key to store under.
     min_cluster_size : int, optional
         The fewest episodes of a cluster (at least 2); by default
-        :func:`robomem.cluster.auto_min_cluster_size` of the group's size (2 below 30
+        :func:`robomem.shapes.clustering.auto_min_cluster_size` of the group's size (2 below 30
         episodes, up to 5 from 50).
     tolerance : float
         Episodes this close (metres, RMS along the DTW alignment) are one motion.
@@ -279,7 +279,7 @@ def learn(
         if so); the episodes left out by reason.
     """
     from robomem.average import DEFAULT_METHOD, stereotype
-    from robomem.cluster import cluster_motions
+    from robomem.shapes.clustering import cluster_motions
 
     check_clustering(clusterer, min_cluster_size, tolerance, noise)
     if outcome not in ("succeeded", "failed", "unknown", "any"):

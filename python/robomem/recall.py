@@ -54,7 +54,7 @@ from robomem.average import Stereotype
 from robomem.errors import UsageError
 from robomem.kb import check_point
 from robomem.model import Trajectory
-from robomem.preprocess import progress
+from robomem.shapes.preprocess import progress
 
 if TYPE_CHECKING:
     from robomem.kb import Candidate, MotionKB
@@ -67,6 +67,7 @@ __all__ = [
     "adapt",
     "progress",
     "recall",
+    "recall_json",
 ]
 
 FloatArray = npt.NDArray[np.float64]
@@ -361,3 +362,79 @@ def recall(
         item = Recalled(candidate=candidate, motion=adapted, check=check)
         (kept if item.accepted else discarded).append(item)
     return RecallResult(kept, discarded)
+
+
+# --- the answer as JSON ------------------------------------------------------------------
+
+
+def _recalled_record(rank: int, item: Any, *, arrays: bool = False) -> dict[str, Any]:
+    def out(a: Any) -> Any:  # numpy arrays as they are (for orjson), or lists (for json)
+        return a if arrays else a.tolist()
+
+    c, m, st = item.candidate, item.candidate.motion, item.motion
+    record: dict[str, Any] = {
+        "rank": rank,
+        "id": m.id,
+        "score": c.score,
+        "delta": c.delta,
+        "delta_difference": c.delta_difference,
+        "start_distance": c.start_distance,
+        "end_distance": c.end_distance,
+        "task": m.task,
+        "frame": m.frame,
+        "reference": m.reference,
+        "robot": m.robot,
+        "method": st.method,
+        "member_ids": list(st.member_ids),
+        "success_rate": st.success_rate,
+        "sources": list(m.sources),
+        "created": m.created.isoformat(),
+        "path": {
+            "times": out(st.times),
+            "positions": out(st.positions),
+            "orientations": None if st.orientations is None else out(st.orientations),
+        },
+    }
+    if item.check is not None:
+        record["check"] = {
+            "accepted": bool(item.check.accepted),
+            "unreachable_fraction": float(item.check.unreachable_fraction),
+            "in_collision": int(item.check.in_collision),
+            "seconds": float(item.check.seconds),
+            "reachable": [bool(v) for v in item.check.reachable],
+            "joints": None
+            if not np.all(np.isfinite(item.check.joints))
+            else out(item.check.joints),
+        }
+    return record
+
+
+def recall_json(
+    found: Any,
+    task: str,
+    frame: str,
+    reference: str | None,
+    robot: str | None,
+    start: Any,
+    goal: Any,
+    eps_delta: float,
+    rotate: bool,
+    *,
+    arrays: bool = False,
+) -> dict[str, Any]:
+    """What ``robomem recall --json`` prints (and ``POST /v1/recall`` answers); with
+    ``arrays``, the paths stay numpy arrays (for an encoder that writes them, orjson)."""
+    s, g = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+    return {
+        "task": task,
+        "frame": frame,
+        "reference": reference,
+        "robot": robot,
+        "start": s.tolist(),
+        "goal": g.tolist(),
+        "delta": float(np.linalg.norm(g - s)),
+        "eps_delta": eps_delta,
+        "rotate": rotate,
+        "candidates": [_recalled_record(k, r, arrays=arrays) for k, r in enumerate(found, 1)],
+        "discarded": [_recalled_record(0, r, arrays=arrays) for r in found.discarded],
+    }

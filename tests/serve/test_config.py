@@ -185,9 +185,8 @@ def test_recall_answers_by_orjson_are_the_cli_json(tmp_path: Path) -> None:
     import numpy as np
 
     from robomem.average import stereotype
-    from robomem.cli import _recall_json
     from robomem.kb import MotionKB
-    from robomem.recall import recall
+    from robomem.recall import recall, recall_json
     from robomem.serve.app import RecallRequest, _encode, _recall_answer
 
     rng = np.random.default_rng(3)
@@ -210,7 +209,7 @@ def test_recall_answers_by_orjson_are_the_cli_json(tmp_path: Path) -> None:
         )
     assert len(found) == 3
     cli = json.dumps(
-        _recall_json(found, "GRASP", "hand", None, None, request.start, request.goal, 10.0, True)
+        recall_json(found, "GRASP", "hand", None, None, request.start, request.goal, 10.0, True)
     )
     assert json.loads(_encode(_recall_answer(found, request))) == json.loads(cli)
     # strided arrays and numpy scalars, which orjson leaves to its default

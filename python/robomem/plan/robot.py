@@ -10,10 +10,10 @@ RRTConnect as the fallback where memory falls short.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sized
+from collections.abc import Iterable, Mapping, Sequence, Sized
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from robomem.errors import UsageError
 
@@ -24,7 +24,7 @@ if TYPE_CHECKING:
     from robomem.plan.scene import Scene, SceneChecker
     from robomem.plan.timing import JointLimits
 
-__all__ = ["FallbackName", "PlanningRobot", "parse_fixed_joints"]
+__all__ = ["FallbackName", "PlanningRobot", "parse_fixed_joints", "plan_record"]
 
 FallbackName = Literal["rrtconnect", "none"]
 
@@ -177,3 +177,30 @@ def parse_fixed_joints(items: Iterable[str], what: str = "--fixed-joint") -> dic
             raise UsageError(f"{what} {item!r}: expected NAME=VALUE, e.g. panda_finger_joint1=0.04")
         out[name.strip()] = number
     return out
+
+
+def plan_record(found: Any, joint_names: Sequence[str], kept: int | None) -> dict[str, Any]:
+    """What ``robomem plan --json`` prints of a PlanResult (and ``POST /v1/plan`` answers)."""
+    import numpy as np
+
+    path = None if found.path is None else np.asarray(found.path)
+    return {
+        "source": found.source,
+        "how": found.how,
+        "tried": found.tried,
+        "seconds": found.seconds,
+        "stages": found.stages,
+        "joints": list(joint_names),
+        "path": None if path is None else path.tolist(),
+        "trajectory": None
+        if found.trajectory is None
+        else {
+            "times": found.trajectory.times.tolist(),
+            "positions": found.trajectory.positions.tolist(),
+            "velocities": found.trajectory.velocities.tolist(),
+            "accelerations": found.trajectory.accelerations.tolist(),
+            "duration": found.trajectory.duration,
+            "interpolation": found.trajectory.interpolation,
+        },
+        "remembered": kept,
+    }

@@ -85,7 +85,7 @@ def resolve_members(
 ) -> tuple[dict[int, list[int]], list[str]]:
     """Episode indices of each motion's members (see :mod:`robomem.report`), and the ids
     found nowhere."""
-    from robomem.metrics import dtw
+    from robomem.shapes.metrics import dtw
 
     by_id: dict[str, list[int]] = {}
     for i in group:
@@ -238,8 +238,9 @@ def recompute(
     from scipy.cluster.hierarchy import linkage
     from scipy.spatial.distance import squareform
 
-    from robomem.cluster import cluster_motions, k_distances, suggest_eps
-    from robomem.metrics import cdist_dtw
+    from robomem.shapes.clustering import cluster_motions
+    from robomem.shapes.eps import k_distances, suggest_eps
+    from robomem.shapes.metrics import cdist_dtw
 
     chosen = [episodes[i] for i in g.chosen]
     if len(chosen) < 2:
@@ -305,8 +306,8 @@ def recall_for(
     eps_delta: float,
     robot: str | None,
 ) -> None:
-    from robomem.metrics import dtw
     from robomem.recall import recall
+    from robomem.shapes.metrics import dtw
 
     for t in tasks:
         found = recall(

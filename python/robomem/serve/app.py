@@ -359,9 +359,9 @@ def _recalled(kb: Any, request: RecallRequest) -> Any:
 
 def _recall_answer(found: Any, request: RecallRequest) -> dict[str, Any]:
     """The answer to a recall: ``robomem recall --json``'s, its paths numpy arrays."""
-    from robomem.cli import _recall_json
+    from robomem.recall import recall_json
 
-    return _recall_json(
+    return recall_json(
         found,
         request.task,
         request.frame,
@@ -481,7 +481,7 @@ class _Service:
 
     def plan(self, request: PlanRequest) -> dict[str, Any]:
         """Runs on the planning thread."""
-        from robomem.cli import _plan_record
+        from robomem.plan.robot import plan_record
 
         c, tools = self.config, self._plan_tools
         arm = tools["arm"]
@@ -498,7 +498,7 @@ class _Service:
             frame=c.tip_link,
             reference=c.base_link,
         )
-        return _plan_record(found, arm.joint_names, None)
+        return plan_record(found, arm.joint_names, None)
 
     def close(self) -> None:
         self.jobs.stop(timeout=0)
@@ -943,10 +943,15 @@ def _check_chunks(path: Path, cap: int, name: str) -> None:
         raise HTTPException(422, str(exc).replace(str(path), name)) from None
 
 
+def _note_on_stderr(text: str) -> None:
+    """A note on reading an upload (its task context spelled otherwise) on stderr."""
+    print(text, file=sys.stderr)
+
+
 def _ingest_upload(service: _Service, folder: Path, upload: _Upload) -> dict[str, Any]:
     """Cut the uploaded logs into episodes and store them (in a worker thread)."""
-    from robomem.cli import _resolve_context
     from robomem.extract import attach_objects, extract_trajectories
+    from robomem.ingest import resolve_task_context
     from robomem.io.knowrob import read_tasks
     from robomem.io.motion import load_buffer
     from robomem.io.sightings import read_sightings
@@ -1000,7 +1005,9 @@ def _ingest_upload(service: _Service, folder: Path, upload: _Upload) -> dict[str
 
     try:
         log = read_tasks(log_path)
-        context = _resolve_context("task", upload.fields.get("task"), log.tasks)
+        context = resolve_task_context(
+            "task", upload.fields.get("task"), log.tasks, on_note=_note_on_stderr
+        )
         chosen = log.select(context=context)
         if not chosen:
             raise HTTPException(422, f"{sent_log}: no task to extract")

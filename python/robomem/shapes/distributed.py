@@ -1,6 +1,6 @@
 """The ε-graph of many series on a Dask distributed cluster: exact, in blocks of rows.
 
-One machine computes the ε-graph of :func:`robomem.metrics.dtw_neighbors` on its own
+One machine computes the ε-graph of :func:`robomem.shapes.metrics.dtw_neighbors` on its own
 cores; when the series are too many for it, :func:`dtw_neighbors` here computes the
 same graph on the workers of a ``distributed.Client``::
 
@@ -20,25 +20,24 @@ bit for bit: the same edges, the same distances, the same pruning counts. A task
 worker dies is run again elsewhere by the scheduler; it computes the same rows, and the
 graph is put together once every block is in.
 
-The ``dask`` extra installs Dask (``pip install 'robomem[dask]'``); nothing else in
-robomem imports this module.
+The ``dask`` extra installs Dask (``pip install 'robomem[dask]'``); this module does not
+import it (the client is given). :mod:`robomem.distributed` gives these functions with
+its client's :func:`~robomem.distributed.connect` and :func:`~robomem.distributed.on_worker`.
 """
 
 from __future__ import annotations
 
-import copy
 import itertools
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any, Literal, TypeVar, overload
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 import numpy.typing as npt
 from scipy.sparse import coo_matrix, csr_matrix
 
 from robomem import _core
-from robomem.errors import RobomemError, UsageError
-from robomem.metrics import (
+from robomem.errors import UsageError
+from robomem.shapes.metrics import (
     DatasetLike,
     PruningStats,
     _dataset,
@@ -52,73 +51,11 @@ from robomem.metrics import (
 if TYPE_CHECKING:
     from distributed import Client
 
-T = TypeVar("T")
-
-__all__ = ["cdist_dtw", "connect", "dtw_neighbors", "on_worker", "row_blocks"]
+__all__ = ["cdist_dtw", "dtw_neighbors", "row_blocks"]
 
 BLOCKS_PER_THREAD = 4
 """Blocks a worker thread gets by default: enough that a slow or lost worker's share
 is spread over the others, few enough that scheduling stays a small part of the run."""
-
-
-def on_worker(task: Callable[..., T], *args: Any) -> T:
-    """``task(*args)``, as a Dask task: a robomem error it raises reaches the client as
-    itself (the same class and message) without the exceptions it was raised from,
-    which Dask may not be able to send (an lxml parser's error log cannot be pickled,
-    and Dask would then send a bare ``Exception``)."""
-    try:
-        return task(*args)
-    except RobomemError as exc:
-        caught = exc
-    detached = copy.copy(caught)  # made outside the handler: no __context__ either
-    detached.__cause__ = None
-    detached.__traceback__ = None
-    raise detached
-
-
-@contextmanager
-def connect(*, scheduler: str | None = None, workers: int | None = None) -> Iterator[Client]:
-    """A Dask client: of the cluster whose scheduler is at ``scheduler``
-    (``"tcp://host:8786"``), or of a local cluster of ``workers`` processes (one thread
-    each, on loopback, its HTTP server on a free port), closed (with the local cluster) on leaving.
-
-    Raises
-    ------
-    UsageError
-        Neither or both given, ``workers`` not a positive integer, or Dask not installed
-        (the ``dask`` extra).
-    """
-    if (scheduler is None) == (workers is None):
-        raise UsageError("give either a scheduler address or a number of workers")
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
-        raise UsageError(f"workers must be an integer >= 1, not {workers!r}")
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError as exc:
-        raise UsageError(
-            f"running on Dask needs the dask extra: pip install 'robomem[dask]' ({exc})"
-        ) from exc
-    if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout="10s")  # type: ignore[no-untyped-call]
-        except (OSError, TimeoutError) as exc:
-            raise UsageError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
-        with client:
-            yield client
-        return
-    with (
-        LocalCluster(  # type: ignore[no-untyped-call]
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address="127.0.0.1:0",  # its HTTP server: loopback, any free port
-        ) as cluster,
-        Client(cluster) as client,  # type: ignore[no-untyped-call]
-    ):
-        yield client
 
 
 def row_blocks(n: int, blocks: int) -> list[tuple[int, int]]:
@@ -191,7 +128,7 @@ def cdist_dtw(
     threads_per_task: int = 1,
     on_block: Callable[[int, int], None] | None = None,
 ) -> npt.NDArray[np.float64]:
-    """:func:`robomem.metrics.cdist_dtw` of ``X`` against itself on the workers of
+    """:func:`robomem.shapes.metrics.cdist_dtw` of ``X`` against itself on the workers of
     ``client``, in blocks of rows of about equal pair counts (:func:`row_blocks`).
 
     Each task computes its rows against themselves and against every later row, with
@@ -201,7 +138,7 @@ def cdist_dtw(
     Parameters
     ----------
     X, sakoe_chiba_radius, weights, squared
-        As in :func:`robomem.metrics.cdist_dtw`.
+        As in :func:`robomem.shapes.metrics.cdist_dtw`.
     client, blocks, threads_per_task, on_block
         As in :func:`dtw_neighbors`.
 
@@ -309,13 +246,13 @@ def dtw_neighbors(
     on_block: Callable[[int, int], None] | None = None,
     return_stats: bool = False,
 ) -> csr_matrix | tuple[csr_matrix, PruningStats]:
-    """:func:`robomem.metrics.dtw_neighbors` on the workers of ``client``: the same
+    """:func:`robomem.shapes.metrics.dtw_neighbors` on the workers of ``client``: the same
     graph (and pruning counts), computed in blocks of rows (module docstring).
 
     Parameters
     ----------
     X, eps, sakoe_chiba_radius, weights, squared, symmetric_bound, return_stats
-        As in :func:`robomem.metrics.dtw_neighbors`.
+        As in :func:`robomem.shapes.metrics.dtw_neighbors`.
     client : distributed.Client
         The cluster to run on.
     blocks : int, optional
@@ -328,7 +265,7 @@ def dtw_neighbors(
 
     Returns
     -------
-    As :func:`robomem.metrics.dtw_neighbors`.
+    As :func:`robomem.shapes.metrics.dtw_neighbors`.
     """
     xs = _dataset(X, "X")
     radius_eps = _eps(eps)

@@ -278,7 +278,7 @@ def dtw(
 
     Examples
     --------
-    >>> from robomem.metrics import dtw
+    >>> from robomem.shapes.metrics import dtw
     >>> dtw([0.0, 1.0, 2.0], [0.0, 2.0])
     1.0
     >>> dtw([[0, 0, 0], [1, 1, 1]], [[0, 0, 0], [0, 0, 0], [1, 1, 3]], squared=True)
@@ -327,7 +327,7 @@ def dtw_path(
 
     Examples
     --------
-    >>> from robomem.metrics import dtw_path
+    >>> from robomem.shapes.metrics import dtw_path
     >>> path, distance = dtw_path([1.0, 2.0, 3.0], [1.0, 2.0, 2.0, 3.0])
     >>> path
     [(0, 0), (1, 1), (1, 2), (2, 3)]
@@ -389,7 +389,7 @@ def cdist_dtw(
 
     Examples
     --------
-    >>> from robomem.metrics import cdist_dtw
+    >>> from robomem.shapes.metrics import cdist_dtw
     >>> cdist_dtw([[0.0, 1.0, 2.0], [0.0, 2.0], [5.0]], squared=True)
     array([[ 0.,  1., 50.],
            [ 1.,  0., 34.],
@@ -490,7 +490,7 @@ def dtw_neighbors(
 
     Examples
     --------
-    >>> from robomem.metrics import dtw_neighbors
+    >>> from robomem.shapes.metrics import dtw_neighbors
     >>> g, stats = dtw_neighbors([[0.0, 1.0, 2.0], [0.0, 1.0, 2.5], [5.0, 5.0]], 1.0,
     ...                          return_stats=True)
     >>> g.toarray()
