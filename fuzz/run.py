@@ -203,6 +203,7 @@ def _write_seeds(target: str, items: list[bytes], *, fresh: bool) -> Path:
 def run(target: str, corpus: Path, seconds: int, smoke: bool) -> dict[str, object]:
     findings = WORK / "findings" / target
     findings.mkdir(parents=True, exist_ok=True)
+    earlier = {p.name for p in findings.iterdir()}  # kept from earlier runs, not this one's
     log = WORK / f"{target}.log"
     if target in RUST_TARGETS:
         start = [str(RUST_BIN / target.removeprefix("rust-"))]
@@ -237,7 +238,7 @@ def run(target: str, corpus: Path, seconds: int, smoke: bool) -> dict[str, objec
         r"stat::number_of_executed_units: (\d+)", text
     )
     cov = re.findall(r"cov: (\d+) ft: (\d+)", text)
-    found = sorted(p.name for p in findings.iterdir())
+    found = sorted(p.name for p in findings.iterdir() if p.name not in earlier)
     return {
         "target": target,
         "seconds": round(time.monotonic() - t0, 1),
