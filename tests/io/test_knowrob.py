@@ -40,6 +40,27 @@ def pick_and_place() -> TaskLog:
     return read_tasks(_needs(PICK_AND_PLACE))
 
 
+def _shared_logs() -> list[Path]:
+    return sorted(DATA.glob("**/*.owl")) if DATA.is_dir() else []
+
+
+@pytest.mark.parametrize(
+    "path", _shared_logs() or [DATA / "absent.owl"], ids=lambda p: p.relative_to(DATA).as_posix()
+)
+def test_every_shared_log_reads_by_default(path: Path) -> None:
+    # Every task log put in ../shared/data/knowrob (the public collection's, as a user
+    # downloads them) reads by default: every task, nothing skipped. What the log leaves
+    # out may be counted in incomplete; each kind is one this reader documents.
+    log = read_tasks(_needs(path))
+    assert log.tasks and log.skipped == {}
+    assert set(log.incomplete) <= {
+        knowrob._UNDEFINED_FAILURE,
+        knowrob._UNTYPED_TASK,
+        knowrob._CUT_OFF_TASK,
+        knowrob._NEVER_ENDED_TASK,
+    }
+
+
 # ---------------------------------------------------------------- inline documents
 
 
