@@ -134,6 +134,7 @@ def test_a_token_with_a_wrong_secret_is_refused(server: Server) -> None:
 def test_the_token_file_keeps_no_secret(server: Server) -> None:
     text = server.tokens_file.read_text()
     for token in server.tokens.values():
-        assert token.split("_")[2] not in text
+        secret = token.split("_", 2)[2]  # the secret itself may hold "_" (base64url)
+        assert len(secret) >= 40 and secret not in text
     assert server.tokens_file.stat().st_mode & 0o777 == 0o600
     assert SIM.exists()
