@@ -277,6 +277,7 @@ def test_a_context_spelt_otherwise_in_some_logs_is_resolved_as_locally(
 def test_ingest_errors_on_workers_are_the_local_ones(client: Any, tmp_path: Path) -> None:
     from robomem.errors import FormatError
     from robomem.ingest import ingest
+    from robomem.io.store import check_store
 
     bad = tmp_path / "bad"
     bad.mkdir()
@@ -301,7 +302,19 @@ def test_ingest_errors_on_workers_are_the_local_ones(client: Any, tmp_path: Path
     with pytest.raises(FormatError) as remote:
         ingest([*EXPERIMENTS[2:], bad], **GRASPS, output=tmp_path / "c", client=client)
     assert str(remote.value) == str(local.value) and "tf.json" in str(remote.value)
-    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == before  # as it was
+    # As it was. A task that was still running when the job failed (Dask cannot stop it)
+    # may stage its part after the client removed what was staged: a hidden temporary
+    # file, never read, removed by the next write (discard_split_write's docstring).
+    store = tmp_path / "c"
+
+    def late(name: str) -> bool:  # a hidden staged or temporary file
+        return name.startswith(".") and name.endswith((".staged", ".tmp"))
+
+    assert sorted(p.name for p in store.iterdir() if not late(p.name)) == before
+    assert check_store(store) == []
+    leftovers = [p for p in store.iterdir() if late(p.name)]
+    ingest(EXPERIMENTS[:1], **GRASPS, output=store)  # the next write removes them
+    assert not any(p.exists() for p in leftovers)
 
 
 def test_ingest_with_a_worker_killed_writes_each_part_once(client: Any, tmp_path: Path) -> None:
