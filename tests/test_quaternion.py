@@ -41,7 +41,8 @@ def test_arrays_multiply_row_by_row() -> None:
 
 
 def test_the_modules_use_the_one_product() -> None:
-    from robomem.plan import memory, scene
+    from robomem.plan import memory
+    from robomem.plan.scene import poses as scene
 
     assert memory.quat_mul is quat_mul and scene.quat_mul is quat_mul
     assert not hasattr(memory, "_qmul") and not hasattr(scene, "_quat_mul")
