@@ -50,10 +50,9 @@ import numpy as np
 import numpy.typing as npt
 
 from robomem import _core
-from robomem.average import Stereotype
 from robomem.errors import UsageError
 from robomem.kb import check_point
-from robomem.model import Trajectory
+from robomem.model import Stereotype, Trajectory
 from robomem.shapes.preprocess import progress
 
 if TYPE_CHECKING:

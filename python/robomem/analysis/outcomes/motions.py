@@ -29,7 +29,7 @@ from robomem.errors import UsageError
 from robomem.model import Trajectory
 
 if TYPE_CHECKING:
-    from robomem.average import Stereotype
+    from robomem.model import Stereotype
 
 
 @dataclass(frozen=True)
