@@ -1,5 +1,8 @@
 """Does it pay? Time to a collision-free grasp approach: robomem's recall against OMPL.
 
+The trial itself (training, problems, methods, referee, figures) is library code,
+``robomem.plan.trials``; this bench sets it up as below, runs it and prints the tables.
+
 **Training.** The bench simulates GRASP episodes with ``robomem.sim`` into a temporary
 folder (``simulate(…, scene=KIND, seed=TRAIN_SEED, per_experiment=10)``, 150 episodes a
 scene, on every CPU, before the timed part; every strategy slips at ``TRAIN_P_DROP``: a
@@ -130,14 +133,23 @@ import math
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from _common import machine, pin_to_one_core
+from robomem.plan.memory import PlannerSettings
+from robomem.plan.trials import (
+    METHODS,
+    SceneResult,
+    TrialSettings,
+    percentile,
+    run_scene,
+    runs_json,
+    summarize,
+    train,
+)
 
 SCENES = ("open", "cluttered", "shelf")
 TRAIN_SEED = 0
@@ -189,647 +201,45 @@ TARGET_SHELF_MEDIAN = 10.0
 TARGET_SHELF_P95 = 30.0
 TARGET_OPEN_MEDIAN = 2.0
 
-METHODS = ("rrt", "prm", "robomem")
 NAMES = {
     "rrt": "(a) RRTConnect from scratch",
     "prm": "(b) PRM, roadmap kept",
     "robomem": "(c) robomem recall (+ RRTConnect)",
 }
-KEY = {"task": "GRASP", "frame": "panda_hand", "reference": "panda_link0"}
 
 
-# --- training ---------------------------------------------------------------------------
-
-
-def train(folder: Path, episodes: int) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Simulate, ingest and learn, one KB a scene kind; return the KBs and what happened."""
-    from robomem.extract import extract_trajectories
-    from robomem.io.knowrob import read_tasks
-    from robomem.io.motion import load_buffer
-    from robomem.io.store import write_episodes
-    from robomem.kb import MotionKB
-    from robomem.learn import learn
-    from robomem.sim.episode import STRATEGIES, EpisodeConfig
-    from robomem.sim.experiment import simulate
-
-    saved = folder / "training.json"
-    if saved.exists():
-        info = json.loads(saved.read_text())
-        return {k: MotionKB(folder / f"motions-{k}.sqlite") for k in info["scenes"]}, info
-    info: dict[str, Any] = {"scenes": {}}
-    kbs = {}
-    begin = time.perf_counter()
-    for kind in SCENES:
-        simulate(
-            folder / kind,
-            episodes=episodes,
-            scene=kind,
-            seed=TRAIN_SEED,
-            per_experiment=10,
-            bags=False,
-            config=EpisodeConfig(p_drop=dict.fromkeys(STRATEGIES, TRAIN_P_DROP)),
-        )
-        trajectories = []
-        for exp in sorted((folder / kind).glob("experiment-*")):
-            log = read_tasks(exp / "task_log.owl")
-            ids = log.by_id()
-            reaches = []
-            for grasp in log.select(context="GRASP", outcome="succeeded"):
-                moves = [
-                    ids[s] for s in grasp.subtasks if ids[s].context == "WITH-FAILURE-HANDLING"
-                ]
-                reaches.append(replace(grasp, end=moves[0].end))
-            buffer, _ = load_buffer(sorted(exp.glob("tf.json*")))
-            found = extract_trajectories(
-                reaches,
-                buffer,
-                frame=KEY["frame"],
-                reference=KEY["reference"],
-                sources=[str(exp / "tf.json.gz")],
-            )
-            trajectories += found.trajectories
-        write_episodes(folder / f"episodes-{kind}", trajectories)
-        kb = MotionKB(folder / f"motions-{kind}.sqlite")
-        report = learn(
-            folder / f"episodes-{kind}",
-            kb,
-            task="GRASP",
-            frame=KEY["frame"],
-            reference=KEY["reference"],
-            min_cluster_size=MIN_CLUSTER_SIZE,
-            # The settings docs/benchmarks.md's figures were measured with: HDBSCAN's
-            # clusters only (storing its noise as one-member motions made planning slower).
-            tolerance=0.0,
-            noise="drop",
-        )
-        kbs[kind] = kb
-        info["scenes"][kind] = {
-            "episodes": len(trajectories),
-            "stored": len(report.stored),
-            "noise": sum(g.noise for g in report.groups),
-        }
-    info["seconds"] = time.perf_counter() - begin
-    saved.write_text(json.dumps(info))
-    return kbs, info
-
-
-# --- problems ---------------------------------------------------------------------------
-
-
-@dataclass
-class Problem:
-    """One grasp approach: the objects, the target, and the goal pose of the hand."""
-
-    scene: str
-    index: int
-    seed: tuple[int, int, int]
-    objects: tuple[Any, ...]
-    target: str
-    strategy: str
-    candidate: int
-    goal_map: Any  # Pose of panda_hand in map
-    goal_position: np.ndarray  # in panda_link0
-    goal_orientation: np.ndarray  # (x, y, z, w) in panda_link0
-    warmup: bool = False
-
-    def row(self) -> str:
-        obj = next(o for o in self.objects if o.name == self.target)
-        x, y, z = obj.pose.position
-        qz, qw = obj.pose.orientation[2], obj.pose.orientation[3]
-        gp = " ".join(f"{v:.4f}" for v in self.goal_position)
-        gq = " ".join(f"{v:.4f}" for v in self.goal_orientation)
-        kind = "warm-up" if self.warmup else str(self.index)
-        return (
-            f"| {self.scene} | {kind} | {list(self.seed)} | {self.target} | "
-            f"{x:.4f} {y:.4f} {z:.4f} {2 * math.atan2(qz, qw):.4f} | {self.strategy} | "
-            f"{self.candidate} | {gp} | {gq} |"
-        )
-
-
-def relative(base: Any, pose: Any) -> tuple[np.ndarray, np.ndarray]:
-    """``pose`` (in map) in the frame of ``base`` (in map): position and (x, y, z, w)."""
-    from scipy.spatial.transform import Rotation
-
-    r = Rotation.from_quat(base.orientation)
-    p = r.inv().apply(np.subtract(pose.position, base.position))
-    q = (r.inv() * Rotation.from_quat(pose.orientation)).as_quat()
-    return p, q if q[3] >= 0 else -q
-
-
-def make_problems(
-    world: Any, s: int, count: int, seed0: int | None = None
-) -> tuple[list[Problem], int]:
-    """``WARMUPS + count`` problems in ``world``'s workcell, drawn from ``seed0``
-    (``PROBLEM_SEED`` by default); and how many draws had none."""
-    from robomem.sim import Pose, cartesian_path, resample_objects
-    from robomem.sim.episode import (
-        GRASP_CANDIDATES,
-        HOME,
-        EpisodeConfig,
-        grasp_frames,
-        strategies_for,
-    )
-
-    cfg = EpisodeConfig()
-    workcell = world.scene
-    problems: list[Problem] = []
-    skipped = 0
-    j = 0
-    while len(problems) < WARMUPS + count:
-        seed = (PROBLEM_SEED if seed0 is None else seed0, s, j)
-        j += 1
-        rng = np.random.default_rng(list(seed))
-        scene = resample_objects(workcell, rng)
-        world.replace_objects(scene.objects)
-        obj = scene.objects[int(rng.integers(len(scene.objects)))]
-        choices = strategies_for(scene.kind)
-        strategy = choices[int(rng.integers(len(choices)))]
-        ik_seed = int(rng.integers(0, 2**31 - 1))
-        rotation, approach = grasp_frames(strategy, obj.pose, scene.base)
-        quat = tuple(float(v) for v in rotation.as_quat())
-        found = None
-        for k, (height, offset) in enumerate(GRASP_CANDIDATES):
-            grasp = np.asarray(obj.pose.position) + np.array([0.0, 0.0, height])
-            pre = grasp - offset * cfg.pregrasp_offset * approach
-            q_pre = world.inverse_kinematics(
-                tuple(pre), quat, np.asarray(HOME), check_collision=True, seed=ik_seed + k
-            )
-            if q_pre is None:
-                continue
-            straight = cartesian_path(
-                world, q_pre, Pose.of(grasp, quat), steps=25, ignore=(obj.name,)
-            )
-            if straight is not None:
-                found = (k, q_pre)
-                break
-        if found is None:
-            skipped += 1
-            continue
-        goal = world.forward_kinematics(found[1], "panda_hand")
-        gp, gq = relative(scene.base, goal)
-        n = len(problems)
-        problems.append(
-            Problem(
-                scene=scene.kind,
-                index=n - WARMUPS,
-                seed=seed,
-                objects=scene.objects,
-                target=obj.name,
-                strategy=strategy,
-                candidate=found[0],
-                goal_map=goal,
-                goal_position=gp,
-                goal_orientation=gq,
-                warmup=n < WARMUPS,
-            )
-        )
-    return problems, skipped
-
-
-# --- the methods ------------------------------------------------------------------------
-
-
-@dataclass
-class Outcome:
-    """What one method did on one problem."""
-
-    seconds: float
-    path: np.ndarray | None
-    note: str = ""
-    fallback: bool = False
-    checks: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)
-    #: seconds of the shared post-processing (shortcut, smoothing, timing), 0 without
-    post_seconds: float = 0.0
-    #: the post-processed trajectory (robomem.plan.timing.JointTrajectory), if any
-    trajectory: Any = None
-
-
-def goal_ik(world: Any, problem: Problem, seed: int) -> np.ndarray | None:
-    from robomem.sim.episode import HOME
-
-    q: np.ndarray | None = world.inverse_kinematics(
-        problem.goal_map.position,
-        problem.goal_map.orientation,
-        np.asarray(HOME),
-        link="panda_hand",
-        check_collision=True,
-        max_restarts=IK_RESTARTS,
-        seed=seed,
-    )
-    return q
-
-
-def run_rrt(world: Any, checker: Any, problem: Problem, seed: int) -> Outcome:
-    from robomem.sim import plan_rrt_connect
-    from robomem.sim.episode import HOME
-
-    begin = time.perf_counter()
-    q_goal = goal_ik(world, problem, seed)
-    if q_goal is None:
-        return Outcome(time.perf_counter() - begin, None, "no goal IK")
-    path = plan_rrt_connect(
-        world, np.asarray(HOME), q_goal, time_limit=TIME_LIMIT, seed=seed, checker=checker
-    )
-    seconds = time.perf_counter() - begin
-    if path is None:
-        return Outcome(seconds, None, "no plan within the time limit")
-    return Outcome(seconds, path.configurations)
-
-
-def run_prm(world: Any, prm: Any, problem: Problem, seed: int) -> Outcome:
-    from robomem.sim.episode import HOME
-
-    begin = time.perf_counter()
-    q_goal = goal_ik(world, problem, seed)
-    if q_goal is None:
-        return Outcome(time.perf_counter() - begin, None, "no goal IK")
-    path = prm.plan(np.asarray(HOME), q_goal, time_limit=TIME_LIMIT)
-    seconds = time.perf_counter() - begin
-    if path is None:
-        return Outcome(seconds, None, "no plan within the time limit")
-    return Outcome(seconds, path.configurations, extra={"milestones": prm.milestones})
-
-
-class Robomem:
-    """Method (c): the library's memory planner (:class:`robomem.plan.MemoryPlanner`),
-    with RRTConnect as its fallback and the simulator's IK as its last goal solver."""
-
-    def __init__(self, kb: Any, chain: Any, world: Any, checker: Any) -> None:
-        from robomem.plan.memory import MemoryPlanner, PlannerSettings, rrt_connect_fallback
-        from robomem.sim.episode import HOME
-
-        self.world = world
-        self.home = np.asarray(HOME, dtype=np.float64)
-        self.problem: Problem | None = None
-        settings = PlannerSettings(
-            eps_delta=EPS_DELTA,
-            limit=LIMIT,
-            spacing=SPACING,
-            thin_tolerance=THIN_TOLERANCE,
-            goal_restarts=GOAL_RESTARTS,
-            postures=POSTURES,
-            extra_postures=EXTRA,
-            batch=BATCH,
-            coarse=COARSE,
-        )
-        self.planner = MemoryPlanner(
-            kb,
-            chain,
-            checker,
-            fallback=rrt_connect_fallback(world, checker, time_limit=TIME_LIMIT),
-            goal_solver=self.goal,
-            settings=settings,
-        )
-
-    def goal(self, position: np.ndarray, orientation: np.ndarray, seed: int) -> Any:
-        """The simulator's IK of the current problem's goal (in the map frame)."""
-        assert self.problem is not None
-        return goal_ik(self.world, self.problem, seed)
-
-    def __call__(self, problem: Problem, seed: int) -> Outcome:
-        self.problem = problem
-        begin = time.perf_counter()
-        found = self.planner.plan(
-            self.home, problem.goal_position, problem.goal_orientation, seed=seed, **KEY
-        )
-        seconds = time.perf_counter() - begin
-        extra = {"how": found.how, "tried": found.tried, "source": found.source, "result": found}
-        note = "" if found.path is not None else found.how
-        return Outcome(seconds, found.path, note, fallback=found.fallback, extra=extra)
-
-
-# --- referee and figures ------------------------------------------------------------------
-
-
-def referee(world: Any, checker: Any, problem: Problem, path: np.ndarray) -> str:
-    """Empty when the path is executable and collision-free, else why not."""
-    from robomem.sim.episode import HOME
-
-    if not np.allclose(path[0], HOME, atol=1e-9):
-        return "does not start at home"
-    end = world.forward_kinematics(path[-1], "panda_hand")
-    err = float(np.linalg.norm(np.subtract(end.position, problem.goal_map.position)))
-    dot = abs(float(np.dot(end.orientation, problem.goal_map.orientation)))
-    angle = 2.0 * math.acos(min(1.0, dot))
-    if err > POSITION_TOLERANCE or angle > ANGLE_TOLERANCE:
-        return f"ends {1e3 * err:.2f} mm, {angle:.4f} rad off the goal"
-    if not checker.path_free(path):
-        return "collides (dense check)"
-    return ""
-
-
-def post_processed(
-    chain: Any, checker: Any, limits: Any, path: np.ndarray, seed: int
-) -> tuple[float, dict[str, float], Any]:
-    """The shared post-processing of every method's path (``robomem.plan.timing``): its
-    seconds, the figures of the trajectory it gives, and the trajectory."""
-    from robomem.plan.timing import is_free_from, post_process
-
-    begin = time.perf_counter()
-    tr = post_process(
-        path,
-        limits,
-        is_free_from(checker),
-        seed=seed,
-        attempts=POST_ATTEMPTS,
-        resolution=checker.step,
-        max_empty=POST_MAX_EMPTY,
-    )
-    seconds = time.perf_counter() - begin
-    hand = np.array([chain.fk(v)[0] for v in tr.positions])
-    return (
-        seconds,
-        {
-            "joint_length": tr.path_length(),
-            "hand_length": float(np.sum(np.linalg.norm(np.diff(hand, axis=0), axis=1))),
-            "duration": tr.duration,
-            "jerk": tr.jerk_squared_sum(),
-            "waypoints": float(len(path)),
-        },
-        tr,
+def trial_settings() -> TrialSettings:
+    """The settings above, as the library's trials take them."""
+    return TrialSettings(
+        time_limit=TIME_LIMIT,
+        ik_restarts=IK_RESTARTS,
+        position_tolerance=POSITION_TOLERANCE,
+        angle_tolerance=ANGLE_TOLERANCE,
+        warmups=WARMUPS,
+        post_process=POST_PROCESS,
+        post_attempts=POST_ATTEMPTS,
+        post_max_empty=POST_MAX_EMPTY,
+        half_speed=HALF_SPEED,
     )
 
 
-def path_figures(chain: Any, path: np.ndarray) -> dict[str, float]:
-    from robomem.sim import time_parameterize
-
-    dt = 0.02
-    times, q = time_parameterize(path, dt=dt)
-    uniform = q if len(times) < 2 or times[-1] - times[-2] > dt - 1e-9 else q[:-1]
-    jerk = np.diff(uniform, n=3, axis=0) / dt**3 if len(uniform) > 3 else np.zeros((0, 7))
-    hand = np.array([chain.fk(v)[0] for v in q])
-    return {
-        "joint_length": float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))),
-        "hand_length": float(np.sum(np.linalg.norm(np.diff(hand, axis=0), axis=1))),
-        "duration": float(times[-1]),
-        "jerk": float(np.sum(jerk**2) * dt),
-        "waypoints": float(len(path)),
-    }
-
-
-def percentile(seconds: Sequence[float], ok: Sequence[bool], p: float) -> float:
-    """Nearest-rank percentile with failures as infinity."""
-    values = np.sort([s if good else math.inf for s, good in zip(seconds, ok, strict=True)])
-    rank = max(1, math.ceil(p / 100.0 * len(values)))
-    return float(values[rank - 1])
+def planner_settings() -> PlannerSettings:
+    """The memory planner's settings above."""
+    return PlannerSettings(
+        eps_delta=EPS_DELTA,
+        limit=LIMIT,
+        spacing=SPACING,
+        thin_tolerance=THIN_TOLERANCE,
+        goal_restarts=GOAL_RESTARTS,
+        postures=POSTURES,
+        extra_postures=EXTRA,
+        batch=BATCH,
+        coarse=COARSE,
+    )
 
 
 def ms(value: float) -> str:
     return f"> {1e3 * TIME_LIMIT:,.0f} (∞)" if math.isinf(value) else f"{1e3 * value:,.1f}"
-
-
-@dataclass
-class SceneResult:
-    scene: str
-    outcomes: dict[str, list[Outcome]]
-    verdicts: dict[str, list[str]]
-    figures: dict[str, list[dict[str, float]]]
-    skipped: int
-    milestones: int
-    problems: list[Problem]
-    #: the experience batch (--experience), and what was remembered before it
-    second: SceneResult | None = None
-    remembered: int = 0
-    remember_seconds: float = 0.0
-
-
-def summarize(r: SceneResult) -> dict[str, dict[str, float]]:
-    out = {}
-    for m in r.outcomes:
-        secs = [o.seconds for o in r.outcomes[m]]
-        ok = [
-            v == "" and o.path is not None
-            for o, v in zip(r.outcomes[m], r.verdicts[m], strict=True)
-        ]
-        figs = [f for f, good in zip(r.figures[m], ok, strict=True) if good]
-        solved = [s for s, good in zip(secs, ok, strict=True) if good]
-
-        def mean(key: str, figs: list[dict[str, float]] = figs) -> float:
-            return float(np.mean([f[key] for f in figs])) if figs else math.nan
-
-        def median(key: str, figs: list[dict[str, float]] = figs) -> float:
-            return float(np.median([f[key] for f in figs])) if figs else math.nan
-
-        post = [o.post_seconds for o in r.outcomes[m]]
-        done = [
-            o.seconds + o.post_seconds + f.get("duration", 0.0)
-            for o, f in zip(r.outcomes[m], r.figures[m], strict=True)
-        ]
-        ready = [o.seconds + o.post_seconds for o in r.outcomes[m]]
-        out[m] = {
-            "done_median": percentile(done, ok, 50),
-            "ready_median": percentile(ready, ok, 50),
-            "post_median": float(np.median([p for p, good in zip(post, ok, strict=True) if good]))
-            if any(ok)
-            else math.nan,
-            "median": percentile(secs, ok, 50),
-            "p95": percentile(secs, ok, 95),
-            "success": float(np.mean(ok)),
-            "solved_median": float(np.median(solved)) if solved else math.nan,
-            "mean_time": float(np.mean(secs)),
-            "joint_length": mean("joint_length"),
-            "hand_length": mean("hand_length"),
-            "duration": mean("duration"),
-            "jerk": mean("jerk"),
-            "duration_median": median("duration") if POST_PROCESS else math.nan,
-            "jerk_median": median("jerk") if POST_PROCESS else math.nan,
-            "joint_length_median": median("joint_length") if POST_PROCESS else math.nan,
-            "waypoints": mean("waypoints"),
-            "checks": float(np.mean([o.checks for o in r.outcomes[m]])),
-            "fallback": float(np.mean([o.fallback for o in r.outcomes[m]])),
-            "rejected": float(
-                sum(
-                    1
-                    for o, v in zip(r.outcomes[m], r.verdicts[m], strict=True)
-                    if o.path is not None and v
-                )
-            ),
-        }
-    return out
-
-
-# --- the run ------------------------------------------------------------------------------
-
-
-def run_batch(
-    problems: list[Problem],
-    methods: Sequence[str],
-    runs: dict[str, Callable[[Problem, int], Outcome]],
-    world: Any,
-    checker: Any,
-    chain: Any,
-    limits: Any,
-    log: Callable[[str], None],
-) -> tuple[dict[str, list[Outcome]], dict[str, list[str]], dict[str, list[dict[str, float]]]]:
-    """Every method on every problem: its outcome, the referee's verdict, and the figures
-    of its post-processed trajectory (kept in ``outcome.extra["trajectory"]``)."""
-    outcomes: dict[str, list[Outcome]] = {m: [] for m in methods}
-    verdicts: dict[str, list[str]] = {m: [] for m in methods}
-    figures: dict[str, list[dict[str, float]]] = {m: [] for m in methods}
-    count = sum(1 for p in problems if not p.warmup)
-    begin = time.perf_counter()
-    for problem in problems:
-        world.replace_objects(problem.objects)
-        seed = int(np.random.default_rng(list(problem.seed)).integers(1, 2**31 - 1))
-        for m in methods:
-            checker.checks = 0
-            outcome = runs[m](problem, seed)
-            outcome.checks = checker.checks
-            verdict = (
-                referee(world, checker, problem, outcome.path)
-                if outcome.path is not None
-                else outcome.note
-            )
-            fig: dict[str, float] = {}
-            if not verdict and outcome.path is not None:
-                if POST_PROCESS:  # the warm-ups too: the first call imports toppra
-                    outcome.post_seconds, fig, trajectory = post_processed(
-                        chain, checker, limits, outcome.path, seed
-                    )
-                    outcome.trajectory = trajectory
-                else:
-                    fig = path_figures(chain, outcome.path)
-            if problem.warmup:
-                continue
-            outcomes[m].append(outcome)
-            verdicts[m].append(verdict)
-            figures[m].append(fig)
-        if not problem.warmup and (problem.index + 1) % 20 == 0:
-            log(
-                f"  {problem.scene}: {problem.index + 1}/{count} problems, "
-                f"{time.perf_counter() - begin:.0f} s"
-            )
-    return outcomes, verdicts, figures
-
-
-def run_scene(
-    kb: Any, s: int, kind: str, count: int, log: Callable[[str], None], experience: bool = False
-) -> SceneResult:
-    """The problems of one scene kind, every method; with ``experience``, then (c)'s
-    solutions remembered and a second batch of problems (seed ``EXPERIENCE_SEED``, the same
-    workcell) run by (a) and (c)."""
-    import pybullet_data
-
-    from robomem.kinematics import SerialChain
-    from robomem.plan.timing import JointLimits
-    from robomem.sim import RoadmapPlanner, World, WorldChecker, make_scene
-
-    urdf = Path(pybullet_data.getDataPath()) / "franka_panda" / "panda.urdf"
-    chain = SerialChain.from_urdf(urdf, "panda_link0", "panda_hand")
-    workcell = make_scene(kind, np.random.default_rng([PROBLEM_SEED, s]))
-    world = World(workcell)
-    checker = WorldChecker(world)
-    problems, skipped = make_problems(world, s, count)
-    world.replace_objects(workcell.objects)
-    prm = RoadmapPlanner(world, seed=PROBLEM_SEED + s, checker=checker)
-    ours = Robomem(kb, chain, world, checker)
-    limits = JointLimits.from_urdf(urdf, "panda_link0", "panda_hand")
-    if HALF_SPEED:
-        limits = JointLimits(limits.lower, limits.upper, limits.velocity * 0.5, 3.0)
-    runs: dict[str, Callable[[Problem, int], Outcome]] = {
-        "rrt": lambda p, seed: run_rrt(world, checker, p, seed),
-        "prm": lambda p, seed: run_prm(world, prm, p, seed),
-        "robomem": ours,
-    }
-    outcomes, verdicts, figures = run_batch(
-        problems, METHODS, runs, world, checker, chain, limits, log
-    )
-    milestones = prm.milestones
-    prm.close()
-    result = SceneResult(kind, outcomes, verdicts, figures, skipped, milestones, problems)
-    if experience:
-        result.second = second_batch(result, ours, kb, s, count, world, checker, chain, limits, log)
-    world.close()
-    return result
-
-
-def second_batch(
-    first: SceneResult,
-    ours: Robomem,
-    kb: Any,
-    s: int,
-    count: int,
-    world: Any,
-    checker: Any,
-    chain: Any,
-    limits: Any,
-    log: Callable[[str], None],
-) -> SceneResult:
-    """Experience: every problem (c) solved in ``first`` remembered
-    (``MemoryPlanner.remember`` of its post-processed trajectory, into a copy of the KB,
-    and its joint path shortened offline into the path memory, each with that problem's
-    objects in place; its goal posture is in the posture memory already), then ``count``
-    new problems of seed ``EXPERIENCE_SEED`` in the same workcell, run by (a), by (c) and,
-    as the control, by (c) without what was remembered (``fresh``: the first KB, the
-    posture memory as it was after the first batch, no remembered paths)."""
-    from robomem.kb import MotionKB
-
-    scratch = tempfile.TemporaryDirectory(prefix="robomem-bench-experience-")
-    copy = Path(scratch.name) / "motions.json"
-    kb.export_json(copy)
-    grown = MotionKB(Path(scratch.name) / "motions.sqlite")
-    grown.import_json(copy)
-    fresh = Robomem(kb, chain, world, checker)
-    fresh.planner.postures = list(ours.planner.postures)
-    before = len(grown.list())
-    begin = time.perf_counter()
-    planner = ours.planner
-    planner.kb = grown
-    for problem, outcome, verdict in zip(
-        [p for p in first.problems if not p.warmup],
-        first.outcomes["robomem"],
-        first.verdicts["robomem"],
-        strict=True,
-    ):
-        if verdict or outcome.path is None or outcome.trajectory is None:
-            continue
-        world.replace_objects(problem.objects)
-        found = replace(outcome.extra["result"], trajectory=outcome.trajectory)
-        planner.remember(found, **KEY)
-    remembered = len(grown.list()) - before
-    seconds = time.perf_counter() - begin
-    log(f"  {first.scene}: {remembered} solutions remembered in {seconds:.1f} s")
-    problems, skipped = make_problems(world, s, count, EXPERIENCE_SEED)
-    runs: dict[str, Callable[[Problem, int], Outcome]] = {
-        "rrt": lambda p, seed: run_rrt(world, checker, p, seed),
-        "robomem": ours,
-        "fresh": fresh,
-    }
-    outcomes, verdicts, figures = run_batch(
-        problems, tuple(runs), runs, world, checker, chain, limits, log
-    )
-    planner.kb = kb
-    grown.close()
-    scratch.cleanup()
-    result = SceneResult(first.scene, outcomes, verdicts, figures, skipped, 0, problems)
-    result.remembered, result.remember_seconds = remembered, seconds
-    return result
-
-
-def runs_json(r: SceneResult) -> dict[str, list[dict[str, Any]]]:
-    """Every run of every method of ``r``, for ``--json``."""
-    return {
-        m: [
-            {
-                "problem": p.index,
-                "seconds": o.seconds,
-                "verdict": v,
-                "fallback": o.fallback,
-                "post_seconds": o.post_seconds,
-                **f,
-                **{k: x for k, x in o.extra.items() if k != "result"},
-            }
-            for p, o, v, f in zip(
-                [p for p in r.problems if not p.warmup],
-                r.outcomes[m],
-                r.verdicts[m],
-                r.figures[m],
-                strict=True,
-            )
-        ]
-        for m in r.outcomes
-    }
 
 
 def issue18_targets(
@@ -876,7 +286,7 @@ def issue18_targets(
                 f"{a['median'] / c['median']:.1f}×)",
             )
         if r.second is not None:
-            two = summarize(r.second)
+            two = summarize(r.second, POST_PROCESS)
             c2, a2, f2 = two["robomem"], two["rrt"], two["fresh"]
             print(
                 f"\nExperience, {r.scene}: {r.second.remembered} solutions of (c) remembered "
@@ -982,7 +392,14 @@ def main(argv: list[str] | None = None) -> int:
     tmp = tempfile.TemporaryDirectory(prefix="robomem-bench-planning-")
     folder = args.training or Path(tmp.name)
     log(f"training: simulating {episodes} episodes a scene …")
-    kbs, trained = train(folder, episodes)
+    kbs, trained = train(
+        folder,
+        episodes,
+        SCENES,
+        seed=TRAIN_SEED,
+        p_drop=TRAIN_P_DROP,
+        min_cluster_size=MIN_CLUSTER_SIZE,
+    )
     pinning = pin_to_one_core()
 
     from importlib.metadata import version
@@ -1020,10 +437,21 @@ def main(argv: list[str] | None = None) -> int:
         if kind not in args.scenes:
             continue
         log(f"{kind}: problems and runs …")
-        results.append(run_scene(kbs[kind], s, kind, count, log, kind in args.experience))
+        result = run_scene(
+            kbs[kind],
+            s,
+            kind,
+            count,
+            log,
+            problem_seed=PROBLEM_SEED,
+            planner_settings=planner_settings(),
+            settings=trial_settings(),
+            experience_seed=EXPERIENCE_SEED if kind in args.experience else None,
+        )
+        results.append(result)
 
     failures: list[str] = []
-    summaries = {r.scene: summarize(r) for r in results}
+    summaries = {r.scene: summarize(r, POST_PROCESS) for r in results}
     if POST_PROCESS:
         print(
             "\nTime to the task done (medians over the problems; done: failures as never; "
@@ -1163,7 +591,7 @@ def main(argv: list[str] | None = None) -> int:
             everything[r.scene] = {"summary": summaries[r.scene], "runs": runs_json(r)}
             if r.second is not None:
                 everything[r.scene]["second"] = {
-                    "summary": summarize(r.second),
+                    "summary": summarize(r.second, POST_PROCESS),
                     "runs": runs_json(r.second),
                 }
         args.json.write_text(json.dumps(everything, default=str, indent=1))
