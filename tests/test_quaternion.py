@@ -41,7 +41,7 @@ def test_arrays_multiply_row_by_row() -> None:
 
 
 def test_the_modules_use_the_one_product() -> None:
-    from robomem.plan import memory
+    from robomem.plan.memory import paths as memory
     from robomem.plan.scene import poses as scene
 
     assert memory.quat_mul is quat_mul and scene.quat_mul is quat_mul
