@@ -47,7 +47,8 @@ def test_the_modules_use_the_one_product() -> None:
     assert memory.quat_mul is quat_mul and scene.quat_mul is quat_mul
     assert not hasattr(memory, "_qmul") and not hasattr(scene, "_quat_mul")
     pytest.importorskip("pybullet")
-    from robomem.sim import experiment, world
+    from robomem.sim import poses as world
+    from robomem.sim.experiment import motion as experiment
 
     assert world.quat_mul is quat_mul and experiment.quat_mul is quat_mul
     assert not hasattr(world, "_quat_mul") and not hasattr(experiment, "_qmul")

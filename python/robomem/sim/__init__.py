@@ -12,18 +12,17 @@ from robomem.sim.planning import (
     rrt_connect,
     time_parameterize,
 )
-from robomem.sim.world import (
-    HOME_CONFIGURATION,
+from robomem.sim.poses import Pose
+from robomem.sim.scenes import (
     SCENE_KINDS,
     TABLE_TOP,
     Obstacle,
-    Pose,
     Scene,
     SceneObject,
-    World,
     make_scene,
     resample_objects,
 )
+from robomem.sim.world import HOME_CONFIGURATION, World
 
 __all__ = [
     "HOME_CONFIGURATION",

@@ -53,7 +53,9 @@ from scipy.spatial.transform import Rotation
 
 from robomem.errors import UsageError
 from robomem.sim.planning import cartesian_path, plan_rrt_connect, time_parameterize
-from robomem.sim.world import Pose, Scene, World
+from robomem.sim.poses import Pose
+from robomem.sim.scenes import Scene
+from robomem.sim.world import World
 
 __all__ = [
     "DEFAULT_P_DROP",

@@ -68,11 +68,11 @@ import numpy as np
 import numpy.typing as npt
 
 from robomem.errors import UsageError
-from robomem.sim.world import (
+from robomem.sim.poses import Pose
+from robomem.sim.scenes import (
     OBJECT_SIZES,
     OBJECT_TYPES,
     TABLE_TOP,
-    Pose,
     SceneObject,
     make_table,
 )

@@ -44,7 +44,8 @@ from ompl import util as ou
 
 from robomem.errors import UsageError
 from robomem.sim.checker import VALIDITY_RESOLUTION, WorldChecker
-from robomem.sim.world import Pose, World
+from robomem.sim.poses import Pose
+from robomem.sim.world import World
 
 __all__ = [
     "PANDA_MAX_VELOCITY",
