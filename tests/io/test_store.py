@@ -320,7 +320,7 @@ def test_part_names_sort_after_existing_even_if_the_clock_goes_back(
 ) -> None:
     folder = tmp_path / "s"
     write_episodes(folder, [traj(task_id="late")])
-    monkeypatch.setattr("robomem.io.store.time.time_ns", lambda: 1_000_000_000)  # 1970
+    monkeypatch.setattr("robomem.io.store.folder.time.time_ns", lambda: 1_000_000_000)  # 1970
     write_episodes(folder, [traj(task_id="after")])
     assert [t.meta["task_id"] for t in read_episodes(folder)] == ["late", "after"]
 
@@ -363,7 +363,7 @@ def test_overwrite_keeps_old_parts_when_the_new_part_fails(
     def crash(src: Any, dst: Any) -> None:
         raise OSError("disk on fire")
 
-    monkeypatch.setattr("robomem.io.store.os.replace", crash)
+    monkeypatch.setattr("robomem.io.store.folder.os.replace", crash)
     with pytest.raises(StoreError, match="disk on fire"):
         write_episodes(folder, [traj(task_id="new")], mode="overwrite")
     monkeypatch.undo()
@@ -456,7 +456,7 @@ def test_replace_interrupted_after_the_new_part_keeps_both_copies(
             raise OSError("disk on fire")
         real(src, dst)
 
-    monkeypatch.setattr("robomem.io.store.os.replace", second_fails)
+    monkeypatch.setattr("robomem.io.store.folder.os.replace", second_fails)
     with pytest.raises(StoreError, match="disk on fire"):
         write_episodes(folder, [traj(task_id="a", offset=5.0)], mode="replace")
     monkeypatch.undo()
@@ -497,7 +497,7 @@ def test_crash_at_rename_leaves_old_content_and_no_temp_file(
         assert Path(src).stat().st_size > 0
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("robomem.io.store.os.replace", crash)
+    monkeypatch.setattr("robomem.io.store.folder.os.replace", crash)
     with pytest.raises(KeyboardInterrupt):
         write_episodes(folder, [traj(task_id="b")])
     monkeypatch.undo()
@@ -521,7 +521,8 @@ def test_crash_midway_through_the_parquet_writer(
         real_write_batch(self, batch, **kw)
 
     monkeypatch.setattr(pq.ParquetWriter, "write_batch", write_batch)
-    monkeypatch.setattr(store, "_MAX_ROWS_PER_ROW_GROUP", 1)  # two row groups, two batches
+    # two row groups, two batches
+    monkeypatch.setattr("robomem.io.store.encode._MAX_ROWS_PER_ROW_GROUP", 1)
     with pytest.raises(RuntimeError, match="killed midway"):
         write_episodes(folder, [traj(task_id="b"), traj(task_id="c")])
     monkeypatch.undo()
@@ -542,7 +543,7 @@ def test_readers_ignore_leftover_temp_files(tmp_path: Path) -> None:
 
 
 def test_row_groups_split_large_writes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(store, "_MAX_POINTS_PER_ROW_GROUP", 5)
+    monkeypatch.setattr("robomem.io.store.encode._MAX_POINTS_PER_ROW_GROUP", 5)
     items = [traj(3, offset=k, task_id=str(k)) for k in range(7)]
     (part,) = write_episodes(tmp_path / "s", items)
     with pq.ParquetFile(part) as parquet:

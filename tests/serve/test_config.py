@@ -227,7 +227,7 @@ def test_an_upload_while_another_process_writes_the_store_is_a_503(
     import sys
     import textwrap
 
-    from robomem.io import store as store_module
+    from robomem.io.store import lock as store_module  # where writing reads it
 
     token = add_token(tmp_path / "tokens.json", "robot", ["read", "write"])
     monkeypatch.setattr(store_module, "LOCK_TIMEOUT", 0.3)
