@@ -937,6 +937,46 @@ def test_query_reads_only_the_arrays_it_returns(
         assert len(index_reads) == 1
 
 
+def test_a_full_cache_never_drops_what_was_asked_for(
+    path: Path, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr("robomem.kb.store._CACHED_MOTIONS", 4)
+    with MotionKB(path) as kb:
+        kb.add_many(
+            [
+                {
+                    "stereotype": make_stereotype(rng, 5, start=[0, 0, 0], end=[1, 0, k / 1000]),
+                    "task": "T",
+                    "frame": "f",
+                    "reference": "r",
+                }
+                for k in range(10)
+            ]
+        )
+        loaded: list[list[int]] = []
+        original = MotionKB._load
+
+        def spy(self: MotionKB, ids: Any, **options: Any) -> Any:
+            loaded.append(list(ids))
+            return original(self, ids, **options)
+
+        monkeypatch.setattr(MotionKB, "_load", spy)
+        assert [c.id for c in kb.query([0, 0, 0], [1, 0, 0], task="T", frame="f", limit=3)] == [
+            1,
+            2,
+            3,
+        ]
+        # 3 of 4 cached; the next answer holds one of them and two more: the cache starts
+        # afresh, but the answer keeps all three (before, the query had to look again)
+        found = kb.query([0, 0, 0], [1, 0, 0.003], task="T", frame="f", limit=3)
+        assert [c.id for c in found] == [4, 3, 5]
+        assert loaded == [[1, 2, 3], [4, 3, 5]]
+        everything = kb._load(list(range(1, 11)))  # more than the cache holds
+        assert list(everything) == list(range(1, 11))
+        for i, motion in everything.items():
+            assert motion.id == i
+
+
 def test_query_errors(path: Path, rng: np.random.Generator) -> None:
     with MotionKB(path) as kb:
         with pytest.raises(UnknownKeyError, match="holds no motion at all"):

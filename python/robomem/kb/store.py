@@ -397,7 +397,8 @@ class MotionKB(_Connection):
         if not refreshed:  # (query has just looked)
             self._refresh()  # the cache holds only what the file holds now
         wanted = [int(i) for i in ids]
-        missing = [i for i in wanted if i not in self._motions]
+        found = {i: self._motions[i] for i in wanted if i in self._motions}
+        missing = [i for i in wanted if i not in found]
         if missing:
             marks = ", ".join("?" * len(missing))
             with self._reading() as conn:
@@ -405,11 +406,15 @@ class MotionKB(_Connection):
                     f"SELECT {_FULL_COLUMNS} FROM motions WHERE id IN ({marks})",  # noqa: S608
                     missing,
                 ).fetchall()
+            # The cache starts afresh when full; what this call found stays in the answer.
             if len(self._motions) + len(rows) > _CACHED_MOTIONS:
                 self._motions.clear()
             for row in rows:
-                self._motions[int(row[0])] = self._decode(row)
-        return {i: self._motions[i] for i in wanted if i in self._motions}
+                key = int(row[0])
+                found[key] = self._decode(row)
+                if len(self._motions) < _CACHED_MOTIONS:
+                    self._motions[key] = found[key]
+        return {i: found[i] for i in wanted if i in found}
 
     def _decode(self, row: Sequence[Any]) -> StoredMotion:
         return _decode(row, self._fail)
