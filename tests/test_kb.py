@@ -902,29 +902,40 @@ def test_query_ranks_by_score_then_delta_then_id(path: Path, rng: np.random.Gene
         assert kb.query([9, 9, 9], [9, 9, 9.01], task="T", frame="f", eps_delta=0.001) == []
 
 
+def _add_fan(kb: MotionKB, rng: np.random.Generator, count: int) -> None:
+    """``count`` motions from the origin to (1, 0, k / 1000), ids 1 … count in that order."""
+    kb.add_many(
+        [
+            {
+                "stereotype": make_stereotype(rng, 5, start=[0, 0, 0], end=[1, 0, k / 1000]),
+                "task": "T",
+                "frame": "f",
+                "reference": "r",
+            }
+            for k in range(count)
+        ]
+    )
+
+
+def _spy_on_loads(monkeypatch: pytest.MonkeyPatch) -> list[list[int]]:
+    """The ids of every MotionKB._load call from now on."""
+    loaded: list[list[int]] = []
+    original = MotionKB._load
+
+    def spy(self: MotionKB, ids: Any, **options: Any) -> Any:
+        loaded.append(list(ids))
+        return original(self, ids, **options)
+
+    monkeypatch.setattr(MotionKB, "_load", spy)
+    return loaded
+
+
 def test_query_reads_only_the_arrays_it_returns(
     path: Path, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     with MotionKB(path) as kb:
-        kb.add_many(
-            [
-                {
-                    "stereotype": make_stereotype(rng, 5, start=[0, 0, 0], end=[1, 0, k / 1000]),
-                    "task": "T",
-                    "frame": "f",
-                    "reference": "r",
-                }
-                for k in range(200)
-            ]
-        )
-        loaded: list[list[int]] = []
-        original = MotionKB._load
-
-        def spy(self: MotionKB, ids: Any, **options: Any) -> Any:
-            loaded.append(list(ids))
-            return original(self, ids, **options)
-
-        monkeypatch.setattr(MotionKB, "_load", spy)
+        _add_fan(kb, rng, 200)
+        loaded = _spy_on_loads(monkeypatch)
         statements: list[str] = []
         assert kb._conn is not None
         kb._conn.set_trace_callback(statements.append)
@@ -942,30 +953,10 @@ def test_a_full_cache_never_drops_what_was_asked_for(
 ) -> None:
     monkeypatch.setattr("robomem.kb.store._CACHED_MOTIONS", 4)
     with MotionKB(path) as kb:
-        kb.add_many(
-            [
-                {
-                    "stereotype": make_stereotype(rng, 5, start=[0, 0, 0], end=[1, 0, k / 1000]),
-                    "task": "T",
-                    "frame": "f",
-                    "reference": "r",
-                }
-                for k in range(10)
-            ]
-        )
-        loaded: list[list[int]] = []
-        original = MotionKB._load
-
-        def spy(self: MotionKB, ids: Any, **options: Any) -> Any:
-            loaded.append(list(ids))
-            return original(self, ids, **options)
-
-        monkeypatch.setattr(MotionKB, "_load", spy)
-        assert [c.id for c in kb.query([0, 0, 0], [1, 0, 0], task="T", frame="f", limit=3)] == [
-            1,
-            2,
-            3,
-        ]
+        _add_fan(kb, rng, 10)
+        loaded = _spy_on_loads(monkeypatch)
+        found = kb.query([0, 0, 0], [1, 0, 0], task="T", frame="f", limit=3)
+        assert [c.id for c in found] == [1, 2, 3]
         # 3 of 4 cached; the next answer holds one of them and two more: the cache starts
         # afresh, but the answer keeps all three (before, the query had to look again)
         found = kb.query([0, 0, 0], [1, 0, 0.003], task="T", frame="f", limit=3)
