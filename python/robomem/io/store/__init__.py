@@ -1,6 +1,5 @@
 """The episode store: trajectories and their metadata in a folder of Parquet files.
 
-
 A store is a folder holding a manifest ``_robomem_store.json`` (format name and
 version) and part files ``part-<utc timestamp>-<uuid8>.parquet``. Every call of
 :func:`write_episodes` adds exactly one part file, written to a hidden temporary file
