@@ -78,10 +78,10 @@ def test_problems_and_the_referee_in_the_simulator() -> None:
     try:
         checker = WorldChecker(world)
         problems, skipped = make_problems(world, 0, 2, 2026, warmups=1)
-        again, _ = make_problems(world, 0, 2, 2026, warmups=1)
+        again, skipped_again = make_problems(world, 0, 2, 2026, warmups=1)
         assert [p.warmup for p in problems] == [True, False, False]
         assert [p.index for p in problems] == [-1, 0, 1]
-        assert skipped >= 0 and [p.seed for p in problems] == [p.seed for p in again]
+        assert skipped == skipped_again and [p.seed for p in problems] == [p.seed for p in again]
         base = world.scene.base
         for p in problems:
             # the goal in the base frame, by matrices

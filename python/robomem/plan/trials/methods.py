@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from robomem.plan.trials.problems import Problem, goal_ik
 from robomem.plan.trials.settings import KEY, TrialSettings
+
+if TYPE_CHECKING:
+    from robomem.plan.memory import PlannerSettings
 
 
 @dataclass
@@ -78,7 +81,7 @@ class MemoryMethod:
         chain: Any,
         world: Any,
         checker: Any,
-        planner_settings: Any,
+        planner_settings: PlannerSettings,
         settings: TrialSettings,
     ) -> None:
         from robomem.plan.memory import MemoryPlanner, rrt_connect_fallback

@@ -7,7 +7,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -15,6 +15,9 @@ from robomem.plan.trials.figures import SceneResult, path_figures, post_processe
 from robomem.plan.trials.methods import MemoryMethod, Outcome, run_prm, run_rrt
 from robomem.plan.trials.problems import Problem, make_problems
 from robomem.plan.trials.settings import KEY, TrialSettings
+
+if TYPE_CHECKING:
+    from robomem.plan.memory import PlannerSettings
 
 #: The methods of a scene's first batch: (a), (b), (c).
 METHODS = ("rrt", "prm", "robomem")
@@ -82,7 +85,7 @@ def run_scene(
     log: Callable[[str], None],
     *,
     problem_seed: int,
-    planner_settings: Any,
+    planner_settings: PlannerSettings,
     settings: TrialSettings,
     experience_seed: int | None = None,
 ) -> SceneResult:
@@ -132,8 +135,6 @@ def run_scene(
             limits,
             log,
             experience_seed=experience_seed,
-            planner_settings=planner_settings,
-            settings=settings,
         )
     world.close()
     return result
@@ -152,8 +153,6 @@ def second_batch(
     log: Callable[[str], None],
     *,
     experience_seed: int,
-    planner_settings: Any,
-    settings: TrialSettings,
 ) -> SceneResult:
     """Experience: every problem (c) solved in ``first`` remembered
     (``MemoryPlanner.remember`` of its post-processed trajectory, into a copy of the KB,
@@ -161,15 +160,18 @@ def second_batch(
     objects in place; its goal posture is in the posture memory already), then ``count``
     new problems of seed ``experience_seed`` in the same workcell, run by (a), by (c) and,
     as the control, by (c) without what was remembered (``fresh``: the first KB, the
-    posture memory as it was after the first batch, no remembered paths)."""
+    posture memory as it was after the first batch, no remembered paths). The settings
+    are those of ``ours``."""
     from robomem.kb import MotionKB
+
+    settings = ours.settings
 
     scratch = tempfile.TemporaryDirectory(prefix="robomem-trial-experience-")
     copy = Path(scratch.name) / "motions.json"
     kb.export_json(copy)
     grown = MotionKB(Path(scratch.name) / "motions.sqlite")
     grown.import_json(copy)
-    fresh = MemoryMethod(kb, chain, world, checker, planner_settings, settings)
+    fresh = MemoryMethod(kb, chain, world, checker, ours.planner.settings, settings)
     fresh.planner.postures = list(ours.planner.postures)
     before = len(grown.list())
     begin = time.perf_counter()
